@@ -1,0 +1,50 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.cli import main
+
+
+def test_cli_solves_a_toml_and_writes_outputs(tmp_path, capsys):
+    sc = uavcvx.Scenario.random(3, 2, 8.0, side=800.0, rng=1)
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    out, fig = tmp_path / "r.json", tmp_path / "f.png"
+    rc = main(["solve", str(path), "--method", "sca", "--max-iter", "3", "--out", str(out),
+               "--plot", str(fig)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "objective" in text and "feasible" in text
+    sol = uavcvx.Solution.load(out)
+    assert uavcvx.check(sol.scenario, sol).ok
+    assert fig.stat().st_size > 1000
+    assert main(["check", str(out)]) == 0
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["solve", "missing.toml"], "does not exist"),
+    (["solve", "--method", "nope"], "invalid choice"),
+    (["solve", "--objective", "max"], "invalid choice"),
+    (["solve", "--init", "spiral"], "init"),
+    (["solve", "--max-iter", "-1"], "max-iter"),
+    (["check", "missing.json"], "does not exist"),
+])
+def test_cli_bad_input_one_line_exit_2(args, needle, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "uavcvx", *args], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 2
+    assert needle in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_bad_toml_field(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("users = [[0, 0], [1, 1]]\nn_uavs = 2\nperiod = -3\n")
+    proc = subprocess.run([sys.executable, "-m", "uavcvx", "solve", str(path)], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert "period" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1

@@ -1,0 +1,55 @@
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.init import PACKING_RADII, circle_packing, ga_tour, initial_trajectory, tour_length
+from uavcvx.init.circle import _packing_radius
+
+from .conftest import small
+
+
+@pytest.mark.parametrize("m", range(1, 13))
+def test_circle_packing_feasible_and_tabulated(m):
+    c, r = circle_packing(m)
+    assert c.shape == (m, 2)
+    achieved = _packing_radius(c) if m > 1 else 1.0
+    assert achieved >= r - 1e-9  # the circles fit and do not overlap
+    if m in PACKING_RADII:
+        assert r == pytest.approx(PACKING_RADII[m], rel=2e-3)
+
+
+@pytest.mark.parametrize("init", uavcvx.INITS)
+@pytest.mark.parametrize("m", [1, 2, 3, 5])
+def test_every_initialisation_feasible(init, m):
+    sc = small(n_users=6, n_uavs=m, period=20.0, d_min=100.0)
+    q = initial_trajectory(sc, init, rng=1)
+    p = np.full((m, sc.n_slots), sc.p_max)
+    rep = uavcvx.check(sc, trajectory=q, power=p, schedule=np.zeros((m, 6, sc.n_slots)))
+    assert rep.ok, rep.message
+
+
+def test_ga_tour_is_shortest_on_small_sets(rng):
+    pts = rng.uniform(0, 1000, size=(7, 2))
+    order = ga_tour(pts, rng=1)
+    import itertools
+
+    best = min(tour_length(pts, (0,) + p) for p in itertools.permutations(range(1, 7)))
+    assert tour_length(pts, order) == pytest.approx(best)
+    assert sorted(order.tolist()) == list(range(7))
+
+
+def test_kmeans_tour_scaled_to_fit():
+    # users far apart with a short period: the tour must shrink to V_max T
+    sc = uavcvx.Scenario([[0, 0], [5000, 0], [5000, 5000], [0, 5000]], 1, 20.0)
+    q = initial_trajectory(sc, "kmeans", rng=0)
+    length = np.sum(np.linalg.norm(np.diff(q[0], axis=0), axis=1))
+    assert length <= sc.max_step * (sc.n_slots - 1) + 1e-6
+    np.testing.assert_allclose(q[0, 0], q[0, -1])
+
+
+def test_init_array_validation():
+    sc = small()
+    with pytest.raises(uavcvx.OptionsError, match="shape"):
+        initial_trajectory(sc, np.zeros((1, 2, 2)))
+    with pytest.raises(uavcvx.OptionsError, match="init"):
+        initial_trajectory(sc, "spiral")

@@ -1,0 +1,108 @@
+import itertools
+
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx import channel
+from uavcvx.blocks import (ScheduleBlock, binary_schedule, integer_schedule, optimize_schedule,
+                           subslot_timetable)
+from uavcvx.init import initial_trajectory
+
+from .conftest import small
+
+
+def _enumerate_binary(r, objective):
+    """Best 0/1 schedule by brute force over per-slot matchings (tiny cases only)."""
+    m, k, n = r.shape
+    per_slot = []
+    for t in range(n):
+        options = []
+        for assign in itertools.product(range(-1, k), repeat=m):  # user of each UAV or none
+            used = [u for u in assign if u >= 0]
+            if len(used) != len(set(used)):
+                continue
+            a = np.zeros((m, k))
+            for i, u in enumerate(assign):
+                if u >= 0:
+                    a[i, u] = 1.0
+            options.append(a)
+        per_slot.append(options)
+    best = -np.inf
+    for combo in itertools.product(*per_slot):
+        a = np.stack(combo, axis=-1)
+        best = max(best, channel.objective_value(objective, np.einsum("mkn,mkn->k", a, r) / n))
+    return best
+
+
+@pytest.mark.parametrize("objective", ["min", "mean"])
+def test_lp_against_enumeration_and_milp(objective, rng):
+    sc = uavcvx.Scenario(rng.uniform(0, 800, (3, 2)), 2, 1.5, n_slots=3, d_min=0.0)
+    q = rng.uniform(0, 800, (2, 3, 2))
+    q[:, -1] = q[:, 0]
+    p = np.full((2, 3), sc.p_max)
+    r = channel.rates(sc, q, p)
+    enum = _enumerate_binary(r, objective)
+    _, milp = integer_schedule(sc, q, p, objective)
+    assert milp.objective == pytest.approx(enum, rel=1e-7)
+    a, lp = optimize_schedule(sc, q, p, objective, solver="clarabel")
+    assert lp.found
+    assert lp.objective >= enum - 1e-7  # the relaxation is at least the binary optimum
+    if objective == "mean":
+        assert lp.objective == pytest.approx(enum, rel=1e-6)
+
+
+def test_mean_lp_is_integral_and_equals_assignment(rng):
+    sc = small(n_users=5, n_uavs=3, period=10.0, d_min=0.0)
+    q = rng.uniform(0, 1000, (3, sc.n_slots, 2))
+    p = np.full((3, sc.n_slots), sc.p_max)
+    a_lp, r_lp = optimize_schedule(sc, q, p, "mean", solver="clarabel")
+    a_as, r_as = optimize_schedule(sc, q, p, "mean", solver="assignment")
+    np.testing.assert_allclose(r_lp.objective, r_as.objective, rtol=1e-6)
+    # random rates: the LP optimum is unique and integral
+    assert np.max(np.minimum(a_lp, 1 - a_lp)) < 1e-5
+    np.testing.assert_allclose(a_lp, a_as, atol=1e-5)
+
+
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+def test_schedule_feasible_and_block_reusable(objective):
+    sc = small(n_users=4, n_uavs=2, period=10.0)
+    blk = ScheduleBlock(sc, objective)
+    for seed in (1, 2):
+        q = initial_trajectory(sc, "kmeans", rng=seed)
+        p = np.full((2, sc.n_slots), sc.p_max)
+        a, res = blk.solve(q, p)
+        assert res.found, res
+        rep = uavcvx.check(sc, trajectory=q, power=p, schedule=a)
+        assert rep.ok, rep.message
+        assert res.objective == pytest.approx(
+            channel.objective_value(objective, channel.user_rates(sc, q, p, a)))
+
+
+def test_min_lp_beats_round_robin():
+    sc = small(n_users=4, n_uavs=1, period=10.0)
+    q = initial_trajectory(sc, "circle")
+    p = np.full((1, sc.n_slots), sc.p_max)
+    a, res = optimize_schedule(sc, q, p, "min")
+    rr = np.zeros((1, 4, sc.n_slots))
+    rr[0, np.arange(sc.n_slots) % 4, np.arange(sc.n_slots)] = 1.0
+    assert res.objective >= channel.objective_value("min", channel.user_rates(sc, q, p, rr)) - 1e-9
+
+
+def test_binary_reconstruction_close_to_relaxed():
+    sc = small(n_users=5, n_uavs=2, period=10.0)
+    q = initial_trajectory(sc, "circle")
+    p = np.full((2, sc.n_slots), sc.p_max)
+    a, res = optimize_schedule(sc, q, p, "min")
+    counts = binary_schedule(a, tau=100)
+    assert counts.sum(axis=1).max() <= 100 and counts.sum(axis=0).max() <= 100
+    rec = channel.objective_value("min", channel.user_rates(sc, q, p, counts / 100))
+    assert rec == pytest.approx(res.objective, rel=2e-2)
+    for t in range(sc.n_slots):
+        table = subslot_timetable(counts[:, :, t], 100)
+        for i in range(2):
+            for k in range(5):
+                assert np.sum(table[:, i] == k) == counts[i, k, t]
+        for row in table:
+            used = row[row >= 0]
+            assert len(used) == len(set(used.tolist()))

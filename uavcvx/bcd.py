@@ -1,0 +1,340 @@
+"""The alternating (block coordinate descent) driver and :func:`solve`.
+
+Each iteration solves the schedule, the trajectory and the power once ([23] Algorithm 1). A
+block's new value is accepted only if it passes :func:`uavcvx.check` and the true objective,
+recomputed from the arrays with the exact rates, does not decrease. Otherwise the block is
+retried with a smaller trust region, then with an alternative backend, and finally the previous
+value is kept. Every fault and what was done about it goes into the history.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import channel
+from .blocks.power import QPPowerBlock, SCAPowerBlock
+from .blocks.scheduling import ScheduleBlock
+from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
+from .check import check
+from .errors import OptionsError, ScenarioError
+from .init import INITS, initial_trajectory
+from .scenario import Scenario, as_rng
+from .solution import Solution
+
+__all__ = ["METHODS", "BACKENDS", "solve", "BCDDriver"]
+
+METHODS = ("static", "circular", "sca", "nonconvex", "hybrid")
+BACKENDS = ("clarabel", "osqp", "scs")
+_DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "circle",
+                 "nonconvex": "kmeans", "hybrid": "circle"}
+
+
+def _true_objective(sc, objective, q, p, a):
+    return channel.objective_value(objective, channel.user_rates(sc, q, p, a))
+
+
+def _not_worse(new, old):
+    if not np.isfinite(new):
+        return False
+    if not np.isfinite(old):
+        return True
+    return new >= old
+
+
+class BCDDriver:
+    """Alternates schedule / trajectory / power blocks with the acceptance rule above.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    objective : {"min", "mean", "pf"}
+    trajectory_block, power_block : block objects or None (None: that block is held fixed)
+    backend : str, the backend passed to the trajectory and power blocks
+    fallback : callable(kind) -> (block, backend) or None, the alternative for a failing block
+    tol, max_iter, time_limit : stopping rules
+    """
+
+    def __init__(self, scenario, objective, trajectory_block, power_block, backend,
+                 fallback=None, tol=1e-4, max_iter=60, time_limit=None, schedule_solver="auto"):
+        self.sc = scenario
+        self.objective = objective
+        self.tblock = trajectory_block
+        self.pblock = power_block
+        self.backend = backend
+        self.fallback = fallback
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.time_limit = time_limit
+        self.schedule = ScheduleBlock(scenario, objective, schedule_solver)
+        sc = scenario
+        self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
+        self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.altitude)
+        self.radius_p = 0.5
+
+    # ------------------------------------------------------------------ one block, with retries
+    def _try_block(self, kind, state, faults):
+        """Run the trajectory or power block with the retry ladder; returns (record, accepted)."""
+        block = self.tblock if kind == "trajectory" else self.pblock
+        radius = self.radius_q if kind == "trajectory" else self.radius_p
+        ladder = [(block, self.backend, radius), (block, self.backend, radius / 4),
+                  (block, self.backend, radius / 16)]
+        if self.fallback is not None:
+            alt = self.fallback(kind)
+            if alt is not None:
+                ladder.append((alt[0], alt[1], radius / 4))
+        q, p, a = state["q"], state["p"], state["a"]
+        cur = state["objective"]
+        record = {"attempts": []}
+        for i, (blk, backend, rad) in enumerate(ladder):
+            value, res = blk.solve(q, p, a, rad, backend=backend)
+            entry = res.to_dict()
+            entry["radius"] = rad
+            record["attempts"].append(entry)
+            if value is None:
+                faults.append({"block": kind, "backend": backend, "status": res.status,
+                               "error": res.extras.get("error", ""), "action": "retry" if i + 1 < len(ladder) else "kept previous"})
+                continue
+            q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
+            rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a)
+            new = _true_objective(self.sc, self.objective, q_new, p_new, a)
+            if rep.ok and _not_worse(new, cur):
+                predicted = res.objective
+                gain, pred_gain = new - cur, predicted - cur
+                good = np.isfinite(pred_gain) and pred_gain > 0 and gain >= 0.5 * pred_gain
+                if kind == "trajectory":
+                    self.radius_q = min(2 * rad, self.radius_q_max) if good else max(rad, 1e-3)
+                else:
+                    self.radius_p = min(2 * rad, 1.0) if good else max(rad, 1e-6)
+                if res.status != "optimal":
+                    faults.append({"block": kind, "backend": backend, "status": res.status,
+                                   "error": "", "action": "accepted (objective checked)"})
+                state.update(q=q_new, p=p_new, objective=new)
+                record.update(accepted=True, surrogate=res.objective, radius=rad)
+                return record, True
+            reason = "infeasible by check: " + rep.message if not rep.ok else "objective decreased"
+            if res.status != "optimal" or not rep.ok:
+                faults.append({"block": kind, "backend": backend, "status": res.status,
+                               "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
+            entry["rejected"] = reason
+        # every attempt failed or was worse: keep the previous value, shrink the region
+        if kind == "trajectory":
+            self.radius_q = max(self.radius_q / 4, 1e-3)
+        else:
+            self.radius_p = max(self.radius_p / 4, 1e-6)
+        record.update(accepted=False, surrogate=float("nan"))
+        return record, False
+
+    def _schedule_step(self, state, faults):
+        a_new, res = self.schedule.solve(state["q"], state["p"])
+        rec = res.to_dict()
+        if a_new is None:
+            faults.append({"block": "schedule", "backend": res.backend, "status": res.status,
+                           "error": res.extras.get("error", ""), "action": "kept previous"})
+            if res.backend != "clarabel" and self.objective != "mean":
+                alt = ScheduleBlock(self.sc, self.objective, "clarabel")
+                a_new, res = alt.solve(state["q"], state["p"])
+                rec["fallback"] = res.to_dict()
+            if a_new is None:
+                return rec, False
+        new = _true_objective(self.sc, self.objective, state["q"], state["p"], a_new)
+        rep = check(self.sc, trajectory=state["q"], power=state["p"], schedule=a_new)
+        if rep.ok and (state["a"] is None or _not_worse(new, state["objective"])):
+            state.update(a=a_new, objective=new)
+            return rec, True
+        return rec, False
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, q0, p0, a0=None):
+        """Run BCD from ``(q0, p0)``; returns ``(q, p, a, history)``."""
+        t_start = time.perf_counter()
+        state = {"q": np.array(q0, dtype=float), "p": np.array(p0, dtype=float), "a": a0,
+                 "objective": -np.inf}
+        faults0 = []
+        if a0 is None:
+            rec, ok = self._schedule_step(state, faults0)
+            if not ok:  # no schedule at all: serve nobody (feasible, objective from that)
+                state["a"] = np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
+        state["objective"] = _true_objective(self.sc, self.objective, state["q"], state["p"], state["a"])
+        history = [{"iteration": 0, "objective": state["objective"], "time": time.perf_counter() - t_start,
+                    "radius_q": self.radius_q, "radius_p": self.radius_p, "faults": faults0}]
+        stalled = 0
+        for it in range(1, self.max_iter + 1):
+            t_it = time.perf_counter()
+            prev = state["objective"]
+            faults = []
+            blocks = {}
+            accepted = {}
+            blocks["schedule"], accepted["schedule"] = self._schedule_step(state, faults)
+            surrogate = float("nan")
+            if self.tblock is not None:
+                blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
+                surrogate = blocks["trajectory"].get("surrogate", float("nan"))
+            if self.pblock is not None:
+                blocks["power"], accepted["power"] = self._try_block("power", state, faults)
+            history.append({"iteration": it, "objective": state["objective"],
+                            "lower_bound": surrogate, "radius_q": self.radius_q,
+                            "radius_p": self.radius_p, "accepted": accepted, "blocks": blocks,
+                            "faults": faults, "iteration_time": time.perf_counter() - t_it,
+                            "time": time.perf_counter() - t_start})
+            gain = state["objective"] - prev
+            scale = max(abs(prev), 1e-12) if np.isfinite(prev) else 1.0
+            small = np.isfinite(prev) and gain / scale < self.tol
+            stalled = stalled + 1 if small else 0
+            # converged: a small gain from accepted steps, or three small gains in a row (the
+            # trust regions shrink after rejected steps, so one rejection is not the end)
+            if small and (all(accepted.values()) or stalled >= 3):
+                history[-1]["stopped"] = "converged"
+                break
+            if self.time_limit is not None and time.perf_counter() - t_start > self.time_limit:
+                history[-1]["stopped"] = "time_limit"
+                break
+        return state["q"], state["p"], state["a"], history
+
+
+# ---------------------------------------------------------------------- public entry point
+def _validate(scenario, method, objective, backend, init):
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"scenario: expected a uavcvx.Scenario, got {type(scenario).__name__}")
+    if method not in METHODS:
+        raise OptionsError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if objective not in channel.OBJECTIVES:
+        raise OptionsError(f"objective: expected one of {', '.join(channel.OBJECTIVES)}, got {objective!r}")
+    if backend not in BACKENDS:
+        raise OptionsError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if isinstance(init, str) and init not in INITS + ("best",):
+        raise OptionsError(f"init: expected one of {', '.join(INITS + ('best',))} or an array, got {init!r}")
+
+
+def _blocks(scenario, objective, method, backend, power_control):
+    m = scenario.n_uavs
+    use_power = power_control and m > 1
+    if method in ("static", "circular"):
+        tb = None
+    elif method == "nonconvex":
+        from .blocks.nonconvex import NonconvexTrajectoryBlock
+
+        tb = NonconvexTrajectoryBlock(scenario, objective)
+    elif backend == "osqp":
+        tb = QPTrajectoryBlock(scenario, objective)
+    else:
+        tb = SCATrajectoryBlock(scenario, objective)
+    if not use_power:
+        pb = None
+    elif method == "nonconvex":
+        from .blocks.nonconvex import NonconvexPowerBlock
+
+        pb = NonconvexPowerBlock(scenario, objective)
+    elif backend == "osqp":
+        pb = QPPowerBlock(scenario, objective)
+    else:
+        pb = SCAPowerBlock(scenario, objective)
+    return tb, pb
+
+
+def _fallback_factory(scenario, objective, method, backend):
+    cache = {}
+
+    def fallback(kind):
+        if kind not in cache:
+            if method == "nonconvex" or backend == "osqp":
+                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
+                cache[kind] = (blk, "clarabel")
+            elif backend == "clarabel":
+                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
+                cache[kind] = (blk, "scs")
+            else:
+                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
+                cache[kind] = (blk, "clarabel")
+        return cache[kind]
+
+    return fallback
+
+
+def solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
+          power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
+          polish_rounds=3) -> Solution:
+    """Design trajectories, schedule and power for ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    method : {"static", "circular", "sca", "nonconvex", "hybrid"}
+        "static": hover at K-means centres; "circular": the circle-packing circles of [23];
+        both with schedule (and power, M > 1) optimised. "sca": BCD with SCA blocks ([23]).
+        "nonconvex": BCD with the blocks solved in their non-convex form by trust-constr (seed).
+        "hybrid": "sca", then a joint non-convex polish of trajectory and power.
+    objective : {"min", "mean", "pf"}
+    init : str or ndarray (M, N, 2) [m], optional
+        "circle", "kmeans", "kmeans_noga", "static", "hover", "best" (run from each and keep
+        the best) or an explicit trajectory. Default: "circle" for sca/hybrid, "kmeans" for
+        nonconvex. Ignored by "static" and "circular".
+    backend : {"clarabel", "osqp", "scs"}
+        Backend of the SCA trajectory and power blocks.
+    power_control : bool
+        False keeps every UAV at p_max ([23]'s full-power scheme).
+    tol : float
+        Stop when the relative gain of an iteration is below ``tol``.
+    max_iter : int
+    seed : int
+        Seeds every random choice (K-means, GA); recorded in ``Solution.options``.
+    time_limit : float, optional [s]
+        Stop iterating (keeping the best point so far) after this much time.
+
+    Returns
+    -------
+    Solution
+        Always feasible (``uavcvx.check(...).ok``) and never worse than its initial point.
+
+    Raises
+    ------
+    ScenarioError, OptionsError
+        For invalid input only; solver faults are handled and recorded in the history.
+    """
+    if init is None:
+        init = _DEFAULT_INIT.get(method, "circle")
+    _validate(scenario, method, objective, backend, init)
+    if not (isinstance(tol, (int, float)) and tol >= 0 and np.isfinite(tol)):
+        raise OptionsError(f"tol: expected a non-negative number, got {tol!r}")
+    if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
+        raise OptionsError(f"max_iter: expected a non-negative integer, got {max_iter!r}")
+    if method in ("static", "circular"):
+        init = "static" if method == "static" else "circle"
+    if isinstance(init, str) and init == "best":
+        best = None
+        for name in INITS:
+            sol = solve(scenario, method, objective, name, backend=backend,
+                        power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
+                        time_limit=time_limit, polish_rounds=polish_rounds)
+            if best is None or sol.objective > best.objective:
+                best = sol
+        best.options["init"] = f"best ({best.options['init']})"
+        return best
+    t0 = time.perf_counter()
+    rng = as_rng(seed)
+    q0 = initial_trajectory(scenario, init, rng)
+    p0 = np.full((scenario.n_uavs, scenario.n_slots), scenario.p_max)
+    options = {"method": method, "objective": objective,
+               "init": init if isinstance(init, str) else "array", "backend": backend,
+               "power_control": bool(power_control), "tol": tol, "max_iter": int(max_iter),
+               "seed": seed, "time_limit": time_limit}
+    if not check(scenario, trajectory=q0, power=p0,
+                 schedule=np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))).ok:
+        raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
+                           "collision constraints")
+    base_method = "sca" if method == "hybrid" else method
+    tb, pb = _blocks(scenario, objective, base_method, backend, power_control)
+    driver = BCDDriver(scenario, objective, tb, pb, backend,
+                       fallback=_fallback_factory(scenario, objective, base_method, backend),
+                       tol=tol, max_iter=max_iter, time_limit=time_limit)
+    q, p, a, history = driver.run(q0, p0)
+    if method == "hybrid":
+        from .blocks.nonconvex import polish
+
+        q, p, a, history = polish(scenario, objective, q, p, a, history, driver,
+                                  power_control=power_control, rounds=polish_rounds)
+    rates = channel.user_rates(scenario, q, p, a)
+    return Solution(scenario=scenario, trajectory=q, power=p, schedule=a, user_rates=rates,
+                    objective=channel.objective_value(objective, rates), objective_name=objective,
+                    method=method, history=history, options=options,
+                    solve_time=time.perf_counter() - t0)

@@ -1,0 +1,196 @@
+"""The power block for fixed schedule and trajectory.
+
+* :class:`SCAPowerBlock` (backend "clarabel"): [23] eq. (34), the interference log replaced by
+  its tangent (an upper bound), so the user-rate surrogate is a concave lower bound, tight at
+  the expansion point ``P^r``, with a box trust region ``|p - p^r| <= Delta_p``:
+
+  .. math::
+      R^{lb}_k(P) = \\tfrac1N \\sum_n a_k[n] \\log_2\\big(1 + \\textstyle\\sum_j p_j[n] g_{kj}[n]\\big)
+      - \\tfrac1N \\sum_{m,n} \\alpha_{km}[n] \\Big(\\log_2 D^r_{km}[n]
+      + \\textstyle\\sum_{j \\ne m} D_{kj}[n] (p_j[n] - p^r_j[n])\\Big)
+
+* :class:`QPPowerBlock` (backend "osqp"): the exact rates linearised at ``P^r`` with a proximal
+  term, box bounds and the same trust region, as a QP for OSQP.
+* the direct non-convex form lives in :mod:`uavcvx.blocks.nonconvex`.
+
+Powers in and out are in watts; internally normalised by p_max.
+"""
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from ..derivatives import Internal, RateModel
+from ..errors import OptionsError
+from ..gateway import call_backend, solve_cvxpy
+from ..profiles import profile
+from ..units import LOG2E
+from .base import BlockResult
+from .trajectory import _objective_expr, _objective_np
+
+__all__ = ["SCAPowerBlock", "QPPowerBlock", "power_lower_bound"]
+
+
+def _tangent_terms(iu, q, pr, a):
+    """Coefficients of the tangent of the interference logs at ``pr``: (Cp (K, MN), ck (K,))."""
+    ref = RateModel(iu, q, pr, a)
+    n = iu.n_slots
+    beta = np.sum(a / ref.Dm, axis=0)                       # (K, N)
+    coef = ref.g * (beta[None] - a / ref.Dm) * (LOG2E / n)  # (M, K, N): d/dp_jn of interference
+    k = a.shape[1]
+    cp_mat = np.transpose(coef, (1, 0, 2)).reshape(k, -1)
+    ck = np.einsum("mkn,mkn->k", a, LOG2E * np.log(ref.Dm) - LOG2E * (ref.Dm - 1) / ref.Dm) / n
+    return ref, cp_mat, ck
+
+
+def power_lower_bound(scenario, trajectory, power, ref_power, schedule):
+    """The SCA lower bound of the user rates in the power about ``ref_power`` [bps/Hz], (K,)."""
+    iu = Internal.of(scenario)
+    q = iu.q_in(trajectory)
+    p = np.asarray(power, dtype=float) / scenario.p_max
+    pr = np.asarray(ref_power, dtype=float) / scenario.p_max
+    a = np.asarray(schedule, dtype=float)
+    ref, cp_mat, ck = _tangent_terms(iu, q, pr, a)
+    sig = LOG2E * np.log1p(np.einsum("mn,mkn->kn", p, ref.g))
+    return np.sum(ref.a * sig, axis=1) / iu.n_slots - cp_mat @ p.ravel() - ck
+
+
+class SCAPowerBlock:
+    """Convex SCA power subproblem ([23] eq. (34)) in CVXPY, solved by Clarabel (or SCS).
+
+    The problem is built at each call with constants, keeping only the signal terms of
+    user-slots with positive schedule weight (exact: the others are multiplied by zero).
+    """
+
+    block = "power"
+
+    def __init__(self, scenario, objective="min"):
+        self.scenario = scenario
+        self.objective = objective
+        self.iu = Internal.of(scenario)
+
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel"):
+        """One SCA step about ``power`` (the expansion point).
+
+        Parameters
+        ----------
+        trajectory : ndarray (M, N, 2) [m]
+        power : ndarray (M, N) [W], the expansion point
+        schedule : ndarray (M, K, N)
+        radius : float, trust radius as a fraction of p_max (box)
+        backend : {"clarabel", "scs"}
+        """
+        if backend not in ("clarabel", "scs"):
+            raise OptionsError(f"backend: the SCA power block takes clarabel or scs, got {backend!r}")
+        t0 = time.perf_counter()
+        sc, iu = self.scenario, self.iu
+        m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+        q = iu.q_in(trajectory)
+        pr = np.clip(np.asarray(power, dtype=float) / sc.p_max, 0.0, 1.0)
+        a = np.asarray(schedule, dtype=float)
+        ref, cp_mat, ck = _tangent_terms(iu, q, pr, a)
+        act_k, act_n = np.nonzero(ref.a > 0)
+        ns = len(act_k)
+        rows = np.repeat(np.arange(ns), m)
+        jj = np.tile(np.arange(m), ns)
+        cols = jj * n + np.repeat(act_n, m)
+        vals = ref.g[jj, np.repeat(act_k, m), np.repeat(act_n, m)]
+        gsel = sp.csr_matrix((vals, (rows, cols)), shape=(ns, m * n))
+        wsig = sp.csr_matrix((ref.a[act_k, act_n] * (LOG2E / n), (act_k, np.arange(ns))), shape=(k, ns))
+        p = cp.Variable(m * n, name="power")
+        lb = wsig @ cp.log(1 + gsel @ p) - cp_mat @ p - ck
+        r = float(radius)
+        cons = [p >= np.maximum(0.0, pr.ravel() - r), p <= np.minimum(1.0, pr.ravel() + r)]
+        obj, extra = _objective_expr(self.objective, lb, k)
+        problem = cp.Problem(obj, cons + extra)
+        build = time.perf_counter() - t0
+        att = solve_cvxpy(problem, backend)
+        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
+        if not att.found:
+            return None, BlockResult(self.block, backend, att.status, False, build_time=build,
+                                     solve_time=att.solve_time, extras=extras)
+        p_new = np.clip(p.value.reshape(m, n), 0.0, 1.0) * sc.p_max
+        lbv = power_lower_bound(sc, trajectory, p_new, power, a)
+        return p_new, BlockResult(self.block, backend, att.status, True,
+                                  objective=_objective_np(self.objective, lbv), build_time=build,
+                                  solve_time=att.solve_time, iterations=att.iterations,
+                                  extras=extras)
+
+
+class QPPowerBlock:
+    """Linearised power step as a QP for OSQP (box bounds, trust region, proximal term)."""
+
+    block = "power"
+
+    def __init__(self, scenario, objective="min"):
+        self.scenario = scenario
+        self.objective = objective
+        self.iu = Internal.of(scenario)
+        self._solver = None
+        self._shape = None
+
+    def solve(self, trajectory, power, schedule, radius, backend="osqp"):
+        """One linearised QP step about ``power``; same contract as :class:`SCAPowerBlock`."""
+        t0 = time.perf_counter()
+        sc, iu = self.scenario, self.iu
+        m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+        q = iu.q_in(trajectory)
+        pr = np.clip(np.asarray(power, dtype=float) / sc.p_max, 0.0, 1.0)
+        a = np.asarray(schedule, dtype=float)
+        rm = RateModel(iu, q, pr, a)
+        rates = rm.user_rates()
+        g = rm.grad_p().reshape(k, m * n)
+        nq = m * n
+        epi = self.objective == "min"
+        nv = nq + (1 if epi else 0)
+        r = float(radius)
+        lo_box = np.maximum(0.0, pr.ravel() - r) - pr.ravel()
+        hi_box = np.minimum(1.0, pr.ravel() + r) - pr.ravel()
+        if epi:
+            gg = np.hstack([-g, np.ones((k, 1))])
+            kk, cc = np.meshgrid(np.arange(k), np.arange(nv), indexing="ij")
+            A = sp.vstack([sp.csr_matrix((gg.ravel(), (kk.ravel(), cc.ravel())), shape=(k, nv)),
+                           sp.hstack([sp.eye(nq), sp.csr_matrix((nq, 1))])], format="csc")
+            lo = np.r_[np.full(k, -np.inf), lo_box]
+            hi = np.r_[rates, hi_box]
+            qv = np.r_[np.zeros(nq), -1.0]
+        else:
+            A = sp.eye(nq, format="csc")
+            lo, hi = lo_box, hi_box
+            lin = g.mean(axis=0) if self.objective == "mean" else (
+                g / np.maximum(rates, 1e-300)[:, None]).sum(axis=0)
+            qv = -lin
+        rho = max(float(np.max(np.abs(g))), 1e-8) / max(r, 1e-12)
+        Pm = sp.diags(np.r_[np.full(nq, rho), np.zeros(nv - nq)], format="csc")
+        build = time.perf_counter() - t0
+
+        def run():
+            import osqp
+
+            if self._solver is not None and self._shape == (A.shape, A.nnz):
+                self._solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
+            else:
+                self._solver = osqp.OSQP()
+                self._solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
+                                   verbose=False, warm_starting=True, raise_error=False,
+                                   **profile("osqp"))
+                self._shape = (A.shape, A.nnz)
+            res = self._solver.solve()
+            st = str(res.info.status).lower()
+            status = "optimal" if st.startswith("solved") and "inaccurate" not in st else (
+                "inaccurate" if "inaccurate" in st else "error")
+            return (None if res.x is None else np.asarray(res.x)), status, int(res.info.iter)
+
+        x, att = call_backend("osqp", run)
+        if x is None:
+            return None, BlockResult(self.block, "osqp", att.status, False, build_time=build,
+                                     solve_time=att.solve_time, extras={"error": att.error})
+        p_new = np.clip(pr + x[:nq].reshape(m, n), 0.0, 1.0)
+        pred = rates + g @ (p_new - pr).ravel()
+        return p_new * sc.p_max, BlockResult(self.block, "osqp", att.status, True,
+                                             objective=_objective_np(self.objective, pred),
+                                             build_time=build, solve_time=att.solve_time,
+                                             iterations=att.iterations)

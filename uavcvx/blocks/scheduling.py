@@ -1,0 +1,286 @@
+"""The scheduling block: exact for fixed trajectory and power ([23] eq. (17)).
+
+.. math::
+    \\max_{\\alpha}\\ f\\big(R_1, \\dots, R_K\\big), \\quad
+    R_k = \\tfrac1N \\textstyle\\sum_n \\sum_m \\alpha_{km}[n] r_{km}[n], \\quad
+    \\sum_k \\alpha_{km}[n] \\le 1,\\ \\sum_m \\alpha_{km}[n] \\le 1,\\ 0 \\le \\alpha \\le 1
+
+with ``f`` the min (an LP in epigraph form), the mean (an LP that splits into one assignment
+problem per slot, whose optimum is integral) or ``sum log`` (proportional fairness, convex).
+"""
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linear_sum_assignment
+
+from .. import channel
+from ..gateway import solve_cvxpy
+from ..errors import OptionsError
+from .base import BlockResult
+
+__all__ = ["ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
+           "subslot_timetable", "clean_schedule"]
+
+_LP_SOLVERS = ("highs", "clarabel")
+
+
+def clean_schedule(a):
+    """Clip to [0, 1] and rescale so both sum constraints hold exactly, shape (M, K, N)."""
+    a = np.clip(np.nan_to_num(np.asarray(a, dtype=float), nan=0.0), 0.0, 1.0)
+    s = a.sum(axis=1, keepdims=True)  # over users, per (m, n)
+    a = np.where(s > 1.0, a / np.maximum(s, 1e-300), a)
+    s = a.sum(axis=0, keepdims=True)  # over UAVs, per (k, n)
+    a = np.where(s > 1.0, a / np.maximum(s, 1e-300), a)
+    return a
+
+
+class ScheduleBlock:
+    """The scheduling problem for one scenario and objective, built once, re-solved on new rates.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    objective : {"min", "mean", "pf"}
+    solver : {"auto", "highs", "clarabel", "assignment"}
+        "auto": the per-slot assignment for "mean" (exact and integral), HiGHS for "min",
+        Clarabel for "pf" (exponential cones).
+
+    Notes
+    -----
+    The CVXPY problem takes the rates as a single ``cp.Parameter`` of shape (K, M N) and is
+    DPP-compliant, so later solves only assign ``rates.value`` (no recompilation).
+    """
+
+    def __init__(self, scenario, objective="min", solver="auto"):
+        if objective not in channel.OBJECTIVES:
+            raise OptionsError(f"objective: expected one of {', '.join(channel.OBJECTIVES)}, got {objective!r}")
+        if solver not in ("auto", "assignment") + _LP_SOLVERS:
+            raise OptionsError(f"schedule solver: expected auto, assignment, highs or clarabel, got {solver!r}")
+        if solver == "assignment" and objective != "mean":
+            raise OptionsError("schedule solver: 'assignment' is exact only for objective 'mean'")
+        if objective == "pf" and solver == "highs":
+            raise OptionsError("schedule solver: 'highs' solves LPs only; objective 'pf' needs clarabel")
+        if solver == "auto":
+            solver = {"mean": "assignment", "min": "highs", "pf": "clarabel"}[objective]
+        self.scenario = scenario
+        self.objective = objective
+        self.solver = solver
+        self._problem = None
+        self.build_time = 0.0
+
+    # ---------------------------------------------------------------- model
+    def _build(self):
+        t0 = time.perf_counter()
+        sc = self.scenario
+        m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+        self._rates = cp.Parameter((k, m * n), nonneg=True, name="rates")
+        self._alpha = cp.Variable((k, m * n), nonneg=True, name="alpha")
+        # column m*N + n of alpha holds alpha_{k m}[n]
+        per_slot = sp.kron(np.ones((m, 1)), sp.eye(n), format="csc")  # (M N, N): sums over m
+        # rates are passed scaled to max 1 and the 1/N is dropped: the argmax is unchanged and
+        # Clarabel is far more reliable on the log objective in this scaling
+        user_rate = cp.sum(cp.multiply(self._rates, self._alpha), axis=1)
+        cons = [cp.sum(self._alpha, axis=0) <= 1, self._alpha @ per_slot <= 1]
+        if self.objective == "min":
+            eta = cp.Variable(name="eta")
+            obj = cp.Maximize(eta)
+            cons.append(user_rate >= eta)
+        elif self.objective == "mean":
+            obj = cp.Maximize(cp.sum(user_rate) / k)
+        else:
+            obj = cp.Maximize(cp.sum(cp.log(user_rate)))
+        self._problem = cp.Problem(obj, cons)
+        assert self._problem.is_dcp(dpp=True)
+        self.build_time = time.perf_counter() - t0
+
+    # ---------------------------------------------------------------- solve
+    def solve_rates(self, rate_array):
+        """Optimal schedule (M, K, N) for given link rates (M, K, N) [bps/Hz], and a BlockResult."""
+        r = np.maximum(np.asarray(rate_array, dtype=float), 0.0)
+        if self.solver == "assignment":
+            return self._solve_assignment(r)
+        return self._solve_cvxpy(r)
+
+    def solve(self, trajectory, power):
+        """Optimal schedule for a trajectory (M, N, 2) [m] and power (M, N) [W]."""
+        return self.solve_rates(channel.rates(self.scenario, trajectory, power))
+
+    def _solve_assignment(self, r):
+        t0 = time.perf_counter()
+        m, k, n = r.shape
+        a = np.zeros_like(r)
+        for t in range(n):
+            rows, cols = linear_sum_assignment(r[:, :, t], maximize=True)
+            a[rows, cols, t] = 1.0
+        a[r <= 0] = 0.0
+        dt = time.perf_counter() - t0
+        ur = np.einsum("mkn,mkn->k", a, r) / n
+        return a, BlockResult("schedule", "assignment", objective=float(np.mean(ur)),
+                              build_time=0.0, solve_time=dt)
+
+    def _solve_cvxpy(self, r):
+        t0 = time.perf_counter()
+        first = self._problem is None
+        if first:
+            self._build()
+        m, k, n = r.shape
+        rr = r.transpose(1, 0, 2).reshape(k, m * n)
+        self._rates.value = rr / max(float(rr.max()), 1e-300)
+        build = time.perf_counter() - t0
+        att = solve_cvxpy(self._problem, self.solver)
+        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
+        if not att.found:
+            return None, BlockResult("schedule", self.solver, status=att.status, found=False,
+                                     build_time=build, solve_time=att.solve_time, extras=extras)
+        a = clean_schedule(np.asarray(self._alpha.value).reshape(k, m, n).transpose(1, 0, 2))
+        a[r <= 0] = 0.0
+        ur = np.einsum("mkn,mkn->k", a, r) / n
+        return a, BlockResult("schedule", self.solver, status=att.status, found=True,
+                              objective=channel.objective_value(self.objective, ur),
+                              build_time=build, solve_time=att.solve_time,
+                              iterations=att.iterations, extras=extras)
+
+
+def optimize_schedule(scenario, trajectory, power=None, objective="min", solver="auto"):
+    """Exact schedule for a given trajectory (M, N, 2) [m] and power (M, N) [W] (default p_max).
+
+    A one-shot convenience around :class:`ScheduleBlock`; reuse a block for repeated solves.
+
+    Returns
+    -------
+    schedule : ndarray, shape (M, K, N)
+    result : BlockResult
+    """
+    q = np.asarray(trajectory, dtype=float)
+    if power is None:
+        power = np.full(q.shape[:2], scenario.p_max)
+    return ScheduleBlock(scenario, objective, solver).solve(q, power)
+
+
+def integer_schedule(scenario, trajectory, power=None, objective="min"):
+    """The exact 0/1 schedule (MILP with boolean alpha, HiGHS), for measuring the integrality gap.
+
+    Supports ``objective`` "min" and "mean" (proportional fairness with binaries is an MINLP).
+    """
+    if objective not in ("min", "mean"):
+        raise OptionsError(f"integer_schedule: objective must be 'min' or 'mean', got {objective!r}")
+    q = np.asarray(trajectory, dtype=float)
+    if power is None:
+        power = np.full(q.shape[:2], scenario.p_max)
+    r = np.maximum(channel.rates(scenario, q, power), 0.0)
+    m, k, n = r.shape
+    t0 = time.perf_counter()
+    a = cp.Variable((k, m * n), boolean=True)
+    rr = r.transpose(1, 0, 2).reshape(k, m * n)
+    per_slot = sp.kron(np.ones((m, 1)), sp.eye(n), format="csc")
+    ur = cp.sum(cp.multiply(rr, a), axis=1) / n
+    cons = [cp.sum(a, axis=0) <= 1, a @ per_slot <= 1]
+    if objective == "min":
+        eta = cp.Variable()
+        prob = cp.Problem(cp.Maximize(eta), cons + [ur >= eta])
+    else:
+        prob = cp.Problem(cp.Maximize(cp.sum(ur) / k), cons)
+    t1 = time.perf_counter()
+    att = solve_cvxpy(prob, "highs")
+    if not att.found:
+        return None, BlockResult("schedule", "highs-milp", status=att.status, found=False,
+                                 build_time=t1 - t0, solve_time=att.solve_time)
+    sched = np.round(np.asarray(a.value)).reshape(k, m, n).transpose(1, 0, 2)
+    val = channel.objective_value(objective, np.einsum("mkn,mkn->k", sched, r) / n)
+    return sched, BlockResult("schedule", "highs-milp", status=att.status, objective=val,
+                              build_time=t1 - t0, solve_time=att.solve_time)
+
+
+def binary_schedule(schedule, tau=100):
+    """Binary reconstruction of a relaxed schedule ([23] III-F).
+
+    Each slot is split into ``tau`` sub-slots and user k of UAV m gets ``c_km[n]`` of them, with
+    ``c = round(tau * alpha)`` corrected so that, in every slot, each UAV uses at most ``tau``
+    sub-slots and each user is given at most ``tau`` sub-slots in all. Such counts always admit a
+    sub-slot timetable in which no UAV serves two users and no user hears two UAVs at once
+    (König's edge-colouring theorem for bipartite multigraphs); :func:`subslot_timetable` builds it.
+
+    Returns
+    -------
+    counts : ndarray of int, shape (M, K, N)
+        Sub-slots per link; ``counts / tau`` is the reconstructed schedule.
+    """
+    a = clean_schedule(schedule)
+    tau = int(tau)
+    if tau < 1:
+        raise OptionsError(f"tau: expected a positive integer, got {tau}")
+    target = tau * a
+    c = np.rint(target).astype(int)
+    m, k, n = c.shape
+    for t in range(n):
+        for axis in (1, 0):  # UAV sums (over users), then user sums (over UAVs)
+            while True:
+                sums = c[:, :, t].sum(axis=axis)
+                over = np.flatnonzero(sums > tau)
+                if len(over) == 0:
+                    break
+                i = over[0]
+                excess = (c[:, :, t] - target[:, :, t])
+                line = excess[i, :] if axis == 1 else excess[:, i]
+                cand = np.flatnonzero((c[i, :, t] if axis == 1 else c[:, i, t]) > 0)
+                j = cand[np.argmax(line[cand])]
+                if axis == 1:
+                    c[i, j, t] -= 1
+                else:
+                    c[j, i, t] -= 1
+    return c
+
+
+def subslot_timetable(counts_slot, tau):
+    """A conflict-free sub-slot timetable for one slot's counts (M, K).
+
+    Returns an int array (tau, M): the user UAV m serves in each sub-slot (-1 for none), such that
+    UAV m serves user k in exactly ``counts_slot[m, k]`` sub-slots and no user is served by two
+    UAVs in the same sub-slot. Built by bipartite edge colouring with alternating-path swaps.
+    """
+    c = np.asarray(counts_slot, dtype=int)
+    m, k = c.shape
+    if c.sum(axis=1).max(initial=0) > tau or c.sum(axis=0).max(initial=0) > tau:
+        raise OptionsError("subslot_timetable: a UAV or a user has more than tau sub-slots")
+    uav_col = -np.ones((m, tau), dtype=int)   # uav_col[i, colour] = user
+    user_col = -np.ones((k, tau), dtype=int)  # user_col[j, colour] = uav
+    for i in range(m):
+        for j in range(k):
+            for _ in range(c[i, j]):
+                a = int(np.flatnonzero(uav_col[i] < 0)[0])   # colour free at UAV i
+                b = int(np.flatnonzero(user_col[j] < 0)[0])  # colour free at user j
+                if user_col[j, a] >= 0:
+                    # swap colours a/b along the alternating path starting at user j
+                    path_user, col, other = j, a, b
+                    edges = []
+                    side_user = True
+                    node = j
+                    while True:
+                        if side_user:
+                            nxt = user_col[node, col]
+                            if nxt < 0:
+                                break
+                            edges.append((nxt, node, col))
+                            node, side_user = nxt, False
+                        else:
+                            nxt = uav_col[node, col]
+                            if nxt < 0:
+                                break
+                            edges.append((node, nxt, col))
+                            node, side_user = nxt, True
+                        col = other if col == a else a
+                    for (u, w, cc) in edges:
+                        uav_col[u, cc] = -1
+                        user_col[w, cc] = -1
+                    for (u, w, cc) in edges:
+                        nc = b if cc == a else a
+                        uav_col[u, nc] = w
+                        user_col[w, nc] = u
+                    del path_user
+                uav_col[i, a] = j
+                user_col[j, a] = i
+    return uav_col.T.copy()

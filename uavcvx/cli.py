@@ -1,0 +1,90 @@
+"""The ``uavcvx`` command."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .bcd import BACKENDS, METHODS
+from .channel import OBJECTIVES
+from .errors import UavcvxError
+from .init import INITS
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="uavcvx", description="Multi-UAV trajectory, scheduling and power design.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("solve", help="solve a scenario (the built-in default if none is given)")
+    s.add_argument("scenario", nargs="?", help="scenario TOML file (default: 3 UAVs, 6 users, T = 90 s)")
+    s.add_argument("--method", default="sca", choices=METHODS)
+    s.add_argument("--objective", default="min", choices=OBJECTIVES)
+    s.add_argument("--init", default=None, help=f"one of {', '.join(INITS + ('best',))}")
+    s.add_argument("--backend", default="clarabel", choices=BACKENDS)
+    s.add_argument("--no-power-control", action="store_true", help="keep every UAV at p_max")
+    s.add_argument("--max-iter", type=int, default=60)
+    s.add_argument("--tol", type=float, default=1e-4)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--time-limit", type=float, default=None, help="seconds")
+    s.add_argument("--out", help="write the solution as JSON")
+    s.add_argument("--plot", help="write a trajectory figure (PNG)")
+    c = sub.add_parser("check", help="re-check a saved solution")
+    c.add_argument("result")
+    return ap
+
+
+class _Parser(argparse.ArgumentParser):
+    pass
+
+
+def main(argv=None) -> int:
+    ap = _parser()
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # argparse already printed a one-line usage error
+        return int(exc.code or 0) if exc.code in (0, None) else 2
+    try:
+        return _run(args)
+    except UavcvxError as exc:
+        print(f"uavcvx: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("uavcvx: interrupted", file=sys.stderr)
+        return 130
+
+
+def _run(args) -> int:
+    from . import check, solve
+    from .scenario import Scenario, default_scenario
+    from .solution import Solution
+
+    if args.command == "check":
+        sol = Solution.load(args.result)
+        rep = check(sol.scenario, sol)
+        print(sol.summary())
+        return 0 if rep.ok else 1
+    sc = Scenario.from_toml(args.scenario) if args.scenario else default_scenario()
+    if args.max_iter < 0:
+        from .errors import OptionsError
+
+        raise OptionsError(f"--max-iter: expected a non-negative integer, got {args.max_iter}")
+    sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
+                backend=args.backend, power_control=not args.no_power_control,
+                max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit)
+    print(sol.summary())
+    if args.out:
+        sol.save(args.out)
+        print(f"saved      {args.out}")
+    if args.plot:
+        from .plotting import plot_trajectories
+
+        try:
+            plot_trajectories(sol).savefig(args.plot, dpi=110)
+        except (OSError, ValueError) as exc:
+            from .errors import OptionsError
+
+            raise OptionsError(f"--plot: cannot write {args.plot}: {exc}") from None
+        print(f"figure     {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

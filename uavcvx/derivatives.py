@@ -1,0 +1,157 @@
+"""Exact user rates and their first and second derivatives, in internal scaled units.
+
+Internal units (MODEL.md section 5): positions in km relative to the users' centre, power
+normalised by p_max, noise normalised to one. With
+
+    s_jkn = p_jn G / (h2 + ||q_jn - w_k||^2),   D_kn = 1 + sum_j s_jkn,   D_mkn = D_kn - s_mkn,
+
+the link rate is ``r_mkn = log2 D_kn - log2 D_mkn`` and the user rate
+``R_k = (1/N) sum_{m,n} alpha_mkn r_mkn``. Every rate depends on the positions and powers of
+slot n only, so Hessians are block diagonal over slots: (2M x 2M) blocks for the trajectory,
+(M x M) blocks for the power.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .units import LENGTH_SCALE, LOG2E
+
+__all__ = ["Internal", "RateModel", "blocks_to_sparse_q", "blocks_to_sparse_p"]
+
+
+@dataclass(frozen=True)
+class Internal:
+    """Scaled constants of a scenario: users (K, 2) [km, centred], G, h2, N, S_max, d_min."""
+
+    users: np.ndarray
+    origin: np.ndarray
+    gain: float
+    h2: float
+    n_slots: int
+    max_step: float
+    d_min: float
+
+    @classmethod
+    def of(cls, scenario):
+        origin = scenario.centre.copy()
+        return cls(users=(scenario.users - origin) / LENGTH_SCALE, origin=origin,
+                   gain=scenario.gain_ref, h2=scenario.h2, n_slots=scenario.n_slots,
+                   max_step=scenario.max_step / LENGTH_SCALE, d_min=scenario.d_min / LENGTH_SCALE)
+
+    def q_in(self, trajectory_m):
+        """Trajectory [m] (M, N, 2) -> internal units."""
+        return (np.asarray(trajectory_m, dtype=float) - self.origin) / LENGTH_SCALE
+
+    def q_out(self, q):
+        """Internal trajectory -> metres."""
+        return np.asarray(q, dtype=float) * LENGTH_SCALE + self.origin
+
+
+class RateModel:
+    """Rates and derivatives at one point ``(q, p)`` for a fixed schedule ``alpha``.
+
+    Parameters
+    ----------
+    internal : Internal
+    q : ndarray, shape (M, N, 2) [km, internal]
+    p : ndarray, shape (M, N) [normalised by p_max]
+    alpha : ndarray, shape (M, K, N)
+    """
+
+    def __init__(self, internal, q, p, alpha):
+        self.iu = internal
+        self.q = np.asarray(q, dtype=float)
+        self.p = np.asarray(p, dtype=float)
+        self.alpha = np.asarray(alpha, dtype=float)
+        w = internal.users
+        self.d = self.q[:, None, :, :] - w[None, :, None, :]  # (M, K, N, 2)
+        self.u = np.einsum("mknd,mknd->mkn", self.d, self.d)
+        self.den = internal.h2 + self.u
+        self.g = internal.gain / self.den                  # (M, K, N) gain per unit power
+        self.s = self.p[:, None, :] * self.g               # received SNR
+        self.D = 1.0 + self.s.sum(axis=0)                  # (K, N)
+        self.Dm = self.D[None] - self.s                    # (M, K, N)
+        self.a = self.alpha.sum(axis=0)                    # (K, N)
+        self.n = internal.n_slots
+
+    # ------------------------------------------------------------------ values
+    def link_rates(self):
+        """r_mkn [bps/Hz], shape (M, K, N)."""
+        return LOG2E * (np.log(self.D)[None] - np.log(self.Dm))
+
+    def user_rates(self):
+        """R_k [bps/Hz], shape (K,)."""
+        return np.einsum("mkn,mkn->k", self.alpha, self.link_rates()) / self.n
+
+    # ------------------------------------------------------------------ first derivatives
+    def _coef(self):
+        """c_jkn = d/ds_jkn of sum_m alpha_mkn ln-rate: a/D - sum_{m != j} alpha_m / D_m."""
+        beta = np.sum(self.alpha / self.Dm, axis=0)  # (K, N)
+        return (self.a / self.D)[None] - beta[None] + self.alpha / self.Dm
+
+    def grad_q(self):
+        """dR_k/dq, shape (K, M, N, 2) [bps/Hz per km]."""
+        c = self._coef()
+        ds_du = -self.s / self.den
+        fac = (LOG2E / self.n) * c * ds_du * 2.0  # (M, K, N)
+        return np.einsum("mkn,mknd->kmnd", fac, self.d)
+
+    def grad_p(self):
+        """dR_k/dp, shape (K, M, N) [bps/Hz per unit normalised power]."""
+        c = self._coef()
+        return np.transpose((LOG2E / self.n) * c * self.g, (1, 0, 2))
+
+    # ------------------------------------------------------------------ second derivatives
+    def _hw(self):
+        """sum_m alpha_mkn d2(ln D - ln D_m)/ds_j ds_l, shape (M, M, K, N)."""
+        e = self.alpha / self.Dm**2                     # (M, K, N)
+        base = -self.a / self.D**2 + e.sum(axis=0)      # (K, N)
+        m = self.q.shape[0]
+        hw = base[None, None] - e[:, None] - e[None, :]
+        idx = np.arange(m)
+        hw[idx, idx] += e
+        return hw
+
+    def hess_q_blocks(self, weights):
+        """Blocks of the Hessian of ``sum_k weights_k R_k`` in q: shape (N, M, 2, M, 2)."""
+        wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
+        hw = self._hw()
+        ds = -self.s / self.den                      # s'
+        dds = 2.0 * self.s / self.den**2             # s''
+        x = ds[..., None] * 2.0 * self.d             # (M, K, N, 2)
+        t1 = np.einsum("k,jlkn,jkna,lknb->njalb", wk, hw, x, x, optimize=True)
+        c = self._coef()
+        dd = 4.0 * np.einsum("k,jkn,jkn,jkna,jknb->njab", wk, c, dds, self.d, self.d, optimize=True)
+        dd += 2.0 * np.einsum("k,jkn,jkn->nj", wk, c, ds)[:, :, None, None] * np.eye(2)
+        m = self.q.shape[0]
+        idx = np.arange(m)
+        t1[:, idx, :, idx, :] += np.transpose(dd, (1, 0, 2, 3))
+        return t1
+
+    def hess_p_blocks(self, weights):
+        """Blocks of the Hessian of ``sum_k weights_k R_k`` in p: shape (N, M, M)."""
+        wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
+        return np.einsum("k,jlkn,jkn,lkn->njl", wk, self._hw(), self.g, self.g, optimize=True)
+
+
+def blocks_to_sparse_q(blocks):
+    """(N, M, 2, M, 2) slot blocks -> sparse (2MN x 2MN) matrix in ``q.ravel()`` order (M, N, 2)."""
+    n, m = blocks.shape[0], blocks.shape[1]
+    nn, j, a, l, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(2), np.arange(m),
+                                 np.arange(2), indexing="ij")
+    rows = (j * n + nn) * 2 + a
+    cols = (l * n + nn) * 2 + b
+    size = 2 * m * n
+    return sp.csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(size, size))
+
+
+def blocks_to_sparse_p(blocks):
+    """(N, M, M) slot blocks -> sparse (MN x MN) matrix in ``p.ravel()`` order (M, N)."""
+    n, m = blocks.shape[0], blocks.shape[1]
+    nn, j, l = np.meshgrid(np.arange(n), np.arange(m), np.arange(m), indexing="ij")
+    size = m * n
+    return sp.csr_matrix((blocks.ravel(), ((j * n + nn).ravel(), (l * n + nn).ravel())),
+                         shape=(size, size))

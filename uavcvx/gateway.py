@@ -1,0 +1,136 @@
+"""The one gateway through which every backend call goes.
+
+It applies the solver profile, maps the backend's status to one vocabulary, times the call,
+catches every exception a backend may raise, and rejects non-finite points. It never raises:
+a failure comes back as an :class:`Attempt` with ``found=False``; the BCD driver then retries
+(smaller trust region, another backend) or keeps the previous iterate, and records each fault.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+import warnings
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from .profiles import profile
+
+__all__ = ["Attempt", "solve_cvxpy", "call_backend", "CVXPY_NAMES"]
+
+#: uavcvx backend name -> CVXPY solver name.
+CVXPY_NAMES = {"clarabel": "CLARABEL", "scs": "SCS", "highs": "HIGHS", "osqp": "OSQP"}
+
+_STATUS = {
+    cp.OPTIMAL: "optimal",
+    cp.OPTIMAL_INACCURATE: "inaccurate",
+    cp.INFEASIBLE: "infeasible",
+    cp.INFEASIBLE_INACCURATE: "infeasible",
+    cp.UNBOUNDED: "infeasible",
+    cp.UNBOUNDED_INACCURATE: "infeasible",
+    cp.USER_LIMIT: "time_limit",
+}
+
+_highs_banner_done = False
+
+
+@dataclass
+class Attempt:
+    """One backend call: what was asked and what came back."""
+
+    backend: str
+    status: str
+    found: bool
+    solve_time: float
+    wall_time: float
+    iterations: int = -1
+    raw_status: str = ""
+    error: str = ""
+
+    def to_dict(self):
+        return asdict(self)
+
+
+@contextmanager
+def _quiet_stdout_fd():
+    """Silence C-level writes to stdout (the HiGHS banner, printed once per process)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. captured): nothing to silence
+        yield
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+
+
+def _values_finite(problem):
+    for v in problem.variables():
+        if v.value is None or not np.all(np.isfinite(v.value)):
+            return False
+    return True
+
+
+def solve_cvxpy(problem, backend, **overrides) -> Attempt:
+    """Solve a CVXPY problem with ``backend`` ("clarabel", "scs", "highs", "osqp")."""
+    global _highs_banner_done
+    opts = profile(backend)
+    opts.update(overrides)
+    name = CVXPY_NAMES[backend]
+    t0 = time.perf_counter()
+    err = ""
+    try:
+        if backend == "highs" and not _highs_banner_done:
+            with _quiet_stdout_fd():
+                import highspy
+
+                highspy.Highs()
+            _highs_banner_done = True
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # inaccuracy is reported through the status
+            problem.solve(solver=name, **opts)
+        raw = str(problem.status)
+        status = _STATUS.get(problem.status, "error")
+    except cp.error.SolverError as exc:
+        raw, status, err = "solver_error", "error", str(exc)
+    except Exception as exc:  # a backend crash must never escape the gateway
+        raw, status, err = "exception", "error", f"{type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - t0
+    found = status in ("optimal", "inaccurate") and _values_finite(problem)
+    if status in ("optimal", "inaccurate") and not found:
+        status, err = "error", err or "non-finite values returned"
+    try:
+        stats = problem.solver_stats
+    except Exception:
+        stats = None
+    st = getattr(stats, "solve_time", None) if stats is not None else None
+    solve_time = float(st) if st is not None and np.isfinite(st) and st <= wall else wall
+    iters = getattr(stats, "num_iters", None) if stats is not None else None
+    return Attempt(backend, status, found, solve_time, wall, int(iters) if iters else -1, raw, err)
+
+
+def call_backend(backend, fn):
+    """Run ``fn() -> (x, status, iterations)`` for a non-CVXPY backend (OSQP, trust-constr).
+
+    Returns ``(x or None, Attempt)``; exceptions and non-finite ``x`` become failed attempts.
+    """
+    t0 = time.perf_counter()
+    err = ""
+    try:
+        x, status, iters = fn()
+    except Exception as exc:
+        x, status, iters, err = None, "error", -1, f"{type(exc).__name__}: {exc}"
+    wall = time.perf_counter() - t0
+    if x is not None and not np.all(np.isfinite(x)):
+        x, status, err = None, "error", "non-finite values returned"
+    found = x is not None and status in ("optimal", "inaccurate")
+    return (x if found else None), Attempt(backend, status, found, wall, wall, int(iters), status, err)

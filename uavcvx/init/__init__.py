@@ -1,0 +1,45 @@
+"""Initial trajectories: circle packing ([23]), K-means + GA tours (seed), static deployments."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import OptionsError
+from .circle import PACKING_RADII, circle_packing, circular_trajectory
+from .common import separate
+from .kmeans_ga import (ga_tour, hover_trajectory_users, kmeans_clusters, kmeans_trajectory,
+                        static_positions, static_trajectory, tour_length)
+
+__all__ = [
+    "INITS", "initial_trajectory", "circular_trajectory", "circle_packing", "PACKING_RADII",
+    "kmeans_trajectory", "kmeans_clusters", "ga_tour", "tour_length", "static_trajectory",
+    "static_positions", "hover_trajectory_users", "separate",
+]
+
+#: Named initialisations accepted by ``init=``.
+INITS = ("circle", "kmeans", "kmeans_noga", "static", "hover")
+
+
+def initial_trajectory(scenario, init="kmeans", rng=None):
+    """Initial trajectory by name (see :data:`INITS`) or from a user array (M, N, 2) [m]."""
+    if isinstance(init, str):
+        if init == "circle":
+            return circular_trajectory(scenario, rng)
+        if init == "kmeans":
+            return kmeans_trajectory(scenario, rng, use_ga=True)
+        if init == "kmeans_noga":
+            return kmeans_trajectory(scenario, rng, use_ga=False)
+        if init == "static":
+            return static_trajectory(scenario, rng)
+        if init == "hover":
+            return hover_trajectory_users(scenario, rng)
+        raise OptionsError(f"init: expected one of {', '.join(INITS + ('best',))} or an array, got {init!r}")
+    try:
+        q = np.array(init, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionsError(f"init: expected a name or an (M, N, 2) array, got {type(init).__name__}") from None
+    want = (scenario.n_uavs, scenario.n_slots, 2)
+    if q.shape != want:
+        raise OptionsError(f"init: trajectory array must have shape {want}, got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise OptionsError("init: trajectory array has non-finite entries")
+    return q

@@ -1,0 +1,205 @@
+"""K-means clustering plus genetic-algorithm tours (the seed paper, Sec. III-A), and static
+deployments at K-means centres or above users."""
+from __future__ import annotations
+
+import itertools
+import warnings
+
+import numpy as np
+
+from ..scenario import as_rng
+from .common import MARGIN, hover_trajectory, min_separation, separate
+
+__all__ = ["kmeans_clusters", "ga_tour", "tour_length", "kmeans_trajectory",
+           "static_positions", "static_trajectory", "hover_positions", "hover_trajectory_users"]
+
+
+def kmeans_clusters(users, n_clusters, rng):
+    """K-means (scikit-learn) labels (K,) and centres (C, 2) of the users, C = min(M, K)."""
+    from sklearn.cluster import KMeans
+
+    users = np.asarray(users, dtype=float)
+    c = min(n_clusters, len(users))
+    seed = int(as_rng(rng).integers(2**31 - 1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # ConvergenceWarning for duplicate points
+        km = KMeans(n_clusters=c, n_init=10, random_state=seed).fit(users)
+    return km.labels_.copy(), km.cluster_centers_.copy()
+
+
+def tour_length(points, order):
+    """Length of the closed tour visiting ``points`` in ``order``."""
+    p = np.asarray(points)[list(order)]
+    return float(np.sum(np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)))
+
+
+def _order_crossover(a, b, rng):
+    n = len(a)
+    i, j = sorted(rng.choice(n, size=2, replace=False))
+    child = -np.ones(n, dtype=int)
+    child[i:j + 1] = a[i:j + 1]
+    fill = [g for g in b if g not in set(child[i:j + 1])]
+    child[[k for k in range(n) if child[k] < 0]] = fill
+    return child
+
+
+def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elite=4):
+    """Shortest closed tour through ``points`` by a genetic algorithm.
+
+    Permutation genes, tournament selection, order crossover, inversion mutation and elitism.
+    For up to 8 points the result is checked against exhaustive enumeration, so it is optimal.
+
+    Returns
+    -------
+    order : ndarray of int, the visiting order (a closed tour: it returns to ``order[0]``).
+    """
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    if n <= 3:
+        return np.arange(n)
+    gen = as_rng(rng)
+    d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+
+    def length(o):
+        return float(d[o, np.roll(o, -1)].sum())
+
+    pop = [gen.permutation(n) for _ in range(population)]
+    fit = np.array([length(o) for o in pop])
+    for _ in range(generations):
+        order = np.argsort(fit)
+        new = [pop[k].copy() for k in order[:elite]]
+        while len(new) < population:
+            parents = []
+            for _ in range(2):
+                cand = gen.choice(population, size=3, replace=False)
+                parents.append(pop[cand[np.argmin(fit[cand])]])
+            child = _order_crossover(parents[0], parents[1], gen)
+            if gen.random() < mutation:
+                i, j = sorted(gen.choice(n, size=2, replace=False))
+                child[i:j + 1] = child[i:j + 1][::-1]
+            new.append(child)
+        pop = new
+        fit = np.array([length(o) for o in pop])
+    best = pop[int(np.argmin(fit))]
+    if n <= 8:  # small enough to confirm by enumeration (fixing the first city)
+        for perm in itertools.permutations(range(1, n)):
+            o = np.array((0,) + perm)
+            if length(o) < length(best) - 1e-12:
+                best = o
+    return np.asarray(best)
+
+
+def _lay_along_tour(vertices, n_slots, max_len):
+    """N points equally spaced in arc length along the closed polygon; point N-1 == point 0.
+
+    If the polygon is longer than ``max_len`` it is first scaled about its centre to fit.
+    """
+    v = np.asarray(vertices, dtype=float)
+    if len(v) == 1:
+        return np.repeat(v, n_slots, axis=0)
+    closed = np.vstack([v, v[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    length = seg.sum()
+    if length <= 0:
+        return np.repeat(v[:1], n_slots, axis=0)
+    if length > max_len:
+        c = v.mean(axis=0)
+        scale = max_len / length
+        closed = c + scale * (closed - c)
+        seg = seg * scale
+        length = seg.sum()
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0.0, length, n_slots)
+    x = np.interp(s, cum, closed[:, 0])
+    y = np.interp(s, cum, closed[:, 1])
+    out = np.column_stack([x, y])
+    out[-1] = out[0]
+    return out
+
+
+def _cluster_centres(scenario, rng):
+    labels, centres = kmeans_clusters(scenario.users, scenario.n_uavs, rng)
+    m = scenario.n_uavs
+    if len(centres) < m:  # more UAVs than users: park the extra ones near the users' centre
+        extra = np.repeat(scenario.centre[None], m - len(centres), axis=0)
+        centres = np.vstack([centres, extra])
+    return labels, centres
+
+
+def kmeans_trajectory(scenario, rng=None, use_ga=True):
+    """K-means clusters, a GA tour per cluster, scaled to fit V_max T: shape (M, N, 2) [m].
+
+    With ``use_ga=False`` each cluster's users are visited in a random order (the seed's
+    "without GA" variant, Fig. 5a). Tours closer than d_min are shrunk towards their (separated)
+    centres just enough to keep every pair of UAVs d_min apart.
+    """
+    gen = as_rng(rng)
+    m, n = scenario.n_uavs, scenario.n_slots
+    labels, centres = _cluster_centres(scenario, gen)
+    max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
+    tours = []
+    for c in range(m):
+        members = scenario.users[labels == c] if c < labels.max() + 1 else np.empty((0, 2))
+        if len(members) == 0:
+            tours.append(np.repeat(centres[c][None], n, axis=0))
+            continue
+        order = ga_tour(members, gen) if use_ga else gen.permutation(len(members))
+        tours.append(_lay_along_tour(members[order], n, max_len))
+    q = np.stack(tours)  # (M, N, 2)
+    return _repair_collisions(q, scenario.d_min, gen)
+
+
+def _repair_collisions(q, d_min, rng):
+    m = q.shape[0]
+    if m < 2 or d_min <= 0 or min_separation(q) >= d_min * (1 + MARGIN):
+        return q
+    centres = q.mean(axis=1)
+    new_centres = separate(centres, d_min, rng)
+    shifted = q + (new_centres - centres)[:, None, :]
+
+    def scaled(s):
+        return new_centres[:, None, :] + s * (shifted - new_centres[:, None, :])
+
+    if min_separation(shifted) >= d_min * (1 + MARGIN):
+        return shifted
+    lo, hi = 0.0, 1.0  # scale 0 is the static, separated arrangement: always feasible
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if min_separation(scaled(mid)) >= d_min * (1 + MARGIN):
+            lo = mid
+        else:
+            hi = mid
+    out = scaled(lo)
+    out[:, -1] = out[:, 0]
+    return out
+
+
+def static_positions(scenario, rng=None):
+    """K-means centres kept d_min apart, shape (M, 2) [m]."""
+    gen = as_rng(rng)
+    _, centres = _cluster_centres(scenario, gen)
+    return separate(centres, scenario.d_min, gen)
+
+
+def static_trajectory(scenario, rng=None):
+    """UAVs hovering at :func:`static_positions`, shape (M, N, 2) [m]."""
+    return hover_trajectory(static_positions(scenario, rng), scenario.n_slots)
+
+
+def hover_positions(scenario, rng=None):
+    """Each UAV above a distinct user (the one nearest its K-means centre), kept d_min apart."""
+    gen = as_rng(rng)
+    labels, centres = _cluster_centres(scenario, gen)
+    taken = set()
+    pos = []
+    for c in centres:
+        order = np.argsort(np.linalg.norm(scenario.users - c, axis=1))
+        pick = next((int(k) for k in order if int(k) not in taken), int(order[0]))
+        taken.add(pick)
+        pos.append(scenario.users[pick])
+    return separate(np.array(pos), scenario.d_min, gen)
+
+
+def hover_trajectory_users(scenario, rng=None):
+    """UAVs hovering above users (see :func:`hover_positions`), shape (M, N, 2) [m]."""
+    return hover_trajectory(hover_positions(scenario, rng), scenario.n_slots)

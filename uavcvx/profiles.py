@@ -1,0 +1,58 @@
+"""Backend settings ("solver profiles").
+
+The editable copy lives in ``solvers/profiles.toml`` of a source checkout; it is read when
+present (or from the file named by ``$UAVCVX_PROFILES``). :data:`DEFAULT_PROFILES` holds the
+same values for an installed package.
+"""
+from __future__ import annotations
+
+import copy
+import os
+import sys
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["DEFAULT_PROFILES", "profile", "profiles_path"]
+
+DEFAULT_PROFILES = {
+    "clarabel": {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8, "max_iter": 200,
+                 "time_limit": 120.0},
+    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 50000, "time_limit_secs": 120.0},
+    "highs": {"time_limit": 120.0},
+    "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": True,
+             "time_limit": 60.0},
+    "trust_constr": {"gtol": 1e-7, "xtol": 1e-10, "barrier_tol": 1e-8, "maxiter": 300},
+}
+
+_cache: dict | None = None
+
+
+def profiles_path() -> Path | None:
+    """The profiles file in use, or None when the built-in defaults are used."""
+    env = os.environ.get("UAVCVX_PROFILES")
+    if env:
+        return Path(env)
+    p = Path(__file__).resolve().parent.parent / "solvers" / "profiles.toml"
+    return p if p.is_file() else None
+
+
+def _load() -> dict:
+    global _cache
+    if _cache is None:
+        data = copy.deepcopy(DEFAULT_PROFILES)
+        path = profiles_path()
+        if path is not None:
+            with open(path, "rb") as fh:
+                for name, table in tomllib.load(fh).items():
+                    data.setdefault(name, {}).update(table)
+        _cache = data
+    return _cache
+
+
+def profile(backend: str) -> dict:
+    """A copy of the settings for ``backend`` ("clarabel", "scs", "highs", "osqp", "trust_constr")."""
+    return dict(_load().get(backend.replace("-", "_"), {}))

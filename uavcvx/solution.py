@@ -1,0 +1,189 @@
+"""The result of a solve: arrays, rates, history, timings; atomic save and checked load."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultFileError, ScenarioError
+from .scenario import Scenario
+
+__all__ = ["Solution", "atomic_write_text"]
+
+FORMAT = "uavcvx-solution"
+FORMAT_VERSION = 1
+
+
+def atomic_write_text(path, text):
+    """Write ``text`` to ``path`` atomically: a crash leaves the old file or the new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if np.isfinite(v) else ("nan" if np.isnan(v) else ("inf" if v > 0 else "-inf"))
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def _float(v):
+    if isinstance(v, str) and v in ("nan", "inf", "-inf"):
+        return float(v)
+    return float(v)
+
+
+@dataclass
+class Solution:
+    """A design and how it was obtained.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    trajectory : ndarray (M, N, 2) [m]
+    power : ndarray (M, N) [W]
+    schedule : ndarray (M, K, N), entries in [0, 1]
+    user_rates : ndarray (K,) [bps/Hz]
+    objective : float, the value of ``objective_name`` at the design
+    objective_name : {"min", "mean", "pf"}
+    method : str
+    history : list of dict, record 0 being the initial point; each has ``objective``
+    options : dict, every option the solve used (including ``seed`` and ``init``)
+    solve_time : float [s], wall time of the whole solve
+    """
+
+    scenario: Scenario
+    trajectory: np.ndarray
+    power: np.ndarray
+    schedule: np.ndarray
+    user_rates: np.ndarray
+    objective: float
+    objective_name: str
+    method: str
+    history: list = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+    solve_time: float = 0.0
+
+    @property
+    def iterations(self) -> int:
+        """Number of BCD iterations after the initial point."""
+        return max(len(self.history) - 1, 0)
+
+    @property
+    def initial_objective(self) -> float:
+        return float(self.history[0]["objective"]) if self.history else float("nan")
+
+    def faults(self):
+        """Every fault recorded during the solve (a list of dicts)."""
+        out = []
+        for rec in self.history:
+            out.extend(rec.get("faults", []))
+        return out
+
+    def summary(self) -> str:
+        """A short human-readable summary."""
+        from .check import check
+
+        rep = check(self.scenario, self)
+        rates = ", ".join(f"{r:.4f}" for r in self.user_rates)
+        return "\n".join([
+            f"method     {self.method} (init {self.options.get('init')}, objective {self.objective_name})",
+            f"scenario   {self.scenario!r}",
+            f"objective  {self.objective:.6f} bps/Hz" + (" (sum of log rates)" if self.objective_name == "pf" else ""),
+            f"user rates {rates}",
+            f"min / mean {float(np.min(self.user_rates)):.4f} / {float(np.mean(self.user_rates)):.4f} bps/Hz"
+            f" (upper bound {self.scenario.upper_bound:.4f})",
+            f"iterations {self.iterations}, time {self.solve_time:.2f} s, faults {len(self.faults())}",
+            f"check      {rep}",
+        ])
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict:
+        return _jsonable({
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "scenario": self.scenario.to_dict(),
+            "method": self.method,
+            "objective_name": self.objective_name,
+            "objective": self.objective,
+            "user_rates": self.user_rates,
+            "trajectory": self.trajectory,
+            "power": self.power,
+            "schedule": self.schedule,
+            "history": self.history,
+            "options": self.options,
+            "solve_time": self.solve_time,
+        })
+
+    def save(self, path) -> None:
+        """Write the solution (with its scenario and options) as JSON, atomically."""
+        atomic_write_text(path, json.dumps(self.to_dict(), separators=(",", ":")))
+
+    @classmethod
+    def load(cls, path) -> "Solution":
+        """Read a file written by :meth:`save`; raises :class:`ResultFileError` if it is unusable."""
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ResultFileError(f"result file: {path} does not exist") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ResultFileError(f"result file: cannot read {path}: {exc}") from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ResultFileError(f"result file: {path} is truncated or corrupted (invalid JSON: {exc.msg})") from None
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise ResultFileError(f"result file: {path} is not a uavcvx solution file")
+        if data.get("version") != FORMAT_VERSION:
+            raise ResultFileError(f"result file: {path} has unsupported version {data.get('version')!r}")
+        try:
+            sc = Scenario.from_dict(data["scenario"], source=f"{path}: scenario")
+            sol = cls(
+                scenario=sc,
+                trajectory=np.array(data["trajectory"], dtype=float),
+                power=np.array(data["power"], dtype=float),
+                schedule=np.array(data["schedule"], dtype=float),
+                user_rates=np.array(data["user_rates"], dtype=float),
+                objective=_float(data["objective"]),
+                objective_name=str(data["objective_name"]),
+                method=str(data["method"]),
+                history=list(data.get("history", [])),
+                options=dict(data.get("options", {})),
+                solve_time=float(data.get("solve_time", 0.0)),
+            )
+        except ScenarioError as exc:
+            raise ResultFileError(f"result file: {exc}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ResultFileError(f"result file: {path} is missing or has a malformed field ({exc})") from None
+        m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+        if (sol.trajectory.shape != (m, n, 2) or sol.power.shape != (m, n)
+                or sol.schedule.shape != (m, k, n) or sol.user_rates.shape != (k,)):
+            raise ResultFileError(f"result file: {path} has arrays whose shapes do not match its scenario")
+        return sol
