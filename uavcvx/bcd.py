@@ -92,7 +92,7 @@ class BCDDriver:
             entry["radius"] = rad
             record["attempts"].append(entry)
             if value is None:
-                faults.append({"block": kind, "backend": backend, "status": res.status,
+                faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": res.extras.get("error", ""), "action": "retry" if i + 1 < len(ladder) else "kept previous"})
                 continue
             q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
@@ -107,14 +107,15 @@ class BCDDriver:
                 else:
                     self.radius_p = min(2 * rad, 1.0) if good else max(rad, 1e-6)
                 if res.status != "optimal":
-                    faults.append({"block": kind, "backend": backend, "status": res.status,
+                    faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                    "error": "", "action": "accepted (objective checked)"})
                 state.update(q=q_new, p=p_new, objective=new)
-                record.update(accepted=True, surrogate=res.objective, radius=rad)
+                record.update(accepted=True, surrogate=res.objective, radius=rad,
+                              accepted_backend=res.backend, fallback_used=blk is not block)
                 return record, True
             reason = "infeasible by check: " + rep.message if not rep.ok else "objective decreased"
             if res.status != "optimal" or not rep.ok:
-                faults.append({"block": kind, "backend": backend, "status": res.status,
+                faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
             entry["rejected"] = reason
         # every attempt failed or was worse: keep the previous value, shrink the region

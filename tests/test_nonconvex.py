@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.blocks import clean_schedule
+from uavcvx.blocks.nonconvex import NonconvexProblem
+from uavcvx.init import initial_trajectory
+
+from .conftest import small
+
+
+def _fd(f, x, eps=1e-6):
+    g = np.zeros((np.atleast_1d(f(x)).size, x.size))
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = eps
+        g[:, i] = (np.atleast_1d(f(x + e)) - np.atleast_1d(f(x - e))) / (2 * eps)
+    return g
+
+
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_gradients_and_jacobians_match_finite_differences(objective, m, rng):
+    sc = small(n_users=3, n_uavs=m, period=3.0, seed=m, d_min=10.0)
+    q = initial_trajectory(sc, "kmeans", rng=1) + rng.normal(scale=20.0, size=(m, sc.n_slots, 2))
+    p = rng.uniform(0.2, 1.0, (m, sc.n_slots)) * sc.p_max
+    a = clean_schedule(rng.uniform(0.1, 1, (m, 3, sc.n_slots)))
+    prob = NonconvexProblem(sc, objective, a, q, p, variables=("q", "p"))
+    x = prob.pack(eta=0.3)
+    np.testing.assert_allclose(prob.rate_jac(x), _fd(prob.rates, x)[:, :prob.nq + prob.np_],
+                               rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(prob.grad(x), _fd(prob.fun, x)[0], rtol=1e-5, atol=1e-8)
+    for con in prob.constraints():
+        if hasattr(con, "jac"):
+            jac = con.jac(x)
+            jac = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
+            np.testing.assert_allclose(jac, _fd(con.fun, x), rtol=1e-5, atol=1e-7)
+    if objective != "min":
+        # Hessian of the objective (q-q and p-p blocks exact) against differences of the gradient
+        h = prob.hess(x)
+        v = rng.normal(size=x.size)
+        hv = h @ v if not hasattr(h, "matvec") else h.matvec(v)
+        fd = (prob.grad(x + 1e-6 * v) - prob.grad(x - 1e-6 * v)) / 2e-6
+        qv = np.zeros_like(v)
+        qv[:prob.nq] = v[:prob.nq]  # along q only the cross terms vanish
+        hq = h @ qv if not hasattr(h, "matvec") else h.matvec(qv)
+        fdq = (prob.grad(x + 1e-6 * qv) - prob.grad(x - 1e-6 * qv)) / 2e-6
+        np.testing.assert_allclose(hq[:prob.nq], fdq[:prob.nq], rtol=1e-4, atol=1e-6)
+        assert np.all(np.isfinite(hv)) and np.all(np.isfinite(fd))
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+def test_hybrid_never_below_sca_and_feasible(objective):
+    sc = small(n_users=4, n_uavs=2, period=6.0, seed=11)
+    sca = uavcvx.solve(sc, "sca", objective, max_iter=6)
+    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=6, polish_rounds=1)
+    assert hyb.objective >= sca.objective - 1e-12
+    assert uavcvx.check(sc, hyb).ok
+    polish = [r for r in hyb.history if r.get("phase") == "polish"]
+    assert polish, "the hybrid must record its polish rounds"
+    # the KKT residual reported by trust-constr for the joint polish is recorded and finite
+    kkt = polish[0]["blocks"]["joint"]["extras"].get("optimality")
+    assert kkt is not None and np.isfinite(kkt)
+
+
+def test_nonconvex_never_below_initial_and_feasible():
+    sc = small(n_users=3, n_uavs=2, period=5.0, seed=12)
+    sol = uavcvx.solve(sc, "nonconvex", "min", max_iter=2)
+    assert sol.objective >= sol.initial_objective
+    assert uavcvx.check(sc, sol).ok
+    obj = [r["objective"] for r in sol.history]
+    assert all(b >= a for a, b in zip(obj, obj[1:]))

@@ -1,0 +1,426 @@
+"""Direct non-convex blocks (the seed paper's approach), solved by SciPy ``trust-constr``.
+
+For a fixed schedule the exact user rates are optimised over the trajectory, the power, or both:
+
+.. math::
+    \\max\\ f\\big(R_1(Q, P), \\dots, R_K(Q, P)\\big) \\ \\text{s.t.}\\
+    \\|q_m[n+1] - q_m[n]\\|^2 \\le S_{max}^2,\\ \\|q_m[n] - q_j[n]\\|^2 \\ge d_{min}^2,\\
+    q_m[1] = q_m[N],\\ 0 \\le p \\le P_{max}
+
+``min`` through an epigraph variable (``R_k - eta >= 0``), ``mean`` and ``pf`` directly.
+Periodicity is a ``LinearConstraint``, speed and collision are ``NonlinearConstraint`` s with
+sparse analytic Jacobians, and every Hessian is exact and sparse: rates depend on one slot's
+positions and powers only, so their Hessians are block diagonal over slots; for ``pf`` the
+objective Hessian is applied as a ``LinearOperator`` (block-diagonal part plus a low-rank term),
+never formed densely. In the joint trajectory-and-power solve the trajectory-power cross terms of
+the Hessian are omitted (the q-q and p-p blocks are exact); the gradients are exact throughout.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import Bounds, LinearConstraint, NonlinearConstraint, minimize
+from scipy.sparse.linalg import LinearOperator
+
+from .. import channel
+from ..check import check
+from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
+from ..gateway import call_backend
+from ..profiles import profile
+from ..units import LENGTH_SCALE
+from .base import BlockResult
+
+__all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
+           "NonconvexJointBlock", "polish"]
+
+#: Relative margin inside the speed and collision limits for the NLP (its constraints are met
+#: only to the solver's tolerance).
+NLP_MARGIN = 1e-4
+
+
+class NonconvexProblem:
+    """The exact-rate NLP over the trajectory and/or the power, for a fixed schedule.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    objective : {"min", "mean", "pf"}
+    schedule : ndarray (M, K, N)
+    trajectory : ndarray (M, N, 2) [m], the current trajectory (fixed if not optimised)
+    power : ndarray (M, N) [W], the current power (fixed if not optimised)
+    variables : tuple of "q" and/or "p"
+    """
+
+    def __init__(self, scenario, objective, schedule, trajectory, power, variables=("q",)):
+        self.sc = scenario
+        self.objective = objective
+        self.iu = Internal.of(scenario)
+        self.a = np.asarray(schedule, dtype=float)
+        self.q0 = self.iu.q_in(trajectory)
+        self.p0 = np.clip(np.asarray(power, dtype=float) / scenario.p_max, 0.0, 1.0)
+        self.use_q = "q" in variables
+        self.use_p = "p" in variables
+        m, n = scenario.n_uavs, scenario.n_slots
+        self.nq = 2 * m * n if self.use_q else 0
+        self.np_ = m * n if self.use_p else 0
+        self.epi = objective == "min"
+        self.size = self.nq + self.np_ + (1 if self.epi else 0)
+        self._cache_x = None
+
+    # ------------------------------------------------------------------ packing
+    def pack(self, q=None, p=None, eta=None):
+        parts = []
+        if self.use_q:
+            parts.append((self.q0 if q is None else q).ravel())
+        if self.use_p:
+            parts.append((self.p0 if p is None else p).ravel())
+        if self.epi:
+            parts.append([eta if eta is not None else 0.0])
+        return np.concatenate(parts)
+
+    def unpack(self, x):
+        m, n = self.sc.n_uavs, self.sc.n_slots
+        q = x[:self.nq].reshape(m, n, 2) if self.use_q else self.q0
+        p = x[self.nq:self.nq + self.np_].reshape(m, n) if self.use_p else self.p0
+        eta = x[-1] if self.epi else None
+        return q, p, eta
+
+    def model(self, x):
+        if self._cache_x is None or not np.array_equal(x, self._cache_x):
+            q, p, _ = self.unpack(x)
+            self._cache_model = RateModel(self.iu, q, p, self.a)
+            self._cache_x = np.array(x, copy=True)
+        return self._cache_model
+
+    # ------------------------------------------------------------------ rates and derivatives
+    def rates(self, x):
+        return self.model(x).user_rates()
+
+    def rate_jac(self, x):
+        """dR_k/dx for the (q, p) part, shape (K, nq + np)."""
+        rm = self.model(x)
+        k = self.sc.n_users
+        parts = []
+        if self.use_q:
+            parts.append(rm.grad_q().reshape(k, -1))
+        if self.use_p:
+            parts.append(rm.grad_p().reshape(k, -1))
+        return np.hstack(parts)
+
+    def rate_hess(self, x, weights):
+        """Hessian of sum_k weights_k R_k in (q, p) as a sparse matrix (q-p cross terms omitted)."""
+        rm = self.model(x)
+        mats = []
+        if self.use_q:
+            mats.append(blocks_to_sparse_q(rm.hess_q_blocks(weights)))
+        if self.use_p:
+            mats.append(blocks_to_sparse_p(rm.hess_p_blocks(weights)))
+        h = sp.block_diag(mats, format="csr")
+        if self.epi:
+            h = sp.block_diag([h, sp.csr_matrix((1, 1))], format="csr")
+        return h
+
+    def _pad(self, g):
+        return np.concatenate([g, [0.0]]) if self.epi else g
+
+    # ------------------------------------------------------------------ objective
+    def fun(self, x):
+        if self.epi:
+            return -x[-1]
+        r = self.rates(x)
+        if self.objective == "mean":
+            return -float(np.mean(r))
+        return -float(np.sum(np.log(np.maximum(r, 1e-300))))
+
+    def grad(self, x):
+        if self.epi:
+            g = np.zeros(self.size)
+            g[-1] = -1.0
+            return g
+        j = self.rate_jac(x)
+        if self.objective == "mean":
+            return self._pad(-j.mean(axis=0))
+        r = np.maximum(self.rates(x), 1e-300)
+        return self._pad(-(j / r[:, None]).sum(axis=0))
+
+    def hess(self, x):
+        k = self.sc.n_users
+        if self.epi:
+            return sp.csr_matrix((self.size, self.size))
+        if self.objective == "mean":
+            return -self.rate_hess(x, np.full(k, 1.0 / k))
+        r = np.maximum(self.rates(x), 1e-300)
+        hb = self.rate_hess(x, 1.0 / r)
+        jr = self.rate_jac(x) / r[:, None]
+        if self.epi:  # pragma: no cover
+            pass
+        nv = self.nq + self.np_
+
+        def mv(v):
+            v = np.ravel(v)
+            out = -(hb @ v)
+            out[:nv] += jr.T @ (jr @ v[:nv])
+            return out
+
+        return LinearOperator((self.size, self.size), matvec=mv, dtype=float)
+
+    # ------------------------------------------------------------------ constraints
+    def constraints(self):
+        cons = []
+        sc, iu = self.sc, self.iu
+        m, n, k = sc.n_uavs, sc.n_slots, sc.n_users
+        if self.epi:
+            def c_rate(x):
+                return self.rates(x) - x[-1]
+
+            def j_rate(x):
+                return sp.csr_matrix(np.hstack([self.rate_jac(x), -np.ones((k, 1))]))
+
+            def h_rate(x, v):
+                return self.rate_hess(x, np.asarray(v))
+
+            cons.append(NonlinearConstraint(c_rate, 0.0, np.inf, jac=j_rate, hess=h_rate))
+        if self.use_q:
+            nv = self.size
+            idx = lambda j, t, d: (j * n + t) * 2 + d  # noqa: E731
+            # speed: ||q_{n+1} - q_n||^2 <= S^2
+            rows, cols, vals = [], [], []
+            r = 0
+            for j in range(m):
+                for t in range(n - 1):
+                    for d in range(2):
+                        rows += [2 * r + d, 2 * r + d]
+                        cols += [idx(j, t + 1, d), idx(j, t, d)]
+                        vals += [1.0, -1.0]
+                    r += 1
+            dmat = sp.csr_matrix((vals, (rows, cols)), shape=(2 * r, nv))  # step components
+            s2 = (iu.max_step * (1 - NLP_MARGIN)) ** 2
+            nsteps = r
+
+            def c_speed(x):
+                dq = (dmat @ x).reshape(nsteps, 2)
+                return np.sum(dq**2, axis=1)
+
+            def j_speed(x):
+                dq = dmat @ x
+                sel = sp.csr_matrix((2 * dq, (np.repeat(np.arange(nsteps), 2), np.arange(2 * nsteps))),
+                                    shape=(nsteps, 2 * nsteps))
+                return sel @ dmat
+
+            def h_speed(x, v):
+                w = np.repeat(2.0 * np.asarray(v), 2)
+                return dmat.T @ sp.diags(w) @ dmat
+
+            cons.append(NonlinearConstraint(c_speed, -np.inf, s2, jac=j_speed, hess=h_speed))
+            # periodicity
+            rows, cols, vals = [], [], []
+            for j in range(m):
+                for d in range(2):
+                    rows += [2 * j + d] * 2
+                    cols += [idx(j, 0, d), idx(j, n - 1, d)]
+                    vals += [1.0, -1.0]
+            cons.append(LinearConstraint(sp.csr_matrix((vals, (rows, cols)), shape=(2 * m, nv)), 0.0, 0.0))
+            # collision
+            pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+            if pairs and iu.d_min > 0:
+                rows, cols, vals = [], [], []
+                r = 0
+                for (i, j) in pairs:
+                    for t in range(n):
+                        for d in range(2):
+                            rows += [2 * r + d, 2 * r + d]
+                            cols += [idx(i, t, d), idx(j, t, d)]
+                            vals += [1.0, -1.0]
+                        r += 1
+                cmat = sp.csr_matrix((vals, (rows, cols)), shape=(2 * r, nv))
+                npair = r
+                d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
+
+                def c_col(x):
+                    dq = (cmat @ x).reshape(npair, 2)
+                    return np.sum(dq**2, axis=1)
+
+                def j_col(x):
+                    dq = cmat @ x
+                    sel = sp.csr_matrix((2 * dq, (np.repeat(np.arange(npair), 2), np.arange(2 * npair))),
+                                        shape=(npair, 2 * npair))
+                    return sel @ cmat
+
+                def h_col(x, v):
+                    return cmat.T @ sp.diags(np.repeat(2.0 * np.asarray(v), 2)) @ cmat
+
+                cons.append(NonlinearConstraint(c_col, d2, np.inf, jac=j_col, hess=h_col))
+        return cons
+
+    def bounds(self):
+        lo = np.full(self.size, -np.inf)
+        hi = np.full(self.size, np.inf)
+        if self.use_p:
+            lo[self.nq:self.nq + self.np_] = 0.0
+            hi[self.nq:self.nq + self.np_] = 1.0
+        return Bounds(lo, hi)
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, initial_radius=None, **overrides):
+        """Run trust-constr from the current point; returns ``(q [m], p [W], info)``."""
+        x0 = self.pack()
+        if self.epi:
+            x0[-1] = float(np.min(self.rates(x0)))
+        opts = profile("trust_constr")
+        opts["sparse_jacobian"] = True
+        opts.update(overrides)
+        if initial_radius is not None:
+            opts["initial_tr_radius"] = float(initial_radius)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = minimize(self.fun, x0, method="trust-constr", jac=self.grad, hess=self.hess,
+                           constraints=self.constraints(), bounds=self.bounds(), options=opts)
+        q, p, _ = self.unpack(res.x)
+        q = q.copy()
+        q[:, -1] = q[:, 0]
+        info = {"status": int(res.status), "message": str(res.message), "nit": int(res.nit),
+                "optimality": float(res.optimality), "constr_violation": float(res.constr_violation),
+                "x": res.x}
+        return self.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.sc.p_max, info
+
+
+def _status(info):
+    # trust-constr: 1 gtol met, 2 xtol met, 0 iteration limit, 3 callback, -1 error
+    if info["status"] in (1, 2):
+        return "optimal"
+    if info["status"] == 0:
+        return "inaccurate"
+    return "error"
+
+
+class _NonconvexBlock:
+    variables: tuple = ()
+    block = ""
+
+    def __init__(self, scenario, objective="min"):
+        self.scenario = scenario
+        self.objective = objective
+
+    def solve(self, trajectory, power, schedule, radius=None, backend="trust-constr"):
+        """Solve the block's NLP from the current point.
+
+        ``radius`` (m for the trajectory, fraction of p_max for the power) is used as
+        trust-constr's initial trust radius in internal units. Returns the new value (trajectory
+        [m], power [W], or both as a tuple for the joint block) and a BlockResult whose
+        ``objective`` is the exact objective at the returned point, and whose ``extras`` hold
+        trust-constr's optimality (KKT) residual and constraint violation.
+        """
+        t0 = time.perf_counter()
+        prob = NonconvexProblem(self.scenario, self.objective, schedule, trajectory, power, self.variables)
+        if radius is not None and self.variables == ("q",):
+            radius = float(radius) / LENGTH_SCALE
+        build = time.perf_counter() - t0
+        holder = {}
+
+        def run():
+            q, p, info = prob.solve(initial_radius=radius)
+            holder.update(q=q, p=p, info=info)
+            return info["x"], _status(info), info["nit"]
+
+        x, att = call_backend("trust-constr", run)
+        if x is None:
+            return None, BlockResult(self.block, "trust-constr", att.status, False, build_time=build,
+                                     solve_time=att.solve_time, extras={"error": att.error})
+        q, p, info = holder["q"], holder["p"], holder["info"]
+        q, p, frac = _back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
+        info["feasible_fraction"] = frac
+        if frac < 1.0:  # trust-constr stopped outside the feasible set: step shortened
+            att.status = "inaccurate"
+        obj = channel.objective_value(self.objective, channel.user_rates(self.scenario, q, p, schedule))
+        extras = {k: v for k, v in info.items() if k != "x"}
+        value = {("q",): q, ("p",): p}.get(self.variables, (q, p))
+        return value, BlockResult(self.block, "trust-constr", att.status, True, objective=obj,
+                                  build_time=build, solve_time=att.solve_time,
+                                  iterations=att.iterations, extras=extras)
+
+
+def _back_to_feasible(scenario, q0, p0, q1, p1, a, steps=30):
+    """Largest t in [0, 1] with ``(q0, p0) + t ((q1, p1) - (q0, p0))`` feasible by ``check``.
+
+    trust-constr may stop (iteration limit) at a point that violates the speed or collision
+    limits; the start is feasible and the speed set is convex, so the step is shortened by
+    bisection until the point passes the independent check.
+    """
+    def point(t):
+        q = q0 + t * (q1 - q0)
+        q[:, -1] = q[:, 0]
+        return q, np.clip(p0 + t * (p1 - p0), 0.0, scenario.p_max)
+
+    if check(scenario, trajectory=q1, power=p1, schedule=a).ok:
+        return q1, p1, 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        q, p = point(mid)
+        if check(scenario, trajectory=q, power=p, schedule=a).ok:
+            lo = mid
+        else:
+            hi = mid
+    q, p = point(lo)
+    return q, p, lo
+
+
+class NonconvexTrajectoryBlock(_NonconvexBlock):
+    """The trajectory block in its exact non-convex form (trust-constr)."""
+
+    variables = ("q",)
+    block = "trajectory"
+
+
+class NonconvexPowerBlock(_NonconvexBlock):
+    """The power block in its exact non-convex form (trust-constr), powers bounded in [0, P_max]."""
+
+    variables = ("p",)
+    block = "power"
+
+
+class NonconvexJointBlock(_NonconvexBlock):
+    """Trajectory and power together in one NLP (used by the hybrid polish)."""
+
+    variables = ("q", "p")
+    block = "joint"
+
+
+def polish(scenario, objective, q, p, a, history, driver, power_control=True, rounds=3):
+    """Hybrid polish: joint non-convex trajectory (+ power) solve, then the schedule LP, repeated
+    while it gains; each result accepted only if feasible by :func:`uavcvx.check` and better."""
+    blk = NonconvexJointBlock(scenario, objective) if (power_control and scenario.n_uavs > 1) \
+        else NonconvexTrajectoryBlock(scenario, objective)
+    cur = channel.objective_value(objective, channel.user_rates(scenario, q, p, a))
+    t_start = time.perf_counter()
+    t_prev = history[-1].get("time", 0.0) if history else 0.0
+    for r in range(rounds):
+        faults = []
+        value, res = blk.solve(q, p, a)
+        accepted = False
+        if value is not None:
+            q_new, p_new = value if isinstance(value, tuple) else (value, p)
+            rep = check(scenario, trajectory=q_new, power=p_new, schedule=a)
+            new = channel.objective_value(objective, channel.user_rates(scenario, q_new, p_new, a))
+            if rep.ok and new > cur:
+                q, p, cur, accepted = q_new, p_new, new, True
+            elif not rep.ok:
+                faults.append({"block": "joint", "backend": "trust-constr", "status": res.status,
+                               "error": "infeasible by check: " + rep.message, "action": "kept previous"})
+        else:
+            faults.append({"block": "joint", "backend": "trust-constr", "status": res.status,
+                           "error": res.extras.get("error", ""), "action": "kept previous"})
+        state = {"q": q, "p": p, "a": a, "objective": cur}
+        sched_rec, sched_ok = driver._schedule_step(state, faults)
+        gain_sched = state["objective"] - cur
+        a, cur = state["a"], state["objective"]
+        history.append({"iteration": len(history), "objective": cur, "phase": "polish",
+                        "accepted": {"joint": accepted, "schedule": sched_ok},
+                        "blocks": {"joint": res.to_dict(), "schedule": sched_rec},
+                        "faults": faults, "time": t_prev + time.perf_counter() - t_start})
+        if not accepted or gain_sched <= 1e-12 * max(abs(cur), 1.0):
+            break
+    return q, p, a, history
