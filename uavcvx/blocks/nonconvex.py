@@ -41,6 +41,25 @@ __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock"
 NLP_MARGIN = 1e-4
 
 
+def _squared_norms(dmat, lo, hi):
+    """``lo <= ||(dmat x)_i||^2 <= hi`` for each consecutive pair of rows of ``dmat``, with its
+    sparse Jacobian and exact (constant-structure) Hessian."""
+    count = dmat.shape[0] // 2
+    rows = np.repeat(np.arange(count), 2)
+    cols = np.arange(2 * count)
+
+    def fun(x):
+        return np.sum((dmat @ x).reshape(count, 2) ** 2, axis=1)
+
+    def jac(x):
+        return sp.csr_matrix((2 * (dmat @ x), (rows, cols)), shape=(count, 2 * count)) @ dmat
+
+    def hess(x, v):
+        return dmat.T @ sp.diags(np.repeat(2.0 * np.asarray(v), 2)) @ dmat
+
+    return NonlinearConstraint(fun, lo, hi, jac=jac, hess=hess)
+
+
 class NonconvexProblem:
     """The exact-rate NLP over the trajectory and/or the power, for a fixed schedule.
 
@@ -198,23 +217,7 @@ class NonconvexProblem:
                     r += 1
             dmat = sp.csr_matrix((vals, (rows, cols)), shape=(2 * r, nv))  # step components
             s2 = (iu.max_step * (1 - NLP_MARGIN)) ** 2
-            nsteps = r
-
-            def c_speed(x):
-                dq = (dmat @ x).reshape(nsteps, 2)
-                return np.sum(dq**2, axis=1)
-
-            def j_speed(x):
-                dq = dmat @ x
-                sel = sp.csr_matrix((2 * dq, (np.repeat(np.arange(nsteps), 2), np.arange(2 * nsteps))),
-                                    shape=(nsteps, 2 * nsteps))
-                return sel @ dmat
-
-            def h_speed(x, v):
-                w = np.repeat(2.0 * np.asarray(v), 2)
-                return dmat.T @ sp.diags(w) @ dmat
-
-            cons.append(NonlinearConstraint(c_speed, -np.inf, s2, jac=j_speed, hess=h_speed))
+            cons.append(_squared_norms(dmat, -np.inf, s2))
             # periodicity
             rows, cols, vals = [], [], []
             for j in range(m):
@@ -236,23 +239,8 @@ class NonconvexProblem:
                             vals += [1.0, -1.0]
                         r += 1
                 cmat = sp.csr_matrix((vals, (rows, cols)), shape=(2 * r, nv))
-                npair = r
                 d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
-
-                def c_col(x):
-                    dq = (cmat @ x).reshape(npair, 2)
-                    return np.sum(dq**2, axis=1)
-
-                def j_col(x):
-                    dq = cmat @ x
-                    sel = sp.csr_matrix((2 * dq, (np.repeat(np.arange(npair), 2), np.arange(2 * npair))),
-                                        shape=(npair, 2 * npair))
-                    return sel @ cmat
-
-                def h_col(x, v):
-                    return cmat.T @ sp.diags(np.repeat(2.0 * np.asarray(v), 2)) @ cmat
-
-                cons.append(NonlinearConstraint(c_col, d2, np.inf, jac=j_col, hess=h_col))
+                cons.append(_squared_norms(cmat, d2, np.inf))
         return cons
 
     def bounds(self):
