@@ -30,7 +30,6 @@ from ..check import check
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
 from ..profiles import profile
-from ..units import LENGTH_SCALE
 from .base import BlockResult
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
@@ -40,10 +39,24 @@ __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock"
 #: only to the solver's tolerance).
 NLP_MARGIN = 1e-4
 
+#: One unit of constraint value in the NLP, as a fraction of the constraint's natural size
+#: (the squared step limit, the squared separation, the starting minimum rate). trust-constr's
+#: interior-point method starts every slack at max(1, -1.5 c(x0)), so with this scaling a
+#: feasible start begins at most 0.1% outside its constraints instead of being pulled far from
+#: them.
+SLACK_UNIT = 1e-3
+
 
 def _squared_norms(dmat, lo, hi):
     """``lo <= ||(dmat x)_i||^2 <= hi`` for each consecutive pair of rows of ``dmat``, with its
-    sparse Jacobian and exact (constant-structure) Hessian."""
+    sparse Jacobian and exact (constant-structure) Hessian.
+
+    The constraint is posed as ``||(dmat x)_i||^2 / scale`` within ``[lo, hi] / scale``, with
+    ``scale`` a small fraction (:data:`SLACK_UNIT`) of the finite bound.
+    """
+    scale = SLACK_UNIT * float(hi if np.isfinite(hi) else lo)
+    dmat = dmat / np.sqrt(scale)
+    lo, hi = lo / scale, hi / scale
     count = dmat.shape[0] // 2
     rows = np.repeat(np.arange(count), 2)
     cols = np.arange(2 * count)
@@ -88,6 +101,11 @@ class NonconvexProblem:
         self.epi = objective == "min"
         self.size = self.nq + self.np_ + (1 if self.epi else 0)
         self._cache_x = None
+        r0 = float(np.min(self.rates(self.pack(eta=0.0)))) if self.epi else 1.0
+        #: the epigraph start, just below the current minimum rate, and the rate constraints'
+        #: scale (one unit of slack = SLACK_UNIT of that rate)
+        self.eta0 = r0 * (1.0 - SLACK_UNIT)
+        self.rate_scale = 1.0 / (SLACK_UNIT * max(r0, 1e-9))
 
     # ------------------------------------------------------------------ packing
     def pack(self, q=None, p=None, eta=None):
@@ -192,14 +210,16 @@ class NonconvexProblem:
         sc, iu = self.sc, self.iu
         m, n, k = sc.n_uavs, sc.n_slots, sc.n_users
         if self.epi:
+            f = self.rate_scale
+
             def c_rate(x):
-                return self.rates(x) - x[-1]
+                return f * (self.rates(x) - x[-1])
 
             def j_rate(x):
-                return sp.csr_matrix(np.hstack([self.rate_jac(x), -np.ones((k, 1))]))
+                return sp.csr_matrix(f * np.hstack([self.rate_jac(x), -np.ones((k, 1))]))
 
             def h_rate(x, v):
-                return self.rate_hess(x, np.asarray(v))
+                return self.rate_hess(x, f * np.asarray(v))
 
             cons.append(NonlinearConstraint(c_rate, 0.0, np.inf, jac=j_rate, hess=h_rate))
         if self.use_q:
@@ -252,26 +272,54 @@ class NonconvexProblem:
         return Bounds(lo, hi)
 
     # ------------------------------------------------------------------ solve
+    def variable_scale(self):
+        """Per-variable scale ``d`` of the solver's variables ``z = x / d``: positions in units of
+        the largest step per slot (so trust-constr's spherical trust region measures motion in
+        steps), powers in units of P_max, the epigraph variable in rate units."""
+        d = np.ones(self.size)
+        d[:self.nq] = self.iu.max_step
+        return d
+
     def solve(self, initial_radius=None, **overrides):
-        """Run trust-constr from the current point; returns ``(q [m], p [W], info)``."""
+        """Run trust-constr from the current point; returns ``(q [m], p [W], info)``.
+
+        ``initial_radius`` is in the solver's scaled variables (steps for the trajectory)."""
+        d = self.variable_scale()
         x0 = self.pack()
         if self.epi:
-            x0[-1] = float(np.min(self.rates(x0)))
+            x0[-1] = self.eta0
         opts = profile("trust_constr")
         opts["sparse_jacobian"] = True
         opts.update(overrides)
         if initial_radius is not None:
             opts["initial_tr_radius"] = float(initial_radius)
+        dm = sp.diags(d)
+
+        def scale_hess(h):
+            if isinstance(h, LinearOperator):
+                return LinearOperator(h.shape, matvec=lambda v: d * (h @ (d * np.ravel(v))), dtype=float)
+            return dm @ h @ dm
+
+        def nonlinear(c):
+            return NonlinearConstraint(lambda z: c.fun(d * z), c.lb, c.ub,
+                                       jac=lambda z: c.jac(d * z) @ dm,
+                                       hess=lambda z, v: scale_hess(c.hess(d * z, v)))
+
+        cons = [LinearConstraint(c.A @ dm, c.lb, c.ub) if isinstance(c, LinearConstraint) else nonlinear(c)
+                for c in self.constraints()]
+        b = self.bounds()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = minimize(self.fun, x0, method="trust-constr", jac=self.grad, hess=self.hess,
-                           constraints=self.constraints(), bounds=self.bounds(), options=opts)
-        q, p, _ = self.unpack(res.x)
+            res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
+                           jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
+                           constraints=cons, bounds=Bounds(b.lb / d, b.ub / d), options=opts)
+        x = d * res.x
+        q, p, _ = self.unpack(x)
         q = q.copy()
         q[:, -1] = q[:, 0]
         info = {"status": int(res.status), "message": str(res.message), "nit": int(res.nit),
                 "optimality": float(res.optimality), "constr_violation": float(res.constr_violation),
-                "x": res.x}
+                "x": x}
         return self.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.sc.p_max, info
 
 
@@ -296,7 +344,8 @@ class _NonconvexBlock:
         """Solve the block's NLP from the current point.
 
         ``radius`` (m for the trajectory, fraction of p_max for the power) is used as
-        trust-constr's initial trust radius in internal units. Returns the new value (trajectory
+        trust-constr's initial trust radius in its scaled variables (steps of V_max delta_t for
+        positions, units of P_max for powers). Returns the new value (trajectory
         [m], power [W], or both as a tuple for the joint block) and a BlockResult whose
         ``objective`` is the exact objective at the returned point, and whose ``extras`` hold
         trust-constr's optimality (KKT) residual and constraint violation.
@@ -304,7 +353,7 @@ class _NonconvexBlock:
         t0 = time.perf_counter()
         prob = NonconvexProblem(self.scenario, self.objective, schedule, trajectory, power, self.variables)
         if radius is not None and self.variables == ("q",):
-            radius = float(radius) / LENGTH_SCALE
+            radius = float(radius) / self.scenario.max_step  # metres -> steps (solver units)
         build = time.perf_counter() - t0
         holder = {}
 

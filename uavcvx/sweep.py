@@ -1,0 +1,363 @@
+"""Resumable sweeps: a list of cases, one tidy CSV row per case, a JSON sidecar.
+
+A :class:`Case` is a scenario (its fields as a dict), a method and its options, plus free-form
+``tags`` (layout index, study-specific labels) that become columns. :func:`run_sweep` runs the
+cases that are not yet in the CSV, in local worker processes or on a Dask ``distributed``
+cluster, and appends each row as soon as its case finishes:
+
+* one process (the caller) writes the file, one complete line per ``write`` followed by
+  ``flush`` and ``fsync``, so a kill at any moment leaves whole rows plus at most one partial
+  last line;
+* on start the file is read back, a partial last line is cut off, and only cases whose
+  ``case_id`` has no row are run, so a rerun completes a killed sweep without losing or
+  duplicating rows;
+* the sidecar ``<csv>.json`` records the package and solver versions, the git commit and the
+  full configuration (every case).
+
+``case_id`` is a hash of everything that defines a case, so editing a sweep (more layouts,
+another period) reuses the rows already computed for unchanged cases.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import OptionsError
+from .solution import atomic_write_text
+
+__all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS"]
+
+#: Columns every row has, in this order; tag columns follow, then ``history``.
+CORE_FIELDS = [
+    "case_id", "method", "objective_name", "init", "backend", "power_control", "max_iter", "seed",
+    "n_uavs", "n_users", "period", "n_slots",
+    "objective", "initial_objective", "upper_bound", "rate_min", "rate_mean", "rate_max",
+    "jain_index", "iterations", "time_s", "feasible", "check_message", "n_faults",
+    "fallback_steps", "statuses", "error",
+]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One solve of a sweep.
+
+    ``scenario`` holds :meth:`Scenario.to_dict` fields; ``options`` holds extra keyword
+    arguments of :func:`uavcvx.solve` (``tol``, ``time_limit``, ``polish_rounds``); ``tags`` are
+    extra CSV columns (they are part of the case's identity).
+    """
+
+    scenario: dict
+    method: str = "sca"
+    objective: str = "min"
+    init: str | None = None
+    backend: str = "clarabel"
+    power_control: bool = True
+    max_iter: int = 60
+    seed: int = 0
+    options: dict = field(default_factory=dict)
+    tags: dict = field(default_factory=dict)
+
+    @property
+    def case_id(self) -> str:
+        blob = json.dumps(asdict(self), sort_keys=True, default=float)
+        return hashlib.sha1(blob.encode()).hexdigest()[:16]
+
+
+def _statuses(history):
+    """Compact ``block:status=count`` summary of every solver attempt in a history."""
+    counts = {}
+    for rec in history:
+        for name, blk in (rec.get("blocks") or {}).items():
+            if not isinstance(blk, dict):
+                continue
+            attempts = blk.get("attempts") or [blk]
+            for att in attempts:
+                st = att.get("status")
+                if st:
+                    key = f"{name}:{att.get('backend', '')}:{st}"
+                    counts[key] = counts.get(key, 0) + 1
+    return ";".join(f"{k}={v}" for k, v in sorted(counts.items()))
+
+
+def _fallback_steps(history):
+    n = 0
+    for rec in history:
+        for blk in (rec.get("blocks") or {}).values():
+            if isinstance(blk, dict) and blk.get("fallback_used"):
+                n += 1
+    return n
+
+
+def run_case(case: Case, solutions_dir=None) -> dict:
+    """Solve one case and return its CSV row (a dict of strings and numbers).
+
+    Never raises for a solver problem: an exception is recorded in the ``error`` column (with
+    ``feasible`` False) so that one bad case cannot stop a sweep.
+    """
+    from . import check, solve  # local: workers import lazily
+    from .scenario import Scenario
+
+    sc = Scenario.from_dict(dict(case.scenario), source=f"case {case.case_id}")
+    row = {"case_id": case.case_id, "method": case.method, "objective_name": case.objective,
+           "init": case.init or "", "backend": case.backend, "power_control": case.power_control,
+           "max_iter": case.max_iter, "seed": case.seed, "n_uavs": sc.n_uavs, "n_users": sc.n_users,
+           "period": sc.period, "n_slots": sc.n_slots, "upper_bound": sc.upper_bound}
+    row.update(case.tags)
+    t0 = time.perf_counter()
+    try:
+        sol = solve(sc, case.method, case.objective, case.init, backend=case.backend,
+                    power_control=case.power_control, max_iter=case.max_iter, seed=case.seed,
+                    **case.options)
+    except Exception as exc:  # recorded, not raised: see docstring
+        row.update(time_s=time.perf_counter() - t0, feasible=False,
+                   error=f"{type(exc).__name__}: {exc}".replace("\n", " ")[:500])
+        return row
+    elapsed = time.perf_counter() - t0
+    rep = check(sc, sol)
+    r = np.asarray(sol.user_rates, dtype=float)
+    jain = float(r.sum() ** 2 / (len(r) * np.sum(r ** 2))) if np.any(r > 0) else 0.0
+    row.update(objective=sol.objective, initial_objective=sol.initial_objective,
+               rate_min=float(r.min()), rate_mean=float(r.mean()), rate_max=float(r.max()),
+               jain_index=jain, iterations=sol.iterations, time_s=elapsed, feasible=rep.ok,
+               check_message=rep.message, n_faults=len(sol.faults()),
+               fallback_steps=_fallback_steps(sol.history), statuses=_statuses(sol.history),
+               error="", history=";".join(f"{h['objective']:.6g}" for h in sol.history))
+    if solutions_dir is not None:
+        Path(solutions_dir).mkdir(parents=True, exist_ok=True)
+        sol.save(Path(solutions_dir) / f"{case.case_id}.json")
+    return row
+
+
+# ---------------------------------------------------------------------- the CSV file
+
+def _fields(cases):
+    tags = []
+    for c in cases:
+        for k in c.tags:
+            if k not in tags and k not in CORE_FIELDS:
+                tags.append(k)
+    return CORE_FIELDS + tags + ["history"]
+
+
+def _repair(path):
+    """Cut a partial last line (a write interrupted by a kill) off the CSV at ``path``."""
+    with open(path, "rb+") as fh:
+        data = fh.read()
+        if data and not data.endswith(b"\n"):
+            cut = data.rfind(b"\n") + 1
+            fh.truncate(cut)
+            return len(data) - cut
+    return 0
+
+
+def read_rows(path):
+    """The complete rows of a sweep CSV (a partial last line is ignored), first row per case."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    seen, rows = set(), []
+    for row in csv.DictReader(io.StringIO(text)):
+        if row.get("case_id") and row["case_id"] not in seen:
+            seen.add(row["case_id"])
+            rows.append(row)
+    return rows
+
+
+def _format(value):
+    if isinstance(value, float):
+        return repr(value) if np.isfinite(value) else str(value)
+    return value
+
+
+class _Writer:
+    def __init__(self, path, fields):
+        self.path = Path(path)
+        self.fields = fields
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists() and self.path.stat().st_size > 0:
+            _repair(self.path)
+            with open(self.path, newline="") as fh:
+                header = next(csv.reader(fh), None)
+            if header is None:
+                self.path.write_text("")
+            elif header != fields:
+                raise OptionsError(
+                    f"{self.path}: its columns differ from this sweep's (a different sweep wrote it); "
+                    "use another --out or remove the file")
+        self.fh = open(self.path, "a", newline="")
+        if self.path.stat().st_size == 0:
+            self._write_line(fields)
+
+    def _write_line(self, values):
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(values)
+        self.fh.write(buf.getvalue())  # one complete line per write
+        self.fh.flush()
+        os.fsync(self.fh.fileno())
+
+    def write(self, row):
+        self._write_line([_format(row.get(f, "")) for f in self.fields])
+
+    def close(self):
+        self.fh.close()
+
+
+# ---------------------------------------------------------------------- metadata
+
+def _versions():
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("uavcvx", "numpy", "scipy", "cvxpy", "clarabel", "osqp", "highspy", "scs",
+                 "sklearn", "distributed"):
+        try:
+            mod = __import__(name)
+            out[name] = getattr(mod, "__version__", "unknown")
+        except Exception:
+            out[name] = None
+    return out
+
+
+def _git_commit():
+    try:
+        root = Path(__file__).resolve().parent.parent
+        res = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
+        if res.returncode == 0:
+            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                   capture_output=True, text=True, timeout=10).stdout.strip()
+            return res.stdout.strip() + ("+dirty" if dirty else "")
+    except Exception:
+        pass
+    return None
+
+
+def _write_sidecar(path, cases, config, done, started):
+    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": _git_commit(),
+            "started": started, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "config": config, "n_cases": len(cases), "n_done": done,
+            "cases": [dict(asdict(c), case_id=c.case_id) for c in cases]}
+    atomic_write_text(str(path) + ".json", json.dumps(meta, indent=1, default=float))
+
+
+# ---------------------------------------------------------------------- progress
+
+class _Progress:
+    def __init__(self, total, done, stream):
+        self.total, self.done, self.stream = total, done, stream
+        self.t0 = time.perf_counter()
+        self.enabled = stream is not None
+
+    def show(self, running):
+        if not self.enabled:
+            return
+        width = 30
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(round(width * frac))
+        left = self.total - self.done - running
+        el = time.perf_counter() - self.t0
+        self.stream.write(f"\r[{bar:<{width}}] {self.done}/{self.total} done, {running} running, "
+                          f"{left} left, {el:.0f} s")
+        self.stream.flush()
+
+    def finish(self):
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# ---------------------------------------------------------------------- executors
+
+def _local_pool(workers):
+    import multiprocessing as mp
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"))
+
+
+def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress=True,
+              solutions_dir=None):
+    """Run the cases of a sweep that ``out`` does not hold yet; returns all rows (dicts).
+
+    Parameters
+    ----------
+    cases : list of Case (their ``case_id`` must be distinct)
+    out : path of the CSV (created, or appended to); the sidecar is ``out + ".json"``
+    workers : int, local worker processes (default: the number of CPUs; 0 runs in this process)
+    scheduler : str, optional: address of a Dask ``distributed`` scheduler to run on instead
+    config : dict, recorded in the sidecar (the study's settings)
+    progress : bool, a progress bar on stderr
+    solutions_dir : optional directory to save each case's Solution as ``<case_id>.json``
+    """
+    cases = list(cases)
+    ids = [c.case_id for c in cases]
+    if len(set(ids)) != len(ids):
+        raise OptionsError("a sweep's cases must be distinct (two cases have the same parameters)")
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    writer = _Writer(out, _fields(cases))
+    have = {r["case_id"] for r in read_rows(out)}
+    todo = [c for c in cases if c.case_id not in have]
+    done = len(cases) - len(todo)
+    _write_sidecar(out, cases, config or {}, done, started)
+    bar = _Progress(len(cases), done, sys.stderr if progress else None)
+    sdir = str(solutions_dir) if solutions_dir is not None else None
+    try:
+        if scheduler is not None:
+            _run_dask(todo, scheduler, writer, bar, sdir)
+        elif workers == 0 or len(todo) <= 1 and workers is None:
+            for c in todo:
+                bar.show(1)
+                writer.write(run_case(c, sdir))
+                bar.done += 1
+        else:
+            _run_local(todo, workers or os.cpu_count() or 1, writer, bar, sdir)
+        bar.show(0)
+    finally:
+        bar.finish()
+        writer.close()
+        _write_sidecar(out, cases, config or {}, len(read_rows(out)), started)
+    wanted = set(ids)
+    return [r for r in read_rows(out) if r["case_id"] in wanted]
+
+
+def _run_local(todo, workers, writer, bar, sdir):
+    pending = list(reversed(todo))
+    with _local_pool(workers) as pool:
+        running = {}
+        while pending or running:
+            while pending and len(running) < workers:
+                c = pending.pop()
+                running[pool.submit(run_case, c, sdir)] = c
+            bar.show(len(running))
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                running.pop(fut)
+                writer.write(fut.result())
+                bar.done += 1
+
+
+def _run_dask(todo, address, writer, bar, sdir):
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - depends on the optional extra
+        raise OptionsError("--scheduler needs the 'distributed' package: pip install 'uavcvx[dask]'") from exc
+    with Client(address, timeout=30) as client:
+        slots = max(sum(client.nthreads().values()), 1)
+        futures = [client.submit(run_case, c, sdir, pure=False) for c in todo]
+        left = len(futures)
+        bar.show(min(left, slots))
+        for fut in as_completed(futures):
+            writer.write(fut.result())
+            bar.done += 1
+            left -= 1
+            bar.show(min(left, slots))
