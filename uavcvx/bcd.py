@@ -30,6 +30,11 @@ _DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "circle",
                  "nonconvex": "kmeans", "hybrid": "circle"}
 
 
+#: Relative decrease of the true objective treated as solver noise: a block whose optimal step
+#: changes the objective by less than this has converged, and is not retried.
+STALL = 1e-8
+
+
 def _true_objective(sc, objective, q, p, a):
     return channel.objective_value(objective, channel.user_rates(sc, q, p, a))
 
@@ -77,8 +82,8 @@ class BCDDriver:
         """Run the trajectory or power block with the retry ladder; returns (record, accepted)."""
         block = self.tblock if kind == "trajectory" else self.pblock
         radius = self.radius_q if kind == "trajectory" else self.radius_p
-        ladder = [(block, self.backend, radius), (block, self.backend, radius / 4),
-                  (block, self.backend, radius / 16)]
+        ladder = [(block, self.backend, radius)]
+        ladder += [(block, self.backend, radius / 4 ** i) for i in range(1, getattr(block, "shrink_retries", 2) + 1)]
         if self.fallback is not None:
             alt = self.fallback(kind)
             if alt is not None:
@@ -113,6 +118,13 @@ class BCDDriver:
                 record.update(accepted=True, surrogate=res.objective, radius=rad,
                               accepted_backend=res.backend, fallback_used=blk is not block)
                 return record, True
+            if rep.ok and res.status == "optimal" and np.isfinite(new) and \
+                    cur - new <= STALL * max(abs(cur), 1e-12):
+                # the block is at its optimum for this point: the solve moved it only by solver
+                # noise, so smaller regions or another backend cannot gain either
+                entry["rejected"] = "no gain (block converged)"
+                record.update(accepted=False, surrogate=float("nan"), converged=True)
+                return record, False
             reason = "infeasible by check: " + rep.message if not rep.ok else "objective decreased"
             if res.status != "optimal" or not rep.ok:
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,

@@ -335,6 +335,9 @@ def _status(info):
 class _NonconvexBlock:
     variables: tuple = ()
     block = ""
+    #: the driver's retries with a smaller trust region: none, trust-constr adapts its own region
+    #: from the initial radius, and a restart with a smaller one repeats much the same run
+    shrink_retries = 0
 
     def __init__(self, scenario, objective="min"):
         self.scenario = scenario
