@@ -22,7 +22,7 @@ COLOURS = {"static": "tab:gray", "circular": "tab:olive", "sca (pc)": "tab:blue"
 
 def settings(quick):
     if quick:
-        return {"layouts": 2, "uavs": [1, 2], "periods": {1: [20, 40], 2: [20, 40]},
+        return {"layouts": 1, "uavs": [1, 2], "periods": {1: [20, 40], 2: [20, 40]},
                 "long_periods_m1": [], "max_iter": 6, "nonconvex_max_iter": 3, "nonconvex_time_limit": 60.0}
     return {"layouts": 4, "uavs": [1, 2, 3], "periods": {m: [30, 90, 210] for m in (1, 2, 3)},
             "long_periods_m1": [400, 800], "max_iter": 40, "nonconvex_max_iter": 12,

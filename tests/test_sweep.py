@@ -1,0 +1,136 @@
+"""The sweep runner: rows complete and unique after a kill, resume, Dask = local."""
+import csv
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+import uavcvx
+from uavcvx.sweep import CORE_FIELDS, Case, read_rows, run_sweep
+
+
+def _cases(n=6):
+    out = []
+    for i in range(n):
+        sc = uavcvx.Scenario.random(3, 1 + i % 2, 10.0, rng=i)
+        out.append(Case(scenario=sc.to_dict(), method="circular" if i % 3 else "static", max_iter=3,
+                        tags={"layout": i}))
+    return out
+
+
+def _key(rows):
+    return {r["case_id"]: (r["objective"], r["iterations"], r["feasible"], r["history"], r["statuses"])
+            for r in rows}
+
+
+def _all_lines_complete(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    width = len(rows[0])
+    return all(len(r) == width for r in rows)
+
+
+def test_rows_and_sidecar(tmp_path):
+    out = tmp_path / "s.csv"
+    rows = run_sweep(_cases(3), out, workers=0, progress=False, config={"what": "test"})
+    assert len(rows) == 3
+    assert all(r["feasible"] == "True" and r["error"] == "" for r in rows)
+    header = next(csv.reader(open(out)))
+    assert header[:len(CORE_FIELDS)] == CORE_FIELDS and "layout" in header
+    import json
+    meta = json.loads(open(str(out) + ".json").read())
+    assert meta["n_cases"] == 3 and meta["n_done"] == 3 and meta["config"] == {"what": "test"}
+    assert meta["versions"]["cvxpy"] and len(meta["cases"]) == 3
+    # a second run computes nothing and returns the same rows
+    again = run_sweep(_cases(3), out, workers=0, progress=False)
+    assert _key(again) == _key(rows)
+    assert len(read_rows(out)) == 3
+
+
+def test_partial_last_line_is_repaired(tmp_path):
+    out = tmp_path / "s.csv"
+    ref = run_sweep(_cases(4), out, workers=0, progress=False)
+    text = out.read_text()
+    lines = text.splitlines(keepends=True)
+    # a kill during the last write: half a line left behind
+    out.write_text("".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])
+    assert len(read_rows(out)) == 3
+    rows = run_sweep(_cases(4), out, workers=0, progress=False)
+    assert _key(rows) == _key(ref)
+    assert _all_lines_complete(out)
+    assert len(out.read_text().splitlines()) == 5
+
+
+def test_resume_after_kill(tmp_path):
+    """A sweep process killed (SIGKILL) mid-run and run again: every case exactly once, whole."""
+    out = tmp_path / "s.csv"
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(os.path.dirname(os.path.dirname(__file__)))!r})
+        from tests.test_sweep import _cases
+        from uavcvx.sweep import run_sweep
+        run_sweep(_cases(8), {str(out)!r}, workers=0, progress=False)
+    """))
+    proc = subprocess.Popen([sys.executable, str(script)])
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline:
+            if out.exists() and len(read_rows(out)) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    before = read_rows(out)
+    assert 2 <= len(before) < 8, "the kill should land mid-sweep"
+    rows = run_sweep(_cases(8), out, workers=0, progress=False)
+    ids = [r["case_id"] for r in read_rows(out)]
+    assert len(ids) == 8 and len(set(ids)) == 8
+    assert {r["case_id"] for r in rows} == {c.case_id for c in _cases(8)}
+    assert _all_lines_complete(out)
+    # the rows written before the kill are kept unchanged
+    assert all(_key([r]) == _key([n for n in rows if n["case_id"] == r["case_id"]]) for r in before)
+    ref = run_sweep(_cases(8), tmp_path / "ref.csv", workers=0, progress=False)
+    assert {k: v[:4] for k, v in _key(rows).items()} == {k: v[:4] for k, v in _key(ref).items()}
+
+
+def test_local_processes_match_in_process(tmp_path):
+    a = run_sweep(_cases(4), tmp_path / "a.csv", workers=0, progress=False)
+    b = run_sweep(_cases(4), tmp_path / "b.csv", workers=2, progress=False)
+    assert _key(a) == _key(b)
+
+
+def test_dask_matches_local(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    local = run_sweep(_cases(4), tmp_path / "local.csv", workers=0, progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        dask = run_sweep(_cases(4), tmp_path / "dask.csv", scheduler=cluster.scheduler_address, progress=False)
+    assert _key(dask) == _key(local)
+
+
+def test_duplicate_cases_rejected(tmp_path):
+    c = _cases(1)[0]
+    with pytest.raises(uavcvx.errors.OptionsError):
+        run_sweep([c, c], tmp_path / "s.csv", workers=0, progress=False)
+
+
+def test_other_sweep_file_refused(tmp_path):
+    out = tmp_path / "s.csv"
+    out.write_text("a,b\n1,2\n")
+    with pytest.raises(uavcvx.errors.OptionsError, match="columns differ"):
+        run_sweep(_cases(1), out, workers=0, progress=False)
+
+
+def test_error_recorded_not_raised(tmp_path):
+    sc = uavcvx.Scenario.random(3, 1, 10.0, rng=0).to_dict()
+    bad = Case(scenario=sc, method="sca", init="nonexistent")
+    rows = run_sweep([bad], tmp_path / "s.csv", workers=0, progress=False)
+    assert rows[0]["feasible"] == "False" and "init" in rows[0]["error"]
