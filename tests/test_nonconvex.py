@@ -70,3 +70,14 @@ def test_nonconvex_never_below_initial_and_feasible():
     assert uavcvx.check(sc, sol).ok
     obj = [r["objective"] for r in sol.history]
     assert all(b >= a for a, b in zip(obj, obj[1:]))
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+def test_nonconvex_steps_come_from_trust_constr(objective):
+    """The direct method's steps are trust-constr's own (not all from the SCA fallback)."""
+    sc = uavcvx.Scenario.random(6, 2, 20.0, rng=1)
+    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=3)
+    for block in ("trajectory", "power"):
+        own = [h for h in sol.history[1:] if h["blocks"][block].get("accepted")
+               and h["blocks"][block]["accepted_backend"] == "trust-constr"]
+        assert own, block

@@ -124,3 +124,16 @@ def test_baselines_all_objectives(method, objective, m):
     assert _monotone(sol.history)
     if method == "static":
         assert np.allclose(sol.trajectory, sol.trajectory[:, :1])
+
+
+@pytest.mark.parametrize("backend", ["clarabel", "osqp"])
+def test_backend_steps_come_from_that_backend(backend):
+    """The fallback must not hide a broken backend: most accepted steps are the backend's own."""
+    sc = uavcvx.Scenario.random(6, 2, 30.0, rng=5)
+    sol = uavcvx.solve(sc, "sca", backend=backend, max_iter=10)
+    for block in ("trajectory", "power"):
+        recs = [h["blocks"][block] for h in sol.history[1:] if h["blocks"][block].get("accepted")]
+        own = [r for r in recs if r["accepted_backend"] == backend]
+        assert recs and len(own) >= 0.8 * len(recs), (block, [r["accepted_backend"] for r in recs])
+    errors = [f for f in sol.faults() if f["status"] == "error"]
+    assert not errors, errors

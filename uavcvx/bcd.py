@@ -19,6 +19,7 @@ from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
 from .init import INITS, initial_trajectory
+from .profiles import profile
 from .scenario import Scenario, as_rng
 from .solution import Solution
 
@@ -82,19 +83,26 @@ class BCDDriver:
         """Run the trajectory or power block with the retry ladder; returns (record, accepted)."""
         block = self.tblock if kind == "trajectory" else self.pblock
         radius = self.radius_q if kind == "trajectory" else self.radius_p
-        ladder = [(block, self.backend, radius)]
-        ladder += [(block, self.backend, radius / 4 ** i) for i in range(1, getattr(block, "shrink_retries", 2) + 1)]
+        # the fixed retry order: the region as it is, a quarter of it, a sixteenth with the
+        # backend's relaxed tolerances, then the alternative backend; then keep the previous
+        retries = getattr(block, "shrink_retries", 2)
+        ladder = [(block, self.backend, radius, None)]
+        ladder += [(block, self.backend, radius / 4 ** i, None) for i in range(1, retries + 1)]
+        if retries >= 2 and profile(f"{self.backend}_relaxed"):
+            ladder[-1] = (block, self.backend, radius / 4 ** retries, profile(f"{self.backend}_relaxed"))
         if self.fallback is not None:
             alt = self.fallback(kind)
             if alt is not None:
-                ladder.append((alt[0], alt[1], radius / 4))
+                ladder.append((alt[0], alt[1], radius / 4, None))
         q, p, a = state["q"], state["p"], state["a"]
         cur = state["objective"]
         record = {"attempts": []}
-        for i, (blk, backend, rad) in enumerate(ladder):
-            value, res = blk.solve(q, p, a, rad, backend=backend)
+        for i, (blk, backend, rad, options) in enumerate(ladder):
+            value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
             entry = res.to_dict()
             entry["radius"] = rad
+            if options:
+                entry["options"] = dict(options)
             record["attempts"].append(entry)
             if value is None:
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,

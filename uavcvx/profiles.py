@@ -25,6 +25,9 @@ DEFAULT_PROFILES = {
     "highs": {"time_limit": 120.0},
     "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": True,
              "time_limit": 60.0},
+    "clarabel_relaxed": {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "max_iter": 400},
+    "scs_relaxed": {"eps_abs": 1e-5, "eps_rel": 1e-5},
+    "osqp_relaxed": {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 40000},
     "trust_constr": {"gtol": 1e-7, "xtol": 1e-10, "barrier_tol": 1e-8, "maxiter": 200,
                      "initial_barrier_parameter": 1e-4, "initial_barrier_tolerance": 1e-4},
 }

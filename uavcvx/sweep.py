@@ -244,8 +244,8 @@ def _git_commit():
     return None
 
 
-def _write_sidecar(path, cases, config, done, started):
-    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": _git_commit(),
+def _write_sidecar(path, cases, config, done, started, commit):
+    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": commit,
             "started": started, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "config": config, "n_cases": len(cases), "n_done": done,
             "cases": [dict(asdict(c), case_id=c.case_id) for c in cases]}
@@ -304,11 +304,12 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     if len(set(ids)) != len(ids):
         raise OptionsError("a sweep's cases must be distinct (two cases have the same parameters)")
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    commit = _git_commit()  # the code the sweep's workers run (read once, at the start)
     writer = _Writer(out, _fields(cases))
     have = {r["case_id"] for r in read_rows(out)}
     todo = [c for c in cases if c.case_id not in have]
     done = len(cases) - len(todo)
-    _write_sidecar(out, cases, config or {}, done, started)
+    _write_sidecar(out, cases, config or {}, done, started, commit)
     bar = _Progress(len(cases), done, sys.stderr if progress else None)
     sdir = str(solutions_dir) if solutions_dir is not None else None
     try:
@@ -325,7 +326,7 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     finally:
         bar.finish()
         writer.close()
-        _write_sidecar(out, cases, config or {}, len(read_rows(out)), started)
+        _write_sidecar(out, cases, config or {}, len(read_rows(out)), started, commit)
     wanted = set(ids)
     return [r for r in read_rows(out) if r["case_id"] in wanted]
 

@@ -343,7 +343,7 @@ class _NonconvexBlock:
         self.scenario = scenario
         self.objective = objective
 
-    def solve(self, trajectory, power, schedule, radius=None, backend="trust-constr"):
+    def solve(self, trajectory, power, schedule, radius=None, backend="trust-constr", options=None):
         """Solve the block's NLP from the current point.
 
         ``radius`` (m for the trajectory, fraction of p_max for the power) is used as
@@ -361,7 +361,7 @@ class _NonconvexBlock:
         holder = {}
 
         def run():
-            q, p, info = prob.solve(initial_radius=radius)
+            q, p, info = prob.solve(initial_radius=radius, **(options or {}))
             holder.update(q=q, p=p, info=info)
             return info["x"], _status(info), info["nit"]
 

@@ -72,7 +72,7 @@ class SCAPowerBlock:
         self.objective = objective
         self.iu = Internal.of(scenario)
 
-    def solve(self, trajectory, power, schedule, radius, backend="clarabel"):
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``power`` (the expansion point).
 
         Parameters
@@ -107,7 +107,7 @@ class SCAPowerBlock:
         obj, extra = _objective_expr(self.objective, lb, k)
         problem = cp.Problem(obj, cons + extra)
         build = time.perf_counter() - t0
-        att = solve_cvxpy(problem, backend)
+        att = solve_cvxpy(problem, backend, **(options or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
         if not att.found:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
@@ -132,7 +132,7 @@ class QPPowerBlock:
         self._solver = None
         self._shape = None
 
-    def solve(self, trajectory, power, schedule, radius, backend="osqp"):
+    def solve(self, trajectory, power, schedule, radius, backend="osqp", options=None):
         """One linearised QP step about ``power``; same contract as :class:`SCAPowerBlock`."""
         t0 = time.perf_counter()
         sc, iu = self.scenario, self.iu
@@ -170,15 +170,21 @@ class QPPowerBlock:
         def run():
             import osqp
 
-            if self._solver is not None and self._shape == (A.shape, A.nnz):
-                self._solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
+            if options:  # other settings: a one-off workspace, the cached one is kept as it is
+                solver = osqp.OSQP()
+                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi, verbose=False,
+                             **dict(profile("osqp"), **options))
+            elif self._solver is not None and self._shape == (A.shape, A.nnz):
+                solver = self._solver
+                solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
             else:
-                self._solver = osqp.OSQP()
-                self._solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
-                                   verbose=False, warm_starting=True, raise_error=False,
-                                   **profile("osqp"))
-                self._shape = (A.shape, A.nnz)
-            res = self._solver.solve()
+                self._solver = None  # cached only once its setup has succeeded
+                solver = osqp.OSQP()
+                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
+                             verbose=False, warm_starting=True,
+                             **profile("osqp"))
+                self._solver, self._shape = solver, (A.shape, A.nnz)
+            res = solver.solve(raise_error=False)
             st = str(res.info.status).lower()
             status = "optimal" if st.startswith("solved") and "inaccurate" not in st else (
                 "inaccurate" if "inaccurate" in st else "error")

@@ -258,7 +258,7 @@ class SCATrajectoryBlock:
         return V
 
     # ---------------------------------------------------------------- solve
-    def solve(self, trajectory, power, schedule, radius, backend="clarabel"):
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``trajectory`` (the expansion point).
 
         Parameters
@@ -302,7 +302,7 @@ class SCATrajectoryBlock:
         else:
             self._problem, self._qx, self._qy = self._formulate(V)
         build = time.perf_counter() - t0
-        att = solve_cvxpy(self._problem, backend)
+        att = solve_cvxpy(self._problem, backend, **(options or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
                   "first_call": first, "parametrized": self.parametrize}
         if not att.found:
@@ -349,6 +349,7 @@ class QPTrajectoryBlock:
         self.objective = objective
         self.iu = Internal.of(scenario)
         self._solver = None
+        self._shape = None
         self.build_time = 0.0
 
     def _matrices(self, qr, grads, rates):
@@ -418,7 +419,7 @@ class QPTrajectoryBlock:
         A = sp.vstack(blocks, format="csc")
         return A, np.concatenate(lo), np.concatenate(hi), nq, nv
 
-    def solve(self, trajectory, power, schedule, radius, backend="osqp"):
+    def solve(self, trajectory, power, schedule, radius, backend="osqp", options=None):
         """One linearised QP step about ``trajectory``; same contract as the SCA block."""
         t0 = time.perf_counter()
         sc, iu = self.scenario, self.iu
@@ -452,15 +453,20 @@ class QPTrajectoryBlock:
             import osqp
 
             opts = profile("osqp")
-            reuse = self._solver is not None and self._shape == (A.shape, A.nnz)
-            if reuse:
-                self._solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
+            if options:  # other settings: a one-off workspace, the cached one is kept as it is
+                solver = osqp.OSQP()
+                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi, verbose=False,
+                             **dict(opts, **options))
+            elif self._solver is not None and self._shape == (A.shape, A.nnz):
+                solver = self._solver
+                solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
             else:
-                self._solver = osqp.OSQP()
-                self._solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
-                                   verbose=False, warm_starting=True, raise_error=False, **opts)
-                self._shape = (A.shape, A.nnz)
-            res = self._solver.solve()
+                self._solver = None  # cached only once its setup has succeeded
+                solver = osqp.OSQP()
+                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
+                             verbose=False, warm_starting=True, **opts)
+                self._solver, self._shape = solver, (A.shape, A.nnz)
+            res = solver.solve(raise_error=False)
             st = str(res.info.status).lower()
             status = "optimal" if st.startswith("solved") and "inaccurate" not in st else (
                 "inaccurate" if "inaccurate" in st else "error")

@@ -1,0 +1,180 @@
+"""Fault injection: backends patched to raise, return NaN, return an inaccurate worse point, or
+hit their time limit. The solve must still return a feasible, non-worse solution, and the
+history must show the fault."""
+import cvxpy as cp
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx import gateway
+
+_real_solve = cp.Problem.solve
+
+
+def _scenario():
+    return uavcvx.Scenario.random(4, 2, 10.0, side=1000.0, rng=5)
+
+
+def _patch_cvxpy(monkeypatch, solvers, mode, counter=None):
+    """Make cvxpy solves with a solver in ``solvers`` misbehave in the given ``mode``."""
+    def fake(self, *args, **kwargs):
+        if kwargs.get("solver") not in solvers:
+            return _real_solve(self, *args, **kwargs)
+        if counter is not None:
+            counter.append(kwargs.get("solver"))
+        if mode == "raise":
+            raise RuntimeError("injected backend crash")
+        if mode == "solver_error":
+            raise cp.error.SolverError("injected solver error")
+        if mode == "time_limit":
+            self._status = cp.USER_LIMIT
+            for v in self.variables():
+                v.value = None
+            return None
+        out = _real_solve(self, *args, **kwargs)
+        if mode == "nan":
+            for v in self.variables():  # past cvxpy's setter, as a solver's own output would be
+                v._value = np.full(v.shape, np.nan)
+        elif mode == "worse":
+            rng = np.random.default_rng(0)
+            for v in self.variables():
+                if v.value is not None:
+                    v.value = v.value + 0.3 * rng.standard_normal(v.shape)
+            self._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+
+
+def _assert_safe(sc, sol, needle=None):
+    assert uavcvx.check(sc, sol).ok
+    objs = [h["objective"] for h in sol.history]
+    assert all(b >= a - 1e-9 * abs(a) for a, b in zip(objs, objs[1:])), objs
+    assert sol.objective >= sol.initial_objective - 1e-12
+    faults = sol.faults()
+    assert faults, "the fault must be recorded in the history"
+    if needle is not None:
+        assert any(needle in (f.get("error", "") + f.get("status", "")) for f in faults), faults
+    return faults
+
+
+@pytest.mark.parametrize("mode,needle", [("raise", "injected backend crash"),
+                                         ("solver_error", "injected solver error"),
+                                         ("nan", "non-finite"), ("time_limit", "time_limit"),
+                                         ("worse", "inaccurate")])
+def test_clarabel_faults_fall_back_to_scs(monkeypatch, mode, needle):
+    sc = _scenario()
+    calls = []
+    _patch_cvxpy(monkeypatch, {"CLARABEL"}, mode, calls)
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    faults = _assert_safe(sc, sol, needle)
+    assert calls, "the patched backend was called"
+    # each failing Clarabel step was retried (smaller region, relaxed tolerances) before SCS
+    first = sol.history[1]["blocks"]["trajectory"]["attempts"]
+    assert [a["backend"] for a in first][:3] == ["clarabel"] * 3
+    assert "options" in first[2]  # the relaxed-tolerance attempt
+    if mode != "worse":
+        assert first[-1]["backend"] == "scs"
+        assert any(f["action"] == "retry" for f in faults)
+
+
+def test_every_backend_failing_keeps_the_initial_point(monkeypatch):
+    sc = _scenario()
+    _patch_cvxpy(monkeypatch, {"CLARABEL", "SCS"}, "raise")
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    faults = _assert_safe(sc, sol, "injected")
+    assert any(f["action"] == "kept previous" for f in faults)
+    assert sol.objective == pytest.approx(sol.initial_objective, rel=1e-12)
+
+
+def test_schedule_solver_failure_falls_back(monkeypatch):
+    sc = _scenario()
+    _patch_cvxpy(monkeypatch, {"HIGHS"}, "raise")
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    faults = _assert_safe(sc, sol, "injected")
+    assert any(f["block"] == "schedule" for f in faults)
+
+
+def test_all_schedule_solvers_failing_still_feasible(monkeypatch):
+    sc = _scenario()
+    _patch_cvxpy(monkeypatch, {"HIGHS", "CLARABEL", "SCS"}, "raise")
+    sol = uavcvx.solve(sc, "static", max_iter=2)
+    assert uavcvx.check(sc, sol).ok
+    assert sol.faults()
+
+
+@pytest.mark.parametrize("mode", ["raise", "nan"])
+def test_osqp_faults_fall_back_to_clarabel(monkeypatch, mode):
+    import osqp
+
+    real = osqp.OSQP.solve
+
+    def fake(self, *a, **k):
+        if mode == "raise":
+            raise RuntimeError("injected osqp crash")
+        res = real(self, *a, **k)
+        res.x[:] = np.nan
+        return res
+
+    monkeypatch.setattr(osqp.OSQP, "solve", fake)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", backend="osqp", max_iter=2)
+    _assert_safe(sc, sol, "injected osqp crash" if mode == "raise" else "non-finite")
+    used = {a["backend"] for h in sol.history[1:] for a in h["blocks"]["trajectory"]["attempts"]}
+    assert used == {"osqp", "clarabel"}
+
+
+@pytest.mark.parametrize("mode", ["raise", "nan"])
+def test_trust_constr_faults(monkeypatch, mode):
+    from uavcvx.blocks import nonconvex
+
+    real = nonconvex.minimize
+
+    def fake(*a, **k):
+        if mode == "raise":
+            raise np.linalg.LinAlgError("injected trust-constr failure")
+        res = real(*a, **dict(k, options=dict(k["options"], maxiter=3)))
+        res.x = np.full_like(res.x, np.nan)
+        return res
+
+    monkeypatch.setattr(nonconvex, "minimize", fake)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=2)
+    _assert_safe(sc, sol, "injected" if mode == "raise" else "non-finite")
+    # the hybrid polish fails the same way and keeps the SCA result
+    ref = uavcvx.solve(sc, "sca", max_iter=2)
+    hyb = uavcvx.solve(sc, "hybrid", max_iter=2)
+    assert uavcvx.check(sc, hyb).ok and hyb.objective >= ref.objective - 1e-12
+    assert any(f["block"] == "joint" for f in hyb.faults())
+
+
+def test_real_time_limit(monkeypatch):
+    """A genuinely tiny Clarabel time limit (not a patch of the result)."""
+    real = gateway.profile
+
+    def tiny(name):
+        d = real(name)
+        if name == "clarabel":
+            d["time_limit"] = 1e-7
+        return d
+
+    monkeypatch.setattr(gateway, "profile", tiny)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    _assert_safe(sc, sol, "time_limit")
+
+
+def test_inaccurate_but_better_step_is_accepted_and_recorded(monkeypatch):
+    """An 'inaccurate' status with a genuinely good point: accepted after the objective check."""
+    def fake(self, *args, **kwargs):
+        out = _real_solve(self, *args, **kwargs)
+        if kwargs.get("solver") == "CLARABEL":
+            self._status = cp.OPTIMAL_INACCURATE
+        return out
+
+    monkeypatch.setattr(cp.Problem, "solve", fake)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    faults = _assert_safe(sc, sol)
+    assert any(f["action"].startswith("accepted") for f in faults)
+    assert sol.objective > sol.initial_objective
