@@ -53,3 +53,17 @@ def test_init_array_validation():
         initial_trajectory(sc, np.zeros((1, 2, 2)))
     with pytest.raises(uavcvx.OptionsError, match="init"):
         initial_trajectory(sc, "spiral")
+
+
+def test_more_uavs_than_users_on_one_spot():
+    """Found by the property tests: K = 1, M = 3 put all K-means centres on one point."""
+    sc = uavcvx.Scenario(users=[[31.8, 13.5]], n_uavs=3, period=5.0, n_slots=10, altitude=10.0,
+                         v_max=20.0, d_min=10.0, p_max=1e-9)
+    for init in ("static", "kmeans", "kmeans_noga", "hover", "circle"):
+        q = initial_trajectory(sc, init, rng=0)
+        rep = uavcvx.check(sc, trajectory=q, power=np.full((3, 10), sc.p_max), schedule=np.zeros((3, 1, 10)))
+        assert rep.ok, (init, rep.message)
+    from uavcvx.init import separate
+    pts = separate(np.zeros((6, 2)), 50.0, np.random.default_rng(0), max_rounds=1)
+    d = [np.linalg.norm(pts[i] - pts[j]) for i in range(6) for j in range(i + 1, 6)]
+    assert min(d) >= 50.0

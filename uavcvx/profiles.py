@@ -21,7 +21,7 @@ __all__ = ["DEFAULT_PROFILES", "profile", "profiles_path"]
 DEFAULT_PROFILES = {
     "clarabel": {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8, "max_iter": 200,
                  "time_limit": 120.0},
-    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 50000, "time_limit_secs": 120.0},
+    "scs": {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 20000, "time_limit_secs": 60.0},
     "highs": {"time_limit": 120.0},
     "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": True,
              "time_limit": 60.0},

@@ -7,12 +7,14 @@ import numpy as np
 MARGIN = 1e-7
 
 
-def separate(points, d_min, rng, max_rounds=10_000):
+def separate(points, d_min, rng, max_rounds=2_000):
     """Move points (shape (M, 2) [m]) apart until every pair is at least ``d_min`` apart.
 
     Each round pushes every too-close pair apart symmetrically along its connecting line (a
-    random direction for coincident points). The result moves as little as this simple scheme
-    allows; it always terminates with a feasible arrangement for finite ``d_min``.
+    random direction for coincident points). If that has not settled after ``max_rounds``
+    rounds (it can cycle when several points start on top of each other), the points are put
+    on a circle about their centroid, in their angular order, with neighbours just over
+    ``d_min`` apart: a feasible arrangement always comes back for finite ``d_min``.
     """
     pts = np.array(points, dtype=float, copy=True)
     m = pts.shape[0]
@@ -38,7 +40,19 @@ def separate(points, d_min, rng, max_rounds=10_000):
                 moved = True
         if not moved:
             return pts
-    raise RuntimeError("separate: did not converge")  # pragma: no cover
+    return _on_circle(np.asarray(points, dtype=float), target * (1.0 + 10 * MARGIN))
+
+
+def _on_circle(points, spacing):
+    m = points.shape[0]
+    c = points.mean(axis=0)
+    d = points - c
+    order = np.argsort(np.arctan2(d[:, 1], d[:, 0]) + 1e-12 * np.arange(m))
+    radius = spacing / (2.0 * np.sin(np.pi / m)) if m > 2 else spacing / 2.0
+    out = np.empty_like(points)
+    ang = 2 * np.pi * np.arange(m) / m
+    out[order] = c + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    return out
 
 
 def hover_trajectory(points, n_slots):
