@@ -319,6 +319,13 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         raise OptionsError(f"tol: expected a non-negative number, got {tol!r}")
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
         raise OptionsError(f"max_iter: expected a non-negative integer, got {max_iter!r}")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and not isinstance(time_limit, bool)
+                                       and time_limit > 0 and not np.isnan(time_limit)):
+        raise OptionsError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
+    if not isinstance(power_control, (bool, np.bool_)):
+        raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
+    if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
+        raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     if isinstance(init, str) and init == "best":

@@ -10,8 +10,19 @@ from .errors import UavcvxError
 from .init import INITS
 
 
+class _UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error becomes one line (printed by :func:`main`), not a usage dump."""
+
+    def error(self, message):
+        raise _UsageError(f"{self.prog}: {message}")
+
+
 def _parser():
-    ap = argparse.ArgumentParser(prog="uavcvx", description="Multi-UAV trajectory, scheduling and power design.")
+    ap = _Parser(prog="uavcvx", description="Multi-UAV trajectory, scheduling and power design.")
     sub = ap.add_subparsers(dest="command", required=True)
     s = sub.add_parser("solve", help="solve a scenario (the built-in default if none is given)")
     s.add_argument("scenario", nargs="?", help="scenario TOML file (default: 3 UAVs, 6 users, T = 90 s)")
@@ -31,16 +42,15 @@ def _parser():
     return ap
 
 
-class _Parser(argparse.ArgumentParser):
-    pass
-
-
 def main(argv=None) -> int:
     ap = _parser()
     try:
         args = ap.parse_args(argv)
-    except SystemExit as exc:  # argparse already printed a one-line usage error
-        return int(exc.code or 0) if exc.code in (0, None) else 2
+    except _UsageError as exc:
+        print(f"uavcvx: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
     try:
         return _run(args)
     except UavcvxError as exc:
