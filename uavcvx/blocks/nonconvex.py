@@ -22,7 +22,7 @@ import warnings
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import Bounds, LinearConstraint, NonlinearConstraint, minimize
+from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 from scipy.sparse.linalg import LinearOperator
 
 from .. import channel
@@ -264,12 +264,15 @@ class NonconvexProblem:
         return cons
 
     def bounds(self):
-        lo = np.full(self.size, -np.inf)
-        hi = np.full(self.size, np.inf)
-        if self.use_p:
-            lo[self.nq:self.nq + self.np_] = 0.0
-            hi[self.nq:self.nq + self.np_] = 1.0
-        return Bounds(lo, hi)
+        """The power limits ``0 <= p <= 1`` (units of P_max) as a scaled ``LinearConstraint``
+        (one unit of its slack is SLACK_UNIT of P_max; trust-constr would start the slack of a
+        plain bound at a whole P_max), or None without power variables."""
+        if not self.use_p:
+            return None
+        rows = np.arange(self.np_)
+        a = sp.csr_matrix((np.full(self.np_, 1.0 / SLACK_UNIT), (rows, self.nq + rows)),
+                          shape=(self.np_, self.size))
+        return LinearConstraint(a, 0.0, 1.0 / SLACK_UNIT)
 
     # ------------------------------------------------------------------ solve
     def variable_scale(self):
@@ -305,14 +308,14 @@ class NonconvexProblem:
                                        jac=lambda z: c.jac(d * z) @ dm,
                                        hess=lambda z, v: scale_hess(c.hess(d * z, v)))
 
-        cons = [LinearConstraint(c.A @ dm, c.lb, c.ub) if isinstance(c, LinearConstraint) else nonlinear(c)
-                for c in self.constraints()]
         b = self.bounds()
+        cons = [LinearConstraint(c.A @ dm, c.lb, c.ub) if isinstance(c, LinearConstraint) else nonlinear(c)
+                for c in self.constraints() + ([b] if b is not None else [])]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
                            jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
-                           constraints=cons, bounds=Bounds(b.lb / d, b.ub / d), options=opts)
+                           constraints=cons, options=opts)
         x = d * res.x
         q, p, _ = self.unpack(x)
         q = q.copy()
