@@ -58,9 +58,26 @@ def test_hybrid_never_below_sca_and_feasible(objective):
     assert uavcvx.check(sc, hyb).ok
     polish = [r for r in hyb.history if r.get("phase") == "polish"]
     assert polish, "the hybrid must record its polish rounds"
-    # the KKT residual reported by trust-constr for the joint polish is recorded and finite
     kkt = polish[0]["blocks"]["joint"]["extras"].get("optimality")
     assert kkt is not None and np.isfinite(kkt)
+
+
+#: Tolerance on trust-constr's first-order optimality (KKT) residual at the hybrid's last polish
+#: solve: the infinity norm of the Lagrangian's gradient in the solver's scaled variables
+#: (positions in steps V_max delta_t, powers in P_max, rates in bps/Hz). The polish stops at its
+#: iteration limit rather than at gtol; the residuals measured on 18 small cases (3 objectives,
+#: M = 1..3) were 1e-8 to 2.1e-3.
+KKT_TOL = 1e-2
+
+
+@pytest.mark.parametrize("objective,m", [("min", 1), ("min", 2), ("pf", 2), ("mean", 2), ("min", 3)])
+def test_kkt_residual_small_at_hybrid_result(objective, m):
+    sc = uavcvx.Scenario.random(5, m, 12.0, side=1000.0, rng=1)
+    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=15)
+    polish = [r for r in hyb.history if r.get("phase") == "polish"]
+    ex = polish[-1]["blocks"]["joint"]["extras"]
+    assert ex["optimality"] <= KKT_TOL, ex
+    assert uavcvx.check(sc, hyb).ok
 
 
 def test_nonconvex_never_below_initial_and_feasible():
