@@ -137,3 +137,16 @@ def test_backend_steps_come_from_that_backend(backend):
         assert recs and len(own) >= 0.8 * len(recs), (block, [r["accepted_backend"] for r in recs])
     errors = [f for f in sol.faults() if f["status"] == "error"]
     assert not errors, errors
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("m", [4, 5])
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+@pytest.mark.parametrize("method,backend", [("sca", "clarabel"), ("sca", "osqp"), ("nonconvex", "clarabel"),
+                                            ("hybrid", "clarabel")])
+def test_four_and_five_uavs(m, objective, method, backend):
+    sc = uavcvx.Scenario.random(7, m, 8.0, side=2000.0, rng=m)
+    sol = uavcvx.solve(sc, method, objective, backend=backend, max_iter=2, polish_rounds=1)
+    assert uavcvx.check(sc, sol).ok
+    assert _monotone(sol.history)
+    assert sol.objective >= sol.initial_objective
