@@ -9,7 +9,6 @@ min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). For M = 1 the periods go up
 """
 from __future__ import annotations
 
-import numpy as np
 
 from studies import _common as c
 

@@ -1,7 +1,12 @@
-"""Result record shared by every block."""
+"""Result record shared by every block, and the persistent OSQP workspace of the QP blocks."""
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..profiles import profile
 
 
 @dataclass
@@ -44,3 +49,45 @@ class BlockResult:
         d["extras"] = {k: v for k, v in self.extras.items()
                        if isinstance(v, (int, float, str, bool, type(None)))}
         return d
+
+
+class OSQPWorkspace:
+    """One OSQP workspace kept across calls: while the sparsity pattern of ``P`` and ``A`` is
+    unchanged, later calls only update the data and OSQP warm-starts from its last solution."""
+
+    def __init__(self):
+        self._solver = None
+        self._pattern = None
+
+    def solve(self, P, q, A, lo, hi, options=None):
+        """Solve ``min 1/2 x'Px + q'x s.t. lo <= Ax <= hi``; returns ``(x or None, status, iterations)``.
+
+        ``options`` (OSQP settings) give a one-off workspace; the cached one is left as it is.
+        """
+        import osqp
+
+        pu = sp.triu(P, format="csc")
+        pattern = (A.shape, A.nnz, pu.nnz)
+        if options:
+            solver = osqp.OSQP()
+            solver.setup(P=pu, q=q, A=A, l=lo, u=hi, verbose=False, **dict(profile("osqp"), **options))
+        elif self._solver is not None and self._pattern == pattern:
+            solver = self._solver
+            solver.update(q=q, l=lo, u=hi, Ax=A.data, Px=pu.data)
+        else:
+            self._solver = None  # cached only once its setup has succeeded
+            solver = osqp.OSQP()
+            solver.setup(P=pu, q=q, A=A, l=lo, u=hi, verbose=False, warm_starting=True, **profile("osqp"))
+            self._solver, self._pattern = solver, pattern
+        res = solver.solve(raise_error=False)
+        st = str(res.info.status).lower()
+        if "time" in st:
+            status = "time_limit"
+        elif "inaccurate" in st:
+            status = "inaccurate"
+        elif st.startswith("solved"):
+            status = "optimal"
+        else:
+            status = "error"
+        x = None if res.x is None else np.asarray(res.x)
+        return x, status, int(res.info.iter)

@@ -26,9 +26,8 @@ import scipy.sparse as sp
 from ..derivatives import Internal, RateModel
 from ..errors import OptionsError
 from ..gateway import call_backend, solve_cvxpy
-from ..profiles import profile
 from ..units import LOG2E
-from .base import BlockResult
+from .base import BlockResult, OSQPWorkspace
 from .trajectory import _objective_expr, _objective_np
 
 __all__ = ["SCAPowerBlock", "QPPowerBlock", "power_lower_bound"]
@@ -129,8 +128,7 @@ class QPPowerBlock:
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
-        self._solver = None
-        self._shape = None
+        self._workspace = OSQPWorkspace()
 
     def solve(self, trajectory, power, schedule, radius, backend="osqp", options=None):
         """One linearised QP step about ``power``; same contract as :class:`SCAPowerBlock`."""
@@ -168,27 +166,7 @@ class QPPowerBlock:
         build = time.perf_counter() - t0
 
         def run():
-            import osqp
-
-            if options:  # other settings: a one-off workspace, the cached one is kept as it is
-                solver = osqp.OSQP()
-                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi, verbose=False,
-                             **dict(profile("osqp"), **options))
-            elif self._solver is not None and self._shape == (A.shape, A.nnz):
-                solver = self._solver
-                solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
-            else:
-                self._solver = None  # cached only once its setup has succeeded
-                solver = osqp.OSQP()
-                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
-                             verbose=False, warm_starting=True,
-                             **profile("osqp"))
-                self._solver, self._shape = solver, (A.shape, A.nnz)
-            res = solver.solve(raise_error=False)
-            st = str(res.info.status).lower()
-            status = "optimal" if st.startswith("solved") and "inaccurate" not in st else (
-                "inaccurate" if "inaccurate" in st else "error")
-            return (None if res.x is None else np.asarray(res.x)), status, int(res.info.iter)
+            return self._workspace.solve(Pm, qv, A, lo, hi, options)
 
         x, att = call_backend("osqp", run)
         if x is None:

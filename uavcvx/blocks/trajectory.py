@@ -29,9 +29,8 @@ import scipy.sparse as sp
 from ..derivatives import Internal, RateModel
 from ..errors import OptionsError
 from ..gateway import call_backend, solve_cvxpy
-from ..profiles import profile
 from ..units import LENGTH_SCALE, LOG2E
-from .base import BlockResult
+from .base import BlockResult, OSQPWorkspace
 
 __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
            "POWER_FLOOR", "FEAS_MARGIN"]
@@ -187,7 +186,7 @@ class SCATrajectoryBlock:
     def _formulate(self, P):
         sc, iu = self.scenario, self.iu
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
-        mn, kn = m * n, k * n
+        mn = m * n
         tile = self._tile
         qx = cp.Variable(mn, name="qx")
         qy = cp.Variable(mn, name="qy")
@@ -348,8 +347,7 @@ class QPTrajectoryBlock:
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
-        self._solver = None
-        self._shape = None
+        self._workspace = OSQPWorkspace()
         self.build_time = 0.0
 
     def _matrices(self, qr, grads, rates):
@@ -450,29 +448,7 @@ class QPTrajectoryBlock:
         build = time.perf_counter() - t0
 
         def run():
-            import osqp
-
-            opts = profile("osqp")
-            if options:  # other settings: a one-off workspace, the cached one is kept as it is
-                solver = osqp.OSQP()
-                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi, verbose=False,
-                             **dict(opts, **options))
-            elif self._solver is not None and self._shape == (A.shape, A.nnz):
-                solver = self._solver
-                solver.update(q=qv, l=lo, u=hi, Ax=A.data, Px=sp.triu(Pm, format="csc").data)
-            else:
-                self._solver = None  # cached only once its setup has succeeded
-                solver = osqp.OSQP()
-                solver.setup(P=sp.triu(Pm, format="csc"), q=qv, A=A, l=lo, u=hi,
-                             verbose=False, warm_starting=True, **opts)
-                self._solver, self._shape = solver, (A.shape, A.nnz)
-            res = solver.solve(raise_error=False)
-            st = str(res.info.status).lower()
-            status = "optimal" if st.startswith("solved") and "inaccurate" not in st else (
-                "inaccurate" if "inaccurate" in st else "error")
-            if "time" in st:
-                status = "time_limit"
-            return (None if res.x is None else np.asarray(res.x)), status, int(res.info.iter)
+            return self._workspace.solve(Pm, qv, A, lo, hi, options)
 
         x, att = call_backend("osqp", run)
         if x is None:
