@@ -77,6 +77,7 @@ class BCDDriver:
         self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
         self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.altitude)
         self.radius_p = 0.5
+        self.radius_p_max = 1.0
 
     # ------------------------------------------------------------------ one block, with retries
     def _try_block(self, kind, state, faults):
@@ -105,6 +106,12 @@ class BCDDriver:
                 entry["options"] = dict(options)
             record["attempts"].append(entry)
             if value is None:
+                if res.status == "error" and blk is block:
+                    # the backend broke down at this radius: do not grow back to it in this run
+                    if kind == "trajectory":
+                        self.radius_q_max = min(self.radius_q_max, max(rad / 2, 1e-3))
+                    else:
+                        self.radius_p_max = min(self.radius_p_max, max(rad / 2, 1e-6))
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": res.extras.get("error", ""), "action": "retry" if i + 1 < len(ladder) else "kept previous"})
                 continue
@@ -118,7 +125,7 @@ class BCDDriver:
                 if kind == "trajectory":
                     self.radius_q = min(2 * rad, self.radius_q_max) if good else max(rad, 1e-3)
                 else:
-                    self.radius_p = min(2 * rad, 1.0) if good else max(rad, 1e-6)
+                    self.radius_p = min(2 * rad, self.radius_p_max) if good else max(rad, 1e-6)
                 if res.status != "optimal":
                     faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                    "error": "", "action": "accepted (objective checked)"})

@@ -19,13 +19,13 @@ else:  # pragma: no cover
 __all__ = ["DEFAULT_PROFILES", "profile", "profiles_path"]
 
 DEFAULT_PROFILES = {
-    "clarabel": {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8, "max_iter": 200,
+    "clarabel": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 100,
                  "time_limit": 120.0},
-    "scs": {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 20000, "time_limit_secs": 60.0},
+    "scs": {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 20000, "time_limit_secs": 30.0},
     "highs": {"time_limit": 120.0},
     "osqp": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iter": 20000, "polishing": True,
              "time_limit": 60.0},
-    "clarabel_relaxed": {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "max_iter": 400},
+    "clarabel_relaxed": {"tol_gap_abs": 1e-5, "tol_gap_rel": 1e-5, "tol_feas": 1e-5, "max_iter": 400},
     "scs_relaxed": {"eps_abs": 1e-5, "eps_rel": 1e-5},
     "osqp_relaxed": {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 40000},
     "trust_constr": {"gtol": 1e-7, "xtol": 1e-10, "barrier_tol": 1e-8, "maxiter": 200,
