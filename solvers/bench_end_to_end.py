@@ -28,7 +28,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 GRID = [  # (M, K, N, methods)
     (2, 6, 100, ("sca", "hybrid", "nonconvex")),
-    (3, 6, 240, ("sca", "hybrid", "nonconvex")),
+    (3, 6, 240, ("sca", "hybrid")),  # nonconvex: see the per-block benchmark (minutes per run here)
     (3, 10, 400, ("sca", "hybrid")),
     (5, 20, 400, ("sca",)),
 ]
