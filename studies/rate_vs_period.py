@@ -2,7 +2,7 @@
 
 Methods: static hovering, circular ([23]'s circle packing), sca with and without power control,
 nonconvex (the seed's direct trust-constr BCD from K-means + GA) and hybrid, averaged over random
-layouts (K = 6, 2 km square, N = 2T), with the spread (min-max band) and the upper bound
+layouts (K = 6, 2 km square, N = 2T; 4 layouts for M = 1, 2 and 2 for M = 3), with the spread (min-max band) and the upper bound
 min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). For M = 1 the periods go up to 800 s.
 
     python -m studies.rate_vs_period [--quick] [--scheduler ADDRESS] [--workers N]
@@ -21,9 +21,10 @@ COLOURS = {"static": "tab:gray", "circular": "tab:olive", "sca (pc)": "tab:blue"
 
 def settings(quick):
     if quick:
-        return {"layouts": 1, "uavs": [1, 2], "periods": {1: [20, 40], 2: [20, 40]},
+        return {"layouts": {1: 1, 2: 1}, "uavs": [1, 2], "periods": {1: [20, 40], 2: [20, 40]},
                 "long_periods_m1": [], "max_iter": 6, "nonconvex_max_iter": 3, "nonconvex_time_limit": 60.0}
-    return {"layouts": 4, "uavs": [1, 2, 3], "periods": {m: [30, 90, 210] for m in (1, 2, 3)},
+    # M = 3 on two layouts only: its nonconvex and hybrid runs take minutes each
+    return {"layouts": {1: 4, 2: 4, 3: 2}, "uavs": [1, 2, 3], "periods": {m: [30, 90, 210] for m in (1, 2, 3)},
             "long_periods_m1": [400, 800], "max_iter": 40, "nonconvex_max_iter": 12,
             "nonconvex_time_limit": 120.0}
 
@@ -33,7 +34,7 @@ def cases(quick):
     out = []
     for m in s["uavs"]:
         for t in s["periods"][m]:
-            for lay in range(s["layouts"]):
+            for lay in range(s["layouts"][m]):
                 for meth, pc in METHODS:
                     if m == 1 and not pc:
                         continue  # one UAV: full power is optimal, the two schemes coincide
@@ -43,7 +44,7 @@ def cases(quick):
                                       options={"time_limit": s["nonconvex_time_limit"]} if nc else {}))
         if m == 1:
             for t in s["long_periods_m1"]:
-                for lay in range(s["layouts"]):
+                for lay in range(s["layouts"][1]):
                     for meth in ("static", "circular", "sca"):
                         out.append(c.case(lay, 6, 1, float(t), meth, max_iter=s["max_iter"]))
     return out, s

@@ -5,7 +5,8 @@ import pytest
 
 from uavcvx.sweep import read_rows
 
-STUDIES = ["rate_vs_period", "trajectories", "sca_vs_nonconvex", "initialisation", "objectives", "convergence"]
+STUDIES = ["rate_vs_period", "trajectories", "sca_vs_nonconvex", "initialisation", "objectives", "convergence",
+           "sca_baselines"]
 
 
 @pytest.mark.slow
