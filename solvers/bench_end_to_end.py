@@ -83,10 +83,12 @@ def _run(spec):
                 fallback_steps=fb)
 
 
-def specs(parts, quick, naive_iters, scaling_iters):
+def specs(parts, quick, naive_iters, scaling_iters, sizes=None):
     out = []
     if "grid" in parts:
         grid = [(2, 4, 30, ("sca", "hybrid", "nonconvex"))] if quick else GRID
+        if sizes:
+            grid = [g for g in grid if g[:3] in sizes]
         for m, k, n, methods in grid:
             for meth in methods:
                 out.append({"part": "grid", "M": m, "K": k, "N": n, "method": meth, "implementation": "package",
@@ -154,15 +156,26 @@ def main(argv=None):
     ap.add_argument("--parts", default="grid,naive,scaling")
     ap.add_argument("--naive-iters", type=int, default=5)
     ap.add_argument("--scaling-iters", type=int, default=4)
+    ap.add_argument("--sizes", default=None, help="grid sizes to run, e.g. 3x10x400,5x20x400 (default: all)")
+    ap.add_argument("--append", action="store_true", help="add the rows to an existing CSV (plot from all)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     out = args.out or RESULTS / ("bench_end_to_end_quick.csv" if args.quick else "bench_end_to_end.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
+    sizes = {tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")} if args.sizes else None
     rows = []
-    with open(out, "w", newline="") as fh:
+    if args.append and out.exists():
+        with open(out, newline="") as fh:
+            for r in csv.DictReader(fh):
+                rows.append({k: (r[k] if k in ("part", "method", "implementation") else
+                                 r[k] == "True" if k == "feasible" else
+                                 int(float(r[k])) if k in ("M", "K", "N", "max_iter", "iterations", "fallback_steps")
+                                 else float(r[k])) for k in r})
+    with open(out, "a" if args.append else "w", newline="") as fh:
         w = csv.DictWriter(fh, FIELDS, extrasaction="ignore", lineterminator="\n")
-        w.writeheader()
-        for spec in specs(args.parts.split(","), args.quick, args.naive_iters, args.scaling_iters):
+        if not (args.append and rows):
+            w.writeheader()
+        for spec in specs(args.parts.split(","), args.quick, args.naive_iters, args.scaling_iters, sizes):
             with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:  # fresh process per run
                 r = pool.submit(_run, spec).result()
             rows.append(r)
