@@ -119,10 +119,15 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--nonconvex-max-n", type=int, default=240,
                     help="run the trust-constr blocks only up to this N (they take minutes beyond)")
+    ap.add_argument("--sizes", default=None, help="grid sizes to run, e.g. 2x6x100,3x6x240 (default: all)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     out = args.out or RESULTS / ("bench_blocks_quick.csv" if args.quick else "bench_blocks.csv")
-    run(QUICK_GRID if args.quick else GRID, 2 if args.quick else args.repeats, args.nonconvex_max_n, out)
+    grid = QUICK_GRID if args.quick else GRID
+    if args.sizes:
+        wanted = {tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")}
+        grid = [g for g in grid if g in wanted]
+    run(grid, 2 if args.quick else args.repeats, args.nonconvex_max_n, out)
     print(f"wrote {out} and {out.with_suffix('.png')}")
 
 
