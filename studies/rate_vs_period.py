@@ -69,7 +69,7 @@ def plot(rows, out_dir):
         ax.set_xlabel("period T [s]")
         ax.set_ylabel("max-min rate [bps/Hz]")
         ax.grid(alpha=0.3)
-    axes[0][0].legend(fontsize=7)
+    axes[0][-1].legend(fontsize=7)  # the panel with every method (M = 1 has no full-power curve)
     fig.tight_layout()
     return fig
 
