@@ -17,7 +17,7 @@ import numpy as np
 
 from uavcvx.blocks.base import BlockResult
 from uavcvx.blocks.power import power_lower_bound
-from uavcvx.blocks.trajectory import FEAS_MARGIN, POWER_FLOOR, trajectory_lower_bound
+from uavcvx.blocks.trajectory import FEAS_MARGIN, POWER_FLOOR, _objective_np, trajectory_lower_bound
 from uavcvx.derivatives import Internal
 from uavcvx.gateway import solve_cvxpy
 from uavcvx.units import LENGTH_SCALE, LOG2E
@@ -34,12 +34,26 @@ def _finish(objective, lb_k, k):
     return cp.Maximize(sum(cp.log(lb) for lb in lb_k)), []
 
 
-def _score(objective, r):
-    if objective == "min":
-        return float(np.min(r))
-    if objective == "mean":
-        return float(np.mean(r))
-    return float(np.sum(np.log(r))) if np.all(r > 0) else -np.inf
+def _solve_model(block, lb_k, cons, t0, backend, options):
+    """Add the objective, build the problem and solve it: ``(attempt, build time, failure)``,
+    ``failure`` being the BlockResult to return when nothing was found (else None)."""
+    lbs = [cp.Constant(0.0) if isinstance(lb, int) else lb for lb in lb_k]
+    obj, extra = _finish(block.objective, lbs, len(lbs))
+    problem = cp.Problem(obj, cons + extra)
+    build = time.perf_counter() - t0
+    att = solve_cvxpy(problem, backend, **(options or {}))
+    if att.found:
+        return att, build, None
+    return att, build, BlockResult(block.block, backend, att.status, False, build_time=build,
+                                   solve_time=att.solve_time,
+                                   extras={"error": att.error, "wall_time": att.wall_time})
+
+
+def _found(block, value, lower_bound, att, build, backend):
+    return value, BlockResult(block.block, backend, att.status, True,
+                              objective=_objective_np(block.objective, lower_bound), build_time=build,
+                              solve_time=att.solve_time, iterations=att.iterations,
+                              extras={"wall_time": att.wall_time})
 
 
 class NaiveTrajectoryBlock:
@@ -108,20 +122,13 @@ class NaiveTrajectoryBlock:
                 for n in range(n_):
                     dd = qr[i, n] - qr[j, n]
                     cons.append(-float(dd @ dd) + 2 * dd @ (q[i][n] - q[j][n]) >= d2)
-        obj, extra = _finish(self.objective, [lb if not isinstance(lb, int) else cp.Constant(0.0) for lb in lb_k], k_)
-        problem = cp.Problem(obj, cons + extra)
-        build = time.perf_counter() - t0
-        att = solve_cvxpy(problem, backend, **(options or {}))
-        if not att.found:
-            return None, BlockResult(self.block, backend, att.status, False, build_time=build,
-                                     solve_time=att.solve_time, extras={"error": att.error, "wall_time": att.wall_time})
+        att, build, failure = _solve_model(self, lb_k, cons, t0, backend, options)
+        if failure is not None:
+            return None, failure
         qn = np.stack([v.value for v in q])
         qn[:, -1] = qn[:, 0]
         q_m = iu.q_out(qn)
-        lbv = trajectory_lower_bound(sc, q_m, trajectory, power, a)
-        return q_m, BlockResult(self.block, backend, att.status, True, objective=_score(self.objective, lbv),
-                                build_time=build, solve_time=att.solve_time, iterations=att.iterations,
-                                extras={"wall_time": att.wall_time})
+        return _found(self, q_m, trajectory_lower_bound(sc, q_m, trajectory, power, a), att, build, backend)
 
 
 class NaivePowerBlock:
@@ -162,15 +169,8 @@ class NaivePowerBlock:
         for m in range(m_):
             for n in range(n_):
                 cons += [p[m][n] >= max(0.0, pr[m, n] - r), p[m][n] <= min(1.0, pr[m, n] + r)]
-        obj, extra = _finish(self.objective, [lb if not isinstance(lb, int) else cp.Constant(0.0) for lb in lb_k], k_)
-        problem = cp.Problem(obj, cons + extra)
-        build = time.perf_counter() - t0
-        att = solve_cvxpy(problem, backend, **(options or {}))
-        if not att.found:
-            return None, BlockResult(self.block, backend, att.status, False, build_time=build,
-                                     solve_time=att.solve_time, extras={"error": att.error, "wall_time": att.wall_time})
+        att, build, failure = _solve_model(self, lb_k, cons, t0, backend, options)
+        if failure is not None:
+            return None, failure
         p_new = np.clip(np.array([[v.value for v in row] for row in p], dtype=float), 0.0, 1.0) * sc.p_max
-        lbv = power_lower_bound(sc, trajectory, p_new, power, a)
-        return p_new, BlockResult(self.block, backend, att.status, True, objective=_score(self.objective, lbv),
-                                  build_time=build, solve_time=att.solve_time, iterations=att.iterations,
-                                  extras={"wall_time": att.wall_time})
+        return _found(self, p_new, power_lower_bound(sc, trajectory, p_new, power, a), att, build, backend)
