@@ -101,6 +101,40 @@ def test_resume_after_kill(tmp_path):
     assert {k: v[:4] for k, v in _key(rows).items()} == {k: v[:4] for k, v in _key(ref).items()}
 
 
+def test_sigterm_closes_cleanly(tmp_path):
+    """SIGTERM mid-sweep (local worker processes): the process exits promptly, every line is
+    whole, and the sidecar's n_done equals the rows written."""
+    import json
+    out = tmp_path / "s.csv"
+    script = tmp_path / "run.py"
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(os.path.dirname(os.path.dirname(__file__)))!r})
+        from tests.test_sweep import _cases
+        from uavcvx.sweep import run_sweep
+        if __name__ == "__main__":  # the spawned workers import this file too
+            run_sweep(_cases(8), {str(out)!r}, workers=2, progress=False)
+    """))
+    proc = subprocess.Popen([sys.executable, str(script)])
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline:
+            if out.exists() and len(read_rows(out)) >= 2:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    rows = read_rows(out)
+    assert rc == 128 + signal.SIGTERM
+    assert 2 <= len(rows) < 8, "the signal should land mid-sweep"
+    assert _all_lines_complete(out)
+    meta = json.loads(open(str(out) + ".json").read())
+    assert meta["n_done"] == len(rows) and meta["n_cases"] == 8
+
+
 def test_local_processes_match_in_process(tmp_path):
     a = run_sweep(_cases(4), tmp_path / "a.csv", workers=0, progress=False)
     b = run_sweep(_cases(4), tmp_path / "b.csv", workers=2, progress=False)

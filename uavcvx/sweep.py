@@ -25,8 +25,10 @@ import io
 import json
 import os
 import platform
+import signal
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
@@ -312,6 +314,7 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     _write_sidecar(out, cases, config or {}, done, started, commit)
     bar = _Progress(len(cases), done, sys.stderr if progress else None)
     sdir = str(solutions_dir) if solutions_dir is not None else None
+    old_term = _exit_on_sigterm()
     try:
         if scheduler is not None:
             _run_dask(todo, scheduler, writer, bar, sdir)
@@ -327,13 +330,30 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
         bar.finish()
         writer.close()
         _write_sidecar(out, cases, config or {}, len(read_rows(out)), started, commit)
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     wanted = set(ids)
     return [r for r in read_rows(out) if r["case_id"] in wanted]
 
 
+def _exit_on_sigterm():
+    """Make SIGTERM (``kill``, a batch system's stop) raise SystemExit while a sweep runs, so
+    the CSV is closed and the sidecar's ``n_done`` updated on the way out (SIGKILL cannot be
+    caught: after one, the CSV's rows are the record). Returns the previous handler, or None
+    when not on the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, stop)
+
+
 def _run_local(todo, workers, writer, bar, sdir):
     pending = list(reversed(todo))
-    with _local_pool(workers) as pool:
+    pool = _local_pool(workers)
+    try:
         running = {}
         while pending or running:
             while pending and len(running) < workers:
@@ -345,6 +365,14 @@ def _run_local(todo, workers, writer, bar, sdir):
                 running.pop(fut)
                 writer.write(fut.result())
                 bar.done += 1
+    except BaseException:
+        # stopped (SIGTERM, Ctrl-C, an error): do not wait for the cases still running, whose
+        # rows would be dropped anyway; they are run again on resume
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
 
 
 def _run_dask(todo, address, writer, bar, sdir):
