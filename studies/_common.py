@@ -63,6 +63,19 @@ def group(rows, *keys):
     return out
 
 
+def wins(pairs, tie):
+    """(wins, losses, ties) over (x, y) objective pairs; a tie is |x - y| <= tie * |y|."""
+    w = l = t = 0
+    for x, y in pairs:
+        if abs(x - y) <= tie * max(abs(y), 1e-12):
+            t += 1
+        elif x > y:
+            w += 1
+        else:
+            l += 1
+    return w, l, t
+
+
 def stats(values):
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
     if v.size == 0:

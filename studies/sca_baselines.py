@@ -118,18 +118,8 @@ def _per_layout(rows, m, t):
 
 def _compare(per, a, b):
     """wins, losses, ties of label a against label b over the layouts that have both."""
-    w = l = t = 0
-    for v in per.values():
-        if a not in v or b not in v:
-            continue
-        x, y = c.fnum(v[a], "objective"), c.fnum(v[b], "objective")
-        if abs(x - y) <= TIE * max(abs(y), 1e-12):
-            t += 1
-        elif x > y:
-            w += 1
-        else:
-            l += 1
-    return w, l, t
+    return c.wins(((c.fnum(v[a], "objective"), c.fnum(v[b], "objective")) for v in per.values()
+                   if a in v and b in v), TIE)
 
 
 PAIRS = (("nonconvex", "sca (pc) [clarabel]"), ("hybrid", "sca (pc) [clarabel]"), ("nonconvex", "hybrid"),

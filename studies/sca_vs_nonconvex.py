@@ -50,16 +50,7 @@ def _by_layout(rows):
 
 
 def _wins(per, a, b):
-    w = l = t = 0
-    for v in per.values():
-        x, y = c.fnum(v[a], "objective"), c.fnum(v[b], "objective")
-        if abs(x - y) <= TIE * max(abs(y), 1e-12):
-            t += 1
-        elif x > y:
-            w += 1
-        else:
-            l += 1
-    return w, l, t
+    return c.wins(((c.fnum(v[a], "objective"), c.fnum(v[b], "objective")) for v in per.values()), TIE)
 
 
 def plot(rows, out_dir):

@@ -65,16 +65,17 @@ def test_partial_last_line_is_repaired(tmp_path):
     assert len(out.read_text().splitlines()) == 5
 
 
-def test_resume_after_kill(tmp_path):
-    """A sweep process killed (SIGKILL) mid-run and run again: every case exactly once, whole."""
-    out = tmp_path / "s.csv"
+def _signal_mid_sweep(tmp_path, out, workers, sig):
+    """Run an 8-case sweep in a child process, send it ``sig`` once 2 rows are written, and
+    return its exit code."""
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(f"""
         import sys
         sys.path.insert(0, {str(os.path.dirname(os.path.dirname(__file__)))!r})
         from tests.test_sweep import _cases
         from uavcvx.sweep import run_sweep
-        run_sweep(_cases(8), {str(out)!r}, workers=0, progress=False)
+        if __name__ == "__main__":  # spawned workers import this file too
+            run_sweep(_cases(8), {str(out)!r}, workers={workers}, progress=False)
     """))
     proc = subprocess.Popen([sys.executable, str(script)])
     try:
@@ -83,11 +84,17 @@ def test_resume_after_kill(tmp_path):
             if out.exists() and len(read_rows(out)) >= 2:
                 break
             time.sleep(0.05)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
+        proc.send_signal(sig)
+        return proc.wait(60)
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_resume_after_kill(tmp_path):
+    """A sweep process killed (SIGKILL) mid-run and run again: every case exactly once, whole."""
+    out = tmp_path / "s.csv"
+    _signal_mid_sweep(tmp_path, out, 0, signal.SIGKILL)
     before = read_rows(out)
     assert 2 <= len(before) < 8, "the kill should land mid-sweep"
     rows = run_sweep(_cases(8), out, workers=0, progress=False)
@@ -106,27 +113,7 @@ def test_sigterm_closes_cleanly(tmp_path):
     whole, and the sidecar's n_done equals the rows written."""
     import json
     out = tmp_path / "s.csv"
-    script = tmp_path / "run.py"
-    script.write_text(textwrap.dedent(f"""
-        import sys
-        sys.path.insert(0, {str(os.path.dirname(os.path.dirname(__file__)))!r})
-        from tests.test_sweep import _cases
-        from uavcvx.sweep import run_sweep
-        if __name__ == "__main__":  # the spawned workers import this file too
-            run_sweep(_cases(8), {str(out)!r}, workers=2, progress=False)
-    """))
-    proc = subprocess.Popen([sys.executable, str(script)])
-    try:
-        deadline = time.time() + 240
-        while time.time() < deadline:
-            if out.exists() and len(read_rows(out)) >= 2:
-                break
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        rc = proc.wait(60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    rc = _signal_mid_sweep(tmp_path, out, 2, signal.SIGTERM)
     rows = read_rows(out)
     assert rc == 128 + signal.SIGTERM
     assert 2 <= len(rows) < 8, "the signal should land mid-sweep"
