@@ -9,7 +9,8 @@ cut short leaves whole cells (the sweep resumes where it stopped):
 1. M = 2, T = 90 s, every method and backend;
 2. T = 60, 90 s for M = 1, 2, 3 with Clarabel, nonconvex and hybrid;
 3. the OSQP backend at those cells;
-4. T = 210 s, every method and backend.
+4. T = 210 s with Clarabel, nonconvex and hybrid, for M = 1, 2, 3;
+5. the OSQP backend at T = 210 s.
 
     python -m studies.sca_baselines [--quick] [--scheduler ADDRESS] [--workers N]
 
@@ -70,7 +71,7 @@ def cases(quick):
     long_ = [x for x in cells if x[1] >= 200]
     order = ([(x, "clarabel") for x in first] + [(x, "osqp") for x in first]
              + [(x, "clarabel") for x in short] + [(x, "osqp") for x in short]
-             + [(x, g) for x in long_ for g in ("clarabel", "osqp")])
+             + [(x, "clarabel") for x in long_] + [(x, "osqp") for x in long_])
     out = []
     for (m, t), g in order:
         out += _cell_cases(s, m, t, g)

@@ -51,6 +51,29 @@ def test_rows_and_sidecar(tmp_path):
     assert len(read_rows(out)) == 3
 
 
+def test_sidecar_keeps_every_run(tmp_path):
+    """A resumed sweep appends its run to the sidecar's ``runs``; the earlier runs stay, each
+    with the rows it found and left, and an old sidecar without ``runs`` becomes one entry."""
+    import json
+    out = tmp_path / "s.csv"
+    run_sweep(_cases(2), out, workers=0, progress=False)
+    side = tmp_path / "s.csv.json"
+    meta = json.loads(side.read_text())
+    assert [(r["rows_before"], r["rows_after"]) for r in meta["runs"]] == [(0, 2)]
+    # an older sidecar: one commit and time, no runs
+    old = {k: v for k, v in meta.items() if k != "runs"}
+    old.update(git_commit="abc", started="2026-01-01T00:00:00+0000")
+    side.write_text(json.dumps(old))
+    run_sweep(_cases(4), out, workers=0, progress=False)
+    runs = json.loads(side.read_text())["runs"]
+    assert runs[0]["git_commit"] == "abc" and runs[0]["rows_after"] == 2
+    assert (runs[1]["rows_before"], runs[1]["rows_after"]) == (2, 4)
+    run_sweep(_cases(4), out, workers=0, progress=False)
+    runs = json.loads(side.read_text())["runs"]
+    assert len(runs) == 3 and (runs[2]["rows_before"], runs[2]["rows_after"]) == (4, 4)
+    assert runs[0]["started"] == "2026-01-01T00:00:00+0000"
+
+
 def test_partial_last_line_is_repaired(tmp_path):
     out = tmp_path / "s.csv"
     ref = run_sweep(_cases(4), out, workers=0, progress=False)

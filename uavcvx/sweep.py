@@ -12,7 +12,9 @@ cluster, and appends each row as soon as its case finishes:
   ``case_id`` has no row are run, so a rerun completes a killed sweep without losing or
   duplicating rows;
 * the sidecar ``<csv>.json`` records the package and solver versions, the git commit and the
-  full configuration (every case).
+  full configuration (every case), plus ``runs``: one entry per run of the sweep on this file
+  (commit, start, last update, rows before and after), kept across resumes, so a CSV filled
+  by several runs says which code wrote how many of its rows.
 
 ``case_id`` is a hash of everything that defines a case, so editing a sweep (more layouts,
 another period) reuses the rows already computed for unchanged cases.
@@ -246,10 +248,31 @@ def _git_commit():
     return None
 
 
-def _write_sidecar(path, cases, config, done, started, commit):
-    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": commit,
-            "started": started, "updated": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+def _previous_runs(path):
+    """The ``runs`` of an existing sidecar (an older sidecar without them gives one entry from
+    its single commit and times); [] when there is none or it cannot be read."""
+    try:
+        meta = json.loads(Path(str(path) + ".json").read_text())
+    except (OSError, ValueError):
+        return []
+    if isinstance(meta.get("runs"), list):
+        return meta["runs"]
+    if meta.get("started"):
+        return [{"git_commit": meta.get("git_commit"), "started": meta.get("started"),
+                 "updated": meta.get("updated"), "rows_before": None,
+                 "rows_after": meta.get("n_done")}]
+    return []
+
+
+def _write_sidecar(path, cases, config, done, run, runs):
+    """Write the sidecar; ``run`` is this run's entry (updated in place), ``runs`` the earlier
+    ones."""
+    now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    run["updated"], run["rows_after"] = now, done
+    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": run["git_commit"],
+            "started": run["started"], "updated": now,
             "config": config, "n_cases": len(cases), "n_done": done,
+            "runs": runs + [run],
             "cases": [dict(asdict(c), case_id=c.case_id) for c in cases]}
     atomic_write_text(str(path) + ".json", json.dumps(meta, indent=1, default=float))
 
@@ -305,13 +328,16 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     ids = [c.case_id for c in cases]
     if len(set(ids)) != len(ids):
         raise OptionsError("a sweep's cases must be distinct (two cases have the same parameters)")
-    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    commit = _git_commit()  # the code the sweep's workers run (read once, at the start)
+    runs = _previous_runs(out)
     writer = _Writer(out, _fields(cases))
-    have = {r["case_id"] for r in read_rows(out)}
+    rows0 = read_rows(out)
+    have = {r["case_id"] for r in rows0}
     todo = [c for c in cases if c.case_id not in have]
     done = len(cases) - len(todo)
-    _write_sidecar(out, cases, config or {}, done, started, commit)
+    # the code the sweep's workers run (read once, at the start)
+    run = {"git_commit": _git_commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+           "updated": None, "rows_before": len(rows0), "rows_after": None}
+    _write_sidecar(out, cases, config or {}, len(rows0), run, runs)
     bar = _Progress(len(cases), done, sys.stderr if progress else None)
     sdir = str(solutions_dir) if solutions_dir is not None else None
     old_term = _exit_on_sigterm()
@@ -329,7 +355,7 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     finally:
         bar.finish()
         writer.close()
-        _write_sidecar(out, cases, config or {}, len(read_rows(out)), started, commit)
+        _write_sidecar(out, cases, config or {}, len(read_rows(out)), run, runs)
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
     wanted = set(ids)
