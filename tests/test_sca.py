@@ -71,6 +71,29 @@ def test_cvxpy_model_value_matches_numpy_bound():
         assert channel.objective_value("min", channel.user_rates(sc, q2, p, a)) >= res.objective - 1e-7
 
 
+def test_parametrised_model_reused_and_equal_to_rebuilt():
+    """The DPP model is built once; later calls only assign parameters and give the rebuilt step."""
+    sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
+    q = initial_trajectory(sc, "circle")
+    p = np.full((2, sc.n_slots), sc.p_max)
+    p[1, ::3] = 0.0  # a silent UAV in some slots
+    dpp = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=True)
+    const = uavcvx.SCATrajectoryBlock(sc, "min")
+    problem = None
+    for call in range(3):
+        a, _ = uavcvx.optimize_schedule(sc, q, p, "min")
+        qd, rd = dpp.solve(q, p, a, 60.0)
+        qc, rc = const.solve(q, p, a, 60.0)
+        assert rd.found and rc.found
+        assert rd.extras["first_call"] == (call == 0)
+        if problem is None:
+            problem = dpp._problem
+        assert dpp._problem is problem
+        assert rd.objective == pytest.approx(rc.objective, rel=1e-5)
+        assert uavcvx.check(sc, trajectory=qd, power=p, schedule=a).ok
+        q = qc
+
+
 def test_one_user_hovers_above_it():
     sc = uavcvx.Scenario([[200.0, -100.0]], 1, 10.0)
     ang = 2 * np.pi * np.arange(sc.n_slots) / (sc.n_slots - 1)

@@ -1,0 +1,102 @@
+"""The SCA trajectory block built once with CVXPY parameters (DPP) against rebuilt at every
+call with constant data (the default), side by side on the same expansion point.
+
+    python -m solvers.bench_dpp [--quick] [--sizes 2x6x40,2x6x80] [--repeats 3] [--mem-limit-gb 12]
+
+Each (size, mode) runs in a fresh process, so the peak memory is that run's own. The state is
+taken after two SCA iterations from the circle initialisation; the block is then called
+``--repeats`` times from that same state. Per run: the first call's time (for the DPP mode it
+includes CVXPY's one-off canonicalisation of the parametrised problem), the mean time of the
+later calls, the peak resident memory, and the lower-bound objective of the step (the two
+modes must agree). A run that exceeds ``--mem-limit-gb`` of address space is recorded as out
+of memory instead of taking the machine down. Writes ``results/bench_dpp.csv``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import multiprocessing as mp
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+SIZES = [(2, 6, 20), (2, 6, 40), (2, 6, 80), (3, 6, 80)]
+QUICK_SIZES = [(2, 4, 16)]
+FIELDS = ["M", "K", "N", "mode", "first_call_s", "later_call_s", "peak_rss_mb", "objective", "status"]
+
+
+def _run(spec):
+    """One (size, mode) run, in its own process."""
+    limit = int(spec["mem_limit_gb"] * 2**30)
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    row = {k: spec[k] for k in ("M", "K", "N", "mode")}
+    try:
+        import numpy as np
+
+        import uavcvx
+        from uavcvx.blocks.trajectory import SCATrajectoryBlock
+
+        sc = uavcvx.Scenario.random(spec["K"], spec["M"], spec["N"] / 2.0, rng=0)
+        sol = uavcvx.solve(sc, "sca", max_iter=2)
+        blk = SCATrajectoryBlock(sc, "min", parametrize=spec["mode"] == "dpp")
+        times, objs = [], []
+        for _ in range(spec["repeats"]):
+            t0 = time.perf_counter()
+            q, res = blk.solve(sol.trajectory, sol.power, sol.schedule, 100.0)
+            times.append(time.perf_counter() - t0)
+            if q is None:
+                raise RuntimeError(f"block failed: {res.status}")
+            objs.append(res.objective)
+        row.update(first_call_s=times[0], later_call_s=float(np.mean(times[1:])) if len(times) > 1 else float("nan"),
+                   objective=objs[-1], status="ok")
+    except MemoryError:
+        row.update(status="out of memory")
+    except Exception as exc:  # recorded, so one failing size does not lose the others
+        row.update(status=f"{type(exc).__name__}: {exc}"[:200])
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return row
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sizes", default=None, help="MxKxN,... (default: the built-in list)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--mem-limit-gb", type=float, default=12.0)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    if args.repeats < 2:
+        ap.error("--repeats must be at least 2 (the first call is reported apart)")
+    sizes = ([tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")] if args.sizes
+             else QUICK_SIZES if args.quick else SIZES)
+    out = args.out or RESULTS / ("bench_dpp_quick.csv" if args.quick else "bench_dpp.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with open(out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, FIELDS, lineterminator="\n")
+        w.writeheader()
+        for m, k, n in sizes:
+            for mode in ("constant", "dpp"):
+                spec = {"M": m, "K": k, "N": n, "mode": mode, "repeats": args.repeats,
+                        "mem_limit_gb": args.mem_limit_gb}
+                with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+                    r = pool.submit(_run, spec).result()
+                rows.append(r)
+                w.writerow({f: (f"{r[f]:.6g}" if isinstance(r.get(f), float) else r.get(f, "")) for f in FIELDS})
+                fh.flush()
+                print(f"M={m} K={k} N={n} {mode:8s}: first {r.get('first_call_s', float('nan')):7.2f} s, "
+                      f"later {r.get('later_call_s', float('nan')):6.2f} s, peak {r['peak_rss_mb']:7.0f} MB, "
+                      f"objective {r.get('objective', float('nan')):.8f}, {r['status']}", flush=True)
+            pair = [r for r in rows if (r["M"], r["K"], r["N"]) == (m, k, n) and r["status"] == "ok"]
+            if len(pair) == 2:
+                c, d = pair
+                print(f"  dpp / constant: first call {d['first_call_s'] / c['first_call_s']:.1f}x, later calls "
+                      f"{d['later_call_s'] / c['later_call_s']:.1f}x, peak memory {d['peak_rss_mb'] / c['peak_rss_mb']:.1f}x, "
+                      f"objective difference {abs(d['objective'] - c['objective']) / abs(c['objective']):.1e} relative")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
