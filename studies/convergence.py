@@ -44,7 +44,9 @@ def plot(rows, out_dir):
         for r in rows:
             if int(r["n_uavs"]) == m and r["history"]:
                 y = _curve(r)
-                ax.plot(range(len(y)), y, ".-", ms=3, label=r["variant"])
+                # hybrid follows sca (pc) until its polish: dashed, so both stay visible
+                ax.plot(range(len(y)), y, "o--" if r["variant"] == "hybrid" else ".-",
+                        ms=3, mfc="none" if r["variant"] == "hybrid" else None, label=r["variant"])
         ax.set_title(f"M = {m}, T = {float(rows[0]['period']):g} s")
         ax.set_xlabel("iteration")
         ax.set_ylabel("max-min rate [bps/Hz]")
