@@ -1,5 +1,5 @@
 """Initial trajectories: circle packing ([23]) against K-means + GA tour and K-means without the
-GA (centres visited in index order), each followed by sca and by nonconvex (seed Figs. 5, 12a/b).
+GA (each cluster's users visited in random order), each followed by sca and by nonconvex (seed Figs. 5, 12a/b).
 
 Per layout (K = 6, M = 2, T = 60 s): the max-min rate of the initial point (schedule and power
 optimised on it) and after each method.
