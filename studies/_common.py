@@ -76,6 +76,20 @@ def wins(pairs, tie):
     return w, l, t
 
 
+def history(row):
+    """The true objective after each BCD iteration (iteration 0 = the start), from a CSV row."""
+    return [float(x) for x in row["history"].split(";") if x]
+
+
+def iteration_axis(ax, title):
+    """Title, labels, grid and legend of an objective-against-iteration panel."""
+    ax.set_title(title)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("max-min rate [bps/Hz]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
 def stats(values):
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
     if v.size == 0:

@@ -33,25 +33,17 @@ def cases(quick):
     return out, s
 
 
-def _curve(row):
-    return [float(x) for x in row["history"].split(";") if x]
-
-
 def plot(rows, out_dir):
     ms = sorted({int(r["n_uavs"]) for r in rows})
     fig, axes = c.figure(1, len(ms), size=(5.2, 4.0))
     for ax, m in zip(axes[0], ms):
         for r in rows:
             if int(r["n_uavs"]) == m and r["history"]:
-                y = _curve(r)
+                y = c.history(r)
                 # hybrid follows sca (pc) until its polish: dashed, so both stay visible
                 ax.plot(range(len(y)), y, "o--" if r["variant"] == "hybrid" else ".-",
                         ms=3, mfc="none" if r["variant"] == "hybrid" else None, label=r["variant"])
-        ax.set_title(f"M = {m}, T = {float(rows[0]['period']):g} s")
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("max-min rate [bps/Hz]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        c.iteration_axis(ax, f"M = {m}, T = {float(rows[0]['period']):g} s")
     fig.tight_layout()
     return fig
 
@@ -59,7 +51,7 @@ def plot(rows, out_dir):
 def table(rows):
     body = []
     for r in sorted(rows, key=lambda r: (int(r["n_uavs"]), r["variant"])):
-        y = _curve(r) if r["history"] else []
+        y = c.history(r) if r["history"] else []
         body.append([r["n_uavs"], r["variant"], f"{y[0]:.4f}" if y else "", f"{float(r['objective']):.4f}",
                      r["iterations"], f"{float(r['time_s']):.1f}", r["fallback_steps"]])
     return c.md_table(["M", "method", "initial", "final", "iterations", "time [s]", "fallback steps"], body)

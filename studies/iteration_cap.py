@@ -32,10 +32,6 @@ def cases(quick):
     return out, s
 
 
-def _curve(row):
-    return [float(x) for x in row["history"].split(";") if x]
-
-
 def _at(curve, i):
     return curve[min(i, len(curve) - 1)]
 
@@ -46,15 +42,11 @@ def plot(rows, out_dir):
     for ax, m in zip(axes[0], ms):
         rs = sorted((r for r in rows if int(r["n_uavs"]) == m), key=lambda r: int(r["layout"]))
         for r in rs:
-            y = _curve(r)
+            y = c.history(r)
             ax.plot(range(len(y)), y, lw=1, label=f"layout {r['layout']}")
         cap = int(rs[0]["cap"])
         ax.axvline(cap, color="k", ls=":", lw=1, label=f"cap of sca_baselines ({cap})")
-        ax.set_title(f"M = {m}, T = {float(rs[0]['period']):g} s")
-        ax.set_xlabel("iteration")
-        ax.set_ylabel("max-min rate [bps/Hz]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        c.iteration_axis(ax, f"M = {m}, T = {float(rs[0]['period']):g} s")
     fig.tight_layout()
     return fig
 
@@ -65,7 +57,7 @@ def table(rows):
         rs = sorted((r for r in rows if int(r["n_uavs"]) == m), key=lambda r: int(r["layout"]))
         gains = []
         for r in rs:
-            y, cap = _curve(r), int(r["cap"])
+            y, cap = c.history(r), int(r["cap"])
             gain = y[-1] / _at(y, cap) - 1
             gains.append(gain)
             body.append([m, r["layout"], f"{_at(y, cap):.4f}", f"{y[-1]:.4f}", r["iterations"],
