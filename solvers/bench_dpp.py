@@ -40,7 +40,8 @@ def _run(spec):
 
         sc = uavcvx.Scenario.random(spec["K"], spec["M"], spec["N"] / 2.0, rng=0)
         sol = uavcvx.solve(sc, "sca", max_iter=2)
-        blk = SCATrajectoryBlock(sc, "min", parametrize=spec["mode"] == "dpp")
+        # no size guard here: the run's own address-space limit stands in for it
+        blk = SCATrajectoryBlock(sc, "min", parametrize=spec["mode"] == "dpp", memory_limit_gb=None)
         times, objs = [], []
         for _ in range(spec["repeats"]):
             t0 = time.perf_counter()

@@ -94,6 +94,35 @@ def test_parametrised_model_reused_and_equal_to_rebuilt():
         q = qc
 
 
+@pytest.mark.parametrize("objective", ["min", "pf"])
+def test_solve_with_dpp_model_matches_default(objective):
+    """solve(dpp=True) builds the trajectory model once and follows the default's iterates."""
+    sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
+    ref = uavcvx.solve(sc, "sca", objective, max_iter=6)
+    sol = uavcvx.solve(sc, "sca", objective, max_iter=6, dpp=True)
+    assert sol.options["dpp"] is True and ref.options["dpp"] is False
+    assert uavcvx.check(sc, sol).ok and _monotone(sol.history)
+    att = [a for r in sol.history[1:] for a in r["blocks"]["trajectory"]["attempts"] if a["backend"] == "clarabel"]
+    assert len(att) >= 6 and all(a["extras"]["parametrized"] for a in att)
+    assert [a["extras"]["first_call"] for a in att] == [True] + [False] * (len(att) - 1)
+    assert len(sol.history) == len(ref.history)
+    for a, b in zip(sol.history, ref.history):
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-4)
+
+
+def test_dpp_refused_when_too_large():
+    """A parametrised model estimated above the memory limit is refused before it is built."""
+    from uavcvx.blocks.trajectory import DPP_MEMORY_LIMIT_GB, dpp_memory_estimate_gb
+
+    sc = uavcvx.Scenario.random(6, 3, 90.0, rng=0)
+    assert dpp_memory_estimate_gb(sc) > DPP_MEMORY_LIMIT_GB
+    with pytest.raises(uavcvx.OptionsError, match="dpp"):
+        uavcvx.solve(sc, "sca", max_iter=1, dpp=True)
+    blk = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=True, memory_limit_gb=None)
+    assert blk._problem is None  # allowed when asked for, and nothing built yet
+    assert dpp_memory_estimate_gb(small(n_users=3, n_uavs=2, period=8.0)) < 0.1
+
+
 def test_one_user_hovers_above_it():
     sc = uavcvx.Scenario([[200.0, -100.0]], 1, 10.0)
     ang = 2 * np.pi * np.arange(sc.n_slots) / (sc.n_slots - 1)

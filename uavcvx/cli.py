@@ -31,6 +31,8 @@ def _parser():
     s.add_argument("--init", default=None, help=f"one of {', '.join(INITS + ('best',))}")
     s.add_argument("--backend", default="clarabel", choices=BACKENDS)
     s.add_argument("--no-power-control", action="store_true", help="keep every UAV at p_max")
+    s.add_argument("--dpp", action="store_true",
+                   help="build the SCA trajectory model once with CVXPY parameters (small instances only)")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
@@ -78,7 +80,8 @@ def _run(args) -> int:
         raise OptionsError(f"--max-iter: expected a non-negative integer, got {args.max_iter}")
     sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
                 backend=args.backend, power_control=not args.no_power_control,
-                max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit)
+                max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
+                dpp=args.dpp)
     print(sol.summary())
     if args.out:
         sol.save(args.out)

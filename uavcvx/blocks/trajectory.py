@@ -40,6 +40,17 @@ __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
 POWER_FLOOR = 1e-15
 #: Relative margin by which the blocks stay inside the speed and collision limits.
 FEAS_MARGIN = 1e-6
+# The parametrised (DPP) trajectory model: CVXPY's one-off canonicalisation needs memory that
+# grows with the square of the number of links M K N. Measured peaks (solvers/bench_dpp.py):
+# 1.0, 3.6 and 9.1 GiB at M K N = 480, 960 and 1440 links, i.e. at most about 4.8 kB * (M K N)^2.
+DPP_BYTES_PER_LINK_SQUARED = 4.8e3
+DPP_MEMORY_LIMIT_GB = 4.0
+
+
+def dpp_memory_estimate_gb(scenario):
+    """Estimated peak memory [GB] of building the parametrised trajectory model for ``scenario``."""
+    links = scenario.n_uavs * scenario.n_users * scenario.n_slots
+    return DPP_BYTES_PER_LINK_SQUARED * links**2 / 2**30
 
 
 def _pairs(m):
@@ -117,7 +128,11 @@ class SCATrajectoryBlock:
         True: build one DPP problem over every link, once, and only assign parameter values at
         later calls. CVXPY's parameter canonicalisation of this model needs memory that grows
         roughly with the square of the problem size (measured: 9.5 GB for M = 3, K = 6, N = 80),
-        so this mode is only usable for small instances.
+        so this mode is only usable for small instances: it raises ``OptionsError`` when
+        :func:`dpp_memory_estimate_gb` exceeds ``memory_limit_gb``.
+    memory_limit_gb : float or None
+        With ``parametrize``: refuse to build a model estimated to need more than this
+        (default ``DPP_MEMORY_LIMIT_GB`` = 4 GB); None builds it whatever the size.
 
     Notes
     -----
@@ -127,12 +142,18 @@ class SCATrajectoryBlock:
 
     block = "trajectory"
 
-    def __init__(self, scenario, objective="min", parametrize=False):
+    def __init__(self, scenario, objective="min", parametrize=False, memory_limit_gb=DPP_MEMORY_LIMIT_GB):
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
         n = scenario.n_slots
         self.parametrize = bool(parametrize)
+        if (self.parametrize and memory_limit_gb is not None
+                and dpp_memory_estimate_gb(scenario) > memory_limit_gb):
+            raise OptionsError(
+                f"dpp: the parametrised trajectory model for M K N = {scenario.n_uavs} x {scenario.n_users} "
+                f"x {scenario.n_slots} links would need about {dpp_memory_estimate_gb(scenario):.0f} GB to build "
+                f"(limit {memory_limit_gb:g} GB); use the default rebuilt model (dpp=False)")
         self._problem = None
         self.build_time = 0.0
         m, k = scenario.n_uavs, scenario.n_users
