@@ -106,3 +106,25 @@ def test_binary_reconstruction_close_to_relaxed():
         for row in table:
             used = row[row >= 0]
             assert len(used) == len(set(used.tolist()))
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+def test_large_instance_path_same_lp(objective, monkeypatch):
+    """Above DPP_MAX_LINKS the LP is rebuilt with constant rates: same optimum, every call."""
+    from uavcvx.blocks import scheduling
+
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=3)
+    q = initial_trajectory(sc, "circle")
+    p = np.full((2, sc.n_slots), sc.p_max)
+    q2 = q.copy()
+    q2[:, :, 0] += 30.0
+    ref = ScheduleBlock(sc, objective)
+    assert ref.parametrized
+    monkeypatch.setattr(scheduling, "DPP_MAX_LINKS", 0)
+    blk = ScheduleBlock(sc, objective)
+    assert not blk.parametrized
+    for traj in (q, q2):  # the second call must use the new rates, not the first call's
+        a_ref, r_ref = ref.solve(traj, p)
+        a, r = blk.solve(traj, p)
+        assert r.found and r.objective == pytest.approx(r_ref.objective, rel=1e-6)
+        assert uavcvx.check(sc, trajectory=traj, power=p, schedule=a).ok

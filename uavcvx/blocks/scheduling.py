@@ -28,6 +28,10 @@ __all__ = ["ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_sch
 _LP_SOLVERS = ("highs", "clarabel")
 
 
+#: Largest M K N for which the scheduling problem is built once with a rates parameter.
+DPP_MAX_LINKS = 15000
+
+
 def clean_schedule(a):
     """Clip to [0, 1] and rescale so both sum constraints hold exactly, shape (M, K, N)."""
     a = np.clip(np.nan_to_num(np.asarray(a, dtype=float), nan=0.0), 0.0, 1.0)
@@ -51,8 +55,12 @@ class ScheduleBlock:
 
     Notes
     -----
-    The CVXPY problem takes the rates as a single ``cp.Parameter`` of shape (K, M N) and is
-    DPP-compliant, so later solves only assign ``rates.value`` (no recompilation).
+    Up to ``DPP_MAX_LINKS`` links (M K N) the CVXPY problem takes the rates as a single
+    ``cp.Parameter`` of shape (K, M N) and is DPP-compliant, so later solves only assign
+    ``rates.value`` (no recompilation). CVXPY's one-off compilation of that parametrised
+    problem needs memory that grows faster than linearly in M K N (12.3 GB at M = 5, K = 20,
+    N = 400), so above that size the problem is rebuilt with the rates as constant data at
+    every solve (the same LP).
     """
 
     def __init__(self, scenario, objective="min", solver="auto"):
@@ -73,11 +81,17 @@ class ScheduleBlock:
         self.build_time = 0.0
 
     # ---------------------------------------------------------------- model
-    def _build(self):
+    @property
+    def parametrized(self):
+        sc = self.scenario
+        return sc.n_uavs * sc.n_users * sc.n_slots <= DPP_MAX_LINKS
+
+    def _build(self, rates=None):
+        """Build the problem: with a rates parameter, or (``rates`` given) with constant rates."""
         t0 = time.perf_counter()
         sc = self.scenario
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
-        self._rates = cp.Parameter((k, m * n), nonneg=True, name="rates")
+        self._rates = cp.Parameter((k, m * n), nonneg=True, name="rates") if rates is None else rates
         self._alpha = cp.Variable((k, m * n), nonneg=True, name="alpha")
         # column m*N + n of alpha holds alpha_{k m}[n]
         per_slot = sp.kron(np.ones((m, 1)), sp.eye(n), format="csc")  # (M N, N): sums over m
@@ -94,7 +108,7 @@ class ScheduleBlock:
         else:
             obj = cp.Maximize(cp.sum(cp.log(user_rate)))
         self._problem = cp.Problem(obj, cons)
-        assert self._problem.is_dcp(dpp=True)
+        assert self._problem.is_dcp(dpp=rates is None)
         self.build_time = time.perf_counter() - t0
 
     # ---------------------------------------------------------------- solve
@@ -125,11 +139,15 @@ class ScheduleBlock:
     def _solve_cvxpy(self, r):
         t0 = time.perf_counter()
         first = self._problem is None
-        if first:
-            self._build()
         m, k, n = r.shape
         rr = r.transpose(1, 0, 2).reshape(k, m * n)
-        self._rates.value = rr / max(float(rr.max()), 1e-300)
+        rr = rr / max(float(rr.max()), 1e-300)
+        if not self.parametrized:
+            self._build(rates=rr)
+        else:
+            if first:
+                self._build()
+            self._rates.value = rr
         build = time.perf_counter() - t0
         att = solve_cvxpy(self._problem, self.solver)
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
