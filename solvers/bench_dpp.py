@@ -1,11 +1,15 @@
-"""The SCA trajectory block built once with CVXPY parameters (DPP) against rebuilt at every
-call with constant data (the default), side by side on the same expansion point.
+"""The SCA trajectory block's three ways to build its model, side by side on the same expansion
+point: rebuilt at every call in CVXPY with constant data (``constant``, the default), built
+once in CVXPY with parameters (``dpp``), and assembled directly as a Clarabel cone program
+without CVXPY (``direct``).
 
-    python -m solvers.bench_dpp [--quick] [--sizes 2x6x40,2x6x80] [--repeats 3] [--mem-limit-gb 12]
+    python -m solvers.bench_dpp [--quick] [--sizes 2x6x40,2x6x80] [--modes constant,dpp,direct]
+                                [--repeats 3] [--mem-limit-gb 12]
 
 Each (size, mode) runs in a fresh process, so the peak memory is that run's own. The state is
-taken after two SCA iterations from the circle initialisation; the block is then called
-``--repeats`` times from that same state. Per run: the first call's time (for the DPP mode it
+the circle initialisation at full power with its schedule optimised (nothing else runs before
+the block, so the peak is the block's); the block is then called ``--repeats`` times from that
+same state, with a 100 m trust radius. Per run: the first call's time (for the DPP mode it
 includes CVXPY's one-off canonicalisation of the parametrised problem), the mean time of the
 later calls, the peak resident memory, and the lower-bound objective of the step (the two
 modes must agree). A run that exceeds ``--mem-limit-gb`` of address space is recorded as out
@@ -24,7 +28,8 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 SIZES = [(2, 6, 20), (2, 6, 40), (2, 6, 80), (3, 6, 80)]
 QUICK_SIZES = [(2, 4, 16)]
-FIELDS = ["M", "K", "N", "mode", "first_call_s", "later_call_s", "peak_rss_mb", "objective", "status"]
+FIELDS = ["M", "K", "N", "mode", "first_call_s", "later_call_s", "peak_rss_mb", "objective", "direct_failed",
+          "status"]
 
 
 def _run(spec):
@@ -38,20 +43,26 @@ def _run(spec):
         import uavcvx
         from uavcvx.blocks.trajectory import SCATrajectoryBlock
 
+        from uavcvx.init import initial_trajectory
+
         sc = uavcvx.Scenario.random(spec["K"], spec["M"], spec["N"] / 2.0, rng=0)
-        sol = uavcvx.solve(sc, "sca", max_iter=2)
+        q0 = initial_trajectory(sc, "circle")
+        p0 = np.full((sc.n_uavs, sc.n_slots), sc.p_max)
+        a0, _ = uavcvx.optimize_schedule(sc, q0, p0, "min")
         # no size guard here: the run's own address-space limit stands in for it
-        blk = SCATrajectoryBlock(sc, "min", parametrize=spec["mode"] == "dpp", memory_limit_gb=None)
-        times, objs = [], []
+        blk = SCATrajectoryBlock(sc, "min", parametrize=spec["mode"] == "dpp", memory_limit_gb=None,
+                                 direct=spec["mode"] == "direct")
+        times, objs, failed = [], [], 0
         for _ in range(spec["repeats"]):
             t0 = time.perf_counter()
-            q, res = blk.solve(sol.trajectory, sol.power, sol.schedule, 100.0)
+            q, res = blk.solve(q0, p0, a0, 100.0)
             times.append(time.perf_counter() - t0)
             if q is None:
                 raise RuntimeError(f"block failed: {res.status}")
             objs.append(res.objective)
+            failed += "direct_status" in res.extras  # the direct program failed, CVXPY solved it
         row.update(first_call_s=times[0], later_call_s=float(np.mean(times[1:])) if len(times) > 1 else float("nan"),
-                   objective=objs[-1], status="ok")
+                   objective=objs[-1], direct_failed=failed, status="ok")
     except MemoryError:
         row.update(status="out of memory")
     except Exception as exc:  # recorded, so one failing size does not lose the others
@@ -64,12 +75,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", default=None, help="MxKxN,... (default: the built-in list)")
+    ap.add_argument("--modes", default="constant,dpp,direct")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--mem-limit-gb", type=float, default=12.0)
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     if args.repeats < 2:
         ap.error("--repeats must be at least 2 (the first call is reported apart)")
+    modes = args.modes.split(",")
+    if not modes or not set(modes) <= {"constant", "dpp", "direct"} or "constant" not in modes:
+        ap.error("--modes: a comma-separated subset of constant,dpp,direct that includes constant")
     sizes = ([tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")] if args.sizes
              else QUICK_SIZES if args.quick else SIZES)
     out = args.out or RESULTS / ("bench_dpp_quick.csv" if args.quick else "bench_dpp.csv")
@@ -79,7 +94,7 @@ def main(argv=None):
         w = csv.DictWriter(fh, FIELDS, lineterminator="\n")
         w.writeheader()
         for m, k, n in sizes:
-            for mode in ("constant", "dpp"):
+            for mode in modes:
                 spec = {"M": m, "K": k, "N": n, "mode": mode, "repeats": args.repeats,
                         "mem_limit_gb": args.mem_limit_gb}
                 with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
@@ -89,12 +104,15 @@ def main(argv=None):
                 fh.flush()
                 print(f"M={m} K={k} N={n} {mode:8s}: first {r.get('first_call_s', float('nan')):7.2f} s, "
                       f"later {r.get('later_call_s', float('nan')):6.2f} s, peak {r['peak_rss_mb']:7.0f} MB, "
-                      f"objective {r.get('objective', float('nan')):.8f}, {r['status']}", flush=True)
-            pair = [r for r in rows if (r["M"], r["K"], r["N"]) == (m, k, n) and r["status"] == "ok"]
-            if len(pair) == 2:
-                c, d = pair
-                print(f"  dpp / constant: first call {d['first_call_s'] / c['first_call_s']:.1f}x, later calls "
-                      f"{d['later_call_s'] / c['later_call_s']:.1f}x, peak memory {d['peak_rss_mb'] / c['peak_rss_mb']:.1f}x, "
+                      f"objective {r.get('objective', float('nan')):.8f}, direct failed {r.get('direct_failed', '')}, "
+                      f"{r['status']}", flush=True)
+            done = {r["mode"]: r for r in rows if (r["M"], r["K"], r["N"]) == (m, k, n) and r["status"] == "ok"}
+            c = done.get("constant")
+            for mode, d in done.items():
+                if c is None or mode == "constant":
+                    continue
+                print(f"  {mode} / constant: first call {d['first_call_s'] / c['first_call_s']:.2f}x, later calls "
+                      f"{d['later_call_s'] / c['later_call_s']:.2f}x, peak memory {d['peak_rss_mb'] / c['peak_rss_mb']:.2f}x, "
                       f"objective difference {abs(d['objective'] - c['objective']) / abs(c['objective']):.1e} relative")
     print(f"wrote {out}")
 

@@ -124,7 +124,8 @@ OPTION_CASES = [
     ("infeasible init array", dict(init=np.zeros((2, 20, 2))), "init", None, None),
     ("not a scenario", dict(scenario={"users": USERS}), "scenario", None, None),
     ("power_control not a bool", dict(power_control="yes"), "power_control", None, None),
-    ("dpp not a bool", dict(dpp=1), "dpp", None, None),
+    ("unknown trajectory model", dict(trajectory_model="cached"), "trajectory_model",
+     ["--trajectory-model", "cached"], "--trajectory-model"),
 ]
 
 

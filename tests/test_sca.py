@@ -94,20 +94,47 @@ def test_parametrised_model_reused_and_equal_to_rebuilt():
         q = qc
 
 
+@pytest.mark.parametrize("model", ["dpp", "direct"])
 @pytest.mark.parametrize("objective", ["min", "pf"])
-def test_solve_with_dpp_model_matches_default(objective):
-    """solve(dpp=True) builds the trajectory model once and follows the default's iterates."""
+def test_solve_with_other_trajectory_models_matches_default(model, objective):
+    """trajectory_model="dpp" (built once) and "direct" follow the default's iterates.
+
+    To 1e-3: max-min optimisers are not unique, so the paths drift apart at the solvers'
+    tolerance (measured up to 1.2e-4 here)."""
     sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
     ref = uavcvx.solve(sc, "sca", objective, max_iter=6)
-    sol = uavcvx.solve(sc, "sca", objective, max_iter=6, dpp=True)
-    assert sol.options["dpp"] is True and ref.options["dpp"] is False
+    sol = uavcvx.solve(sc, "sca", objective, max_iter=6, trajectory_model=model)
+    assert sol.options["trajectory_model"] == model and ref.options["trajectory_model"] == "rebuild"
     assert uavcvx.check(sc, sol).ok and _monotone(sol.history)
     att = [a for r in sol.history[1:] for a in r["blocks"]["trajectory"]["attempts"] if a["backend"] == "clarabel"]
-    assert len(att) >= 6 and all(a["extras"]["parametrized"] for a in att)
-    assert [a["extras"]["first_call"] for a in att] == [True] + [False] * (len(att) - 1)
+    assert len(att) >= 6
+    if model == "dpp":
+        assert all(a["extras"]["parametrized"] for a in att)
+        assert [a["extras"]["first_call"] for a in att] == [True] + [False] * (len(att) - 1)
+    else:
+        assert all(a["extras"].get("direct") for a in att)
     assert len(sol.history) == len(ref.history)
     for a, b in zip(sol.history, ref.history):
-        assert a["objective"] == pytest.approx(b["objective"], rel=1e-4)
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-3)
+
+
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_direct_program_equals_cvxpy_model(m, objective):
+    """The directly assembled Clarabel program has the CVXPY model's optimum."""
+    sc = small(n_users=5, n_uavs=m, period=15.0, seed=3)
+    q = initial_trajectory(sc, "circle")
+    p = np.full((m, sc.n_slots), sc.p_max)
+    if m > 1:
+        p[1, ::4] = 0.0  # a silent UAV in some slots
+    a, _ = uavcvx.optimize_schedule(sc, q, p, objective)
+    q1, r1 = uavcvx.SCATrajectoryBlock(sc, objective).solve(q, p, a, 80.0)
+    q2, r2 = uavcvx.SCATrajectoryBlock(sc, objective, direct=True).solve(q, p, a, 80.0)
+    assert r1.found and r2.found and r2.extras["direct"]
+    assert r2.objective == pytest.approx(r1.objective, rel=1e-6)
+    assert r2.objective >= channel.objective_value(objective, channel.user_rates(sc, q, p, a)) - 1e-7
+    assert uavcvx.check(sc, trajectory=q2, power=p, schedule=a).ok
+    assert np.all(np.linalg.norm(q2 - q, axis=-1) <= 80.0 * (1 + 1e-6))
 
 
 def test_dpp_refused_when_too_large():
@@ -117,7 +144,7 @@ def test_dpp_refused_when_too_large():
     sc = uavcvx.Scenario.random(6, 3, 90.0, rng=0)
     assert dpp_memory_estimate_gb(sc) > DPP_MEMORY_LIMIT_GB
     with pytest.raises(uavcvx.OptionsError, match="dpp"):
-        uavcvx.solve(sc, "sca", max_iter=1, dpp=True)
+        uavcvx.solve(sc, "sca", max_iter=1, trajectory_model="dpp")
     blk = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=True, memory_limit_gb=None)
     assert blk._problem is None  # allowed when asked for, and nothing built yet
     assert dpp_memory_estimate_gb(small(n_users=3, n_uavs=2, period=8.0)) < 0.1

@@ -234,7 +234,7 @@ def _validate(scenario, method, objective, backend, init):
         raise OptionsError(f"init: expected one of {', '.join(INITS + ('best',))} or an array, got {init!r}")
 
 
-def _blocks(scenario, objective, method, backend, power_control, dpp=False):
+def _blocks(scenario, objective, method, backend, power_control, trajectory_model="rebuild"):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -246,7 +246,8 @@ def _blocks(scenario, objective, method, backend, power_control, dpp=False):
     elif backend == "osqp":
         tb = QPTrajectoryBlock(scenario, objective)
     else:
-        tb = SCATrajectoryBlock(scenario, objective, parametrize=dpp)
+        tb = SCATrajectoryBlock(scenario, objective, parametrize=trajectory_model == "dpp",
+                                direct=trajectory_model == "direct")
     if not use_power:
         pb = None
     elif method == "nonconvex":
@@ -281,7 +282,7 @@ def _fallback_factory(scenario, objective, method, backend):
 
 def solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
-          polish_rounds=3, dpp=False) -> Solution:
+          polish_rounds=3, trajectory_model="rebuild") -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -310,12 +311,15 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         Stop iterating (keeping the best point so far) after this much time.
     polish_rounds : int
         hybrid only: rounds of the non-convex polish after sca.
-    dpp : bool
-        sca and hybrid with Clarabel or SCS: build the SCA trajectory model once, with CVXPY
-        parameters (DPP), and only assign their values at later iterations. The default
-        (False) rebuilds the same model with constant data at every call, which is faster and
-        needs far less memory: DPP's one-off canonicalisation grows with the square of M K N
-        (about 1 GB at M = 2, K = 6, N = 40; ``python -m solvers.bench_dpp``).
+    trajectory_model : {"rebuild", "dpp", "direct"}
+        How sca and hybrid (Clarabel or SCS backend) pose the SCA trajectory model; the model
+        itself is the same. "rebuild" (default): a CVXPY problem with constant data, rebuilt
+        at every call. "dpp": one CVXPY problem with parameters (DPP), built once; later
+        iterations only assign values. Its one-off canonicalisation needs memory growing with
+        the square of M K N (about 1 GB at M = 2, K = 6, N = 40), and sizes estimated above
+        4 GB are refused. "direct": assembled as a Clarabel cone program without CVXPY (with
+        Clarabel; SCS fallback calls use "rebuild"). ``python -m solvers.bench_dpp`` compares
+        the three.
 
     Returns
     -------
@@ -339,8 +343,8 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         raise OptionsError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
     if not isinstance(power_control, (bool, np.bool_)):
         raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
-    if not isinstance(dpp, (bool, np.bool_)):
-        raise OptionsError(f"dpp: expected True or False, got {dpp!r}")
+    if trajectory_model not in ("rebuild", "dpp", "direct"):
+        raise OptionsError(f"trajectory_model: expected rebuild, dpp or direct, got {trajectory_model!r}")
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if method in ("static", "circular"):
@@ -350,7 +354,8 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         for name in INITS:
             sol = solve(scenario, method, objective, name, backend=backend,
                         power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
-                        time_limit=time_limit, polish_rounds=polish_rounds, dpp=dpp)
+                        time_limit=time_limit, polish_rounds=polish_rounds,
+                        trajectory_model=trajectory_model)
             if best is None or sol.objective > best.objective:
                 best = sol
         best.options["init"] = f"best ({best.options['init']})"
@@ -362,13 +367,13 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
     options = {"method": method, "objective": objective,
                "init": init if isinstance(init, str) else "array", "backend": backend,
                "power_control": bool(power_control), "tol": tol, "max_iter": int(max_iter),
-               "seed": seed, "time_limit": time_limit, "dpp": bool(dpp)}
+               "seed": seed, "time_limit": time_limit, "trajectory_model": trajectory_model}
     if not check(scenario, trajectory=q0, power=p0,
                  schedule=np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))).ok:
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
                            "collision constraints")
     base_method = "sca" if method == "hybrid" else method
-    tb, pb = _blocks(scenario, objective, base_method, backend, power_control, dpp)
+    tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model)
     driver = BCDDriver(scenario, objective, tb, pb, backend,
                        fallback=_fallback_factory(scenario, objective, base_method, backend),
                        tol=tol, max_iter=max_iter, time_limit=time_limit)

@@ -31,8 +31,9 @@ def _parser():
     s.add_argument("--init", default=None, help=f"one of {', '.join(INITS + ('best',))}")
     s.add_argument("--backend", default="clarabel", choices=BACKENDS)
     s.add_argument("--no-power-control", action="store_true", help="keep every UAV at p_max")
-    s.add_argument("--dpp", action="store_true",
-                   help="build the SCA trajectory model once with CVXPY parameters (small instances only)")
+    s.add_argument("--trajectory-model", default="rebuild", choices=("rebuild", "dpp", "direct"),
+                   help="how the SCA trajectory model is posed: CVXPY rebuilt each call (default), "
+                        "CVXPY with parameters built once (small instances only), or a direct Clarabel program")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
@@ -81,7 +82,7 @@ def _run(args) -> int:
     sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
                 backend=args.backend, power_control=not args.no_power_control,
                 max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
-                dpp=args.dpp)
+                trajectory_model=args.trajectory_model)
     print(sol.summary())
     if args.out:
         sol.save(args.out)

@@ -142,18 +142,22 @@ class SCATrajectoryBlock:
 
     block = "trajectory"
 
-    def __init__(self, scenario, objective="min", parametrize=False, memory_limit_gb=DPP_MEMORY_LIMIT_GB):
+    def __init__(self, scenario, objective="min", parametrize=False, memory_limit_gb=DPP_MEMORY_LIMIT_GB,
+                 direct=False):
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
         n = scenario.n_slots
         self.parametrize = bool(parametrize)
+        self.direct = bool(direct)
+        if self.direct and self.parametrize:
+            raise OptionsError("SCATrajectoryBlock: direct and parametrize exclude each other")
         if (self.parametrize and memory_limit_gb is not None
                 and dpp_memory_estimate_gb(scenario) > memory_limit_gb):
             raise OptionsError(
-                f"dpp: the parametrised trajectory model for M K N = {scenario.n_uavs} x {scenario.n_users} "
+                f"trajectory_model='dpp': the parametrised trajectory model for M K N = {scenario.n_uavs} x {scenario.n_users} "
                 f"x {scenario.n_slots} links would need about {dpp_memory_estimate_gb(scenario):.0f} GB to build "
-                f"(limit {memory_limit_gb:g} GB); use the default rebuilt model (dpp=False)")
+                f"(limit {memory_limit_gb:g} GB); use trajectory_model='rebuild' (the default) or 'direct'")
         self._problem = None
         self.build_time = 0.0
         m, k = scenario.n_uavs, scenario.n_users
@@ -278,6 +282,9 @@ class SCATrajectoryBlock:
         return V
 
     # ---------------------------------------------------------------- solve
+    def _solve_direct(self, trajectory, power, a, V, t0, options):
+        return _direct_result(self, trajectory, power, a, V, t0, options)
+
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``trajectory`` (the expansion point).
 
@@ -309,6 +316,13 @@ class SCATrajectoryBlock:
             self._set_terms(a > 0)
         V = self._values(qr, p, a)
         V["radius"] = float(radius) / LENGTH_SCALE
+        direct_status = None
+        if self.direct and backend == "clarabel":
+            out = self._solve_direct(trajectory, power, a, V, t0, options)
+            if out[0] is not None:
+                return out
+            # the direct program failed: solve the same model through CVXPY, as by default
+            direct_status = out[1].status
         if self.parametrize:
             if first:
                 self._par = {name: cp.Parameter(shape, name=name,
@@ -325,6 +339,8 @@ class SCATrajectoryBlock:
         att = solve_cvxpy(self._problem, backend, **(options or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
                   "first_call": first, "parametrized": self.parametrize}
+        if direct_status is not None:
+            extras["direct_status"] = direct_status
         if not att.found:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras=extras)
@@ -336,6 +352,36 @@ class SCATrajectoryBlock:
         return q_m, BlockResult(self.block, backend, att.status, True,
                                 objective=_objective_np(self.objective, lb), build_time=build,
                                 solve_time=att.solve_time, iterations=att.iterations, extras=extras)
+
+
+def _direct_result(block, trajectory, power, a, V, t0, options):
+    """The direct-Clarabel path of :meth:`SCATrajectoryBlock.solve`."""
+    from . import trajectory_direct
+
+    sc, iu = block.scenario, block.iu
+    m, n = sc.n_uavs, sc.n_slots
+    build = {}
+
+    def run():
+        tb = time.perf_counter()
+        prog = trajectory_direct.build(block, V)
+        build["t"] = time.perf_counter() - tb
+        return trajectory_direct.solve_program(prog, options)
+
+    xq, att = call_backend("clarabel", run)
+    build_time = build.get("t", 0.0) + (time.perf_counter() - t0 - att.wall_time)
+    extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
+              "first_call": None, "parametrized": False, "direct": True}
+    if xq is None:
+        return None, BlockResult(block.block, "clarabel", att.status, False, build_time=build_time,
+                                 solve_time=att.solve_time - build.get("t", 0.0), extras=extras)
+    q = np.stack([xq[:m * n].reshape(m, n), xq[m * n:].reshape(m, n)], axis=-1)
+    q[:, -1] = q[:, 0]
+    q_m = iu.q_out(q)
+    lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
+    return q_m, BlockResult(block.block, "clarabel", att.status, True, objective=_objective_np(block.objective, lb),
+                            build_time=build_time, solve_time=att.solve_time - build.get("t", 0.0),
+                            iterations=att.iterations, extras=extras)
 
 
 def _speed_polygon_rows(step_dirs, sides):
