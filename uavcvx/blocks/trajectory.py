@@ -127,12 +127,16 @@ class SCATrajectoryBlock:
         with positive schedule weight (exact: the others contribute nothing).
         True: build one DPP problem over every link, once, and only assign parameter values at
         later calls. CVXPY's parameter canonicalisation of this model needs memory that grows
-        roughly with the square of the problem size (measured: 9.5 GB for M = 3, K = 6, N = 80),
+        roughly with the square of the problem size (measured: 9.3 GB for M = 3, K = 6, N = 80),
         so this mode is only usable for small instances: it raises ``OptionsError`` when
         :func:`dpp_memory_estimate_gb` exceeds ``memory_limit_gb``.
     memory_limit_gb : float or None
         With ``parametrize``: refuse to build a model estimated to need more than this
         (default ``DPP_MEMORY_LIMIT_GB`` = 4 GB); None builds it whatever the size.
+    direct : bool
+        Assemble the same program with SciPy sparse matrices and solve it with Clarabel without
+        CVXPY (:mod:`uavcvx.blocks.trajectory_direct`). A call where that fails is solved through
+        CVXPY as with the default, and ``extras["direct_status"]`` records the failure.
 
     Notes
     -----
@@ -282,8 +286,41 @@ class SCATrajectoryBlock:
         return V
 
     # ---------------------------------------------------------------- solve
+    def _step(self, qx, qy, trajectory, power, a, backend, att, build, solve_time, extras):
+        """The new trajectory (M, N, 2) [m] from internal (M N,) vectors, and its BlockResult."""
+        sc = self.scenario
+        m, n = sc.n_uavs, sc.n_slots
+        q = np.stack([qx.reshape(m, n), qy.reshape(m, n)], axis=-1)
+        q[:, -1] = q[:, 0]
+        q_m = self.iu.q_out(q)
+        lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
+        return q_m, BlockResult(self.block, backend, att.status, True,
+                                objective=_objective_np(self.objective, lb), build_time=build,
+                                solve_time=solve_time, iterations=att.iterations, extras=extras)
+
     def _solve_direct(self, trajectory, power, a, V, t0, options):
-        return _direct_result(self, trajectory, power, a, V, t0, options)
+        """The step as a directly assembled Clarabel program (``direct=True``)."""
+        from . import trajectory_direct
+
+        assembly = {}
+
+        def run():
+            tb = time.perf_counter()
+            prog = trajectory_direct.build(self, V)
+            assembly["t"] = time.perf_counter() - tb
+            return trajectory_direct.solve_program(prog, options)
+
+        xq, att = call_backend("clarabel", run)
+        t_asm = assembly.get("t", 0.0)
+        build = t_asm + (time.perf_counter() - t0 - att.wall_time)  # expansion point + assembly
+        solve_time = att.solve_time - t_asm
+        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
+                  "first_call": None, "parametrized": False, "direct": True}
+        if xq is None:
+            return None, BlockResult(self.block, "clarabel", att.status, False, build_time=build,
+                                     solve_time=solve_time, extras=extras)
+        mn = self.scenario.n_uavs * self.scenario.n_slots
+        return self._step(xq[:mn], xq[mn:], trajectory, power, a, "clarabel", att, build, solve_time, extras)
 
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``trajectory`` (the expansion point).
@@ -344,44 +381,8 @@ class SCATrajectoryBlock:
         if not att.found:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras=extras)
-        m, n = sc.n_uavs, sc.n_slots
-        q = np.stack([self._qx.value.reshape(m, n), self._qy.value.reshape(m, n)], axis=-1)
-        q[:, -1] = q[:, 0]
-        q_m = iu.q_out(q)
-        lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
-        return q_m, BlockResult(self.block, backend, att.status, True,
-                                objective=_objective_np(self.objective, lb), build_time=build,
-                                solve_time=att.solve_time, iterations=att.iterations, extras=extras)
-
-
-def _direct_result(block, trajectory, power, a, V, t0, options):
-    """The direct-Clarabel path of :meth:`SCATrajectoryBlock.solve`."""
-    from . import trajectory_direct
-
-    sc, iu = block.scenario, block.iu
-    m, n = sc.n_uavs, sc.n_slots
-    build = {}
-
-    def run():
-        tb = time.perf_counter()
-        prog = trajectory_direct.build(block, V)
-        build["t"] = time.perf_counter() - tb
-        return trajectory_direct.solve_program(prog, options)
-
-    xq, att = call_backend("clarabel", run)
-    build_time = build.get("t", 0.0) + (time.perf_counter() - t0 - att.wall_time)
-    extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
-              "first_call": None, "parametrized": False, "direct": True}
-    if xq is None:
-        return None, BlockResult(block.block, "clarabel", att.status, False, build_time=build_time,
-                                 solve_time=att.solve_time - build.get("t", 0.0), extras=extras)
-    q = np.stack([xq[:m * n].reshape(m, n), xq[m * n:].reshape(m, n)], axis=-1)
-    q[:, -1] = q[:, 0]
-    q_m = iu.q_out(q)
-    lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
-    return q_m, BlockResult(block.block, "clarabel", att.status, True, objective=_objective_np(block.objective, lb),
-                            build_time=build_time, solve_time=att.solve_time - build.get("t", 0.0),
-                            iterations=att.iterations, extras=extras)
+        return self._step(np.asarray(self._qx.value), np.asarray(self._qy.value), trajectory, power, a,
+                          backend, att, build, att.solve_time, extras)
 
 
 def _speed_polygon_rows(step_dirs, sides):

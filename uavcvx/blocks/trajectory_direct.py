@@ -43,8 +43,7 @@ class _Vars:
 class _Program:
     """Cone blocks in order; each block is ``count`` cones of dimension ``dim``."""
 
-    def __init__(self, nvar):
-        self.nvar = nvar
+    def __init__(self):
         self.blocks = []  # (kind, dim, count, A_rows (csr), b)
 
     def cones(self, kind, comps):
@@ -99,7 +98,7 @@ def build(block, V):
         x.add("eta", 1)
     elif block.objective == "pf":
         x.add("v", k)
-    prog = _Program(x.n)
+    prog = _Program()
     # rate lower bounds R^lb (K rows): c0 - fs s + fx qx + fy qy - wt t
     lb = x.put("s", -sp.csr_matrix(V["fs"])) + x.put("qx", sp.csr_matrix(V["fx"])) + x.put("qy", sp.csr_matrix(V["fy"]))
     if m > 1 and len(block._terms):
