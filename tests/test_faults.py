@@ -1,6 +1,9 @@
 """Fault injection: backends patched to raise, return NaN, return an inaccurate worse point, or
 hit their time limit. The solve must still return a feasible, non-worse solution, and the
-history must show the fault."""
+history must show the fault.
+
+The CVXPY patches act on the CVXPY models (``trajectory_model="cvxpy"``); the directly
+assembled Clarabel programs (the default) are broken by patching Clarabel itself."""
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -66,7 +69,7 @@ def test_clarabel_faults_fall_back_to_scs(monkeypatch, mode, needle):
     sc = _scenario()
     calls = []
     _patch_cvxpy(monkeypatch, {"CLARABEL"}, mode, calls)
-    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, trajectory_model="cvxpy")
     faults = _assert_safe(sc, sol, needle)
     assert calls, "the patched backend was called"
     # each failing Clarabel step was retried (smaller region, relaxed tolerances) before SCS
@@ -81,7 +84,7 @@ def test_clarabel_faults_fall_back_to_scs(monkeypatch, mode, needle):
 def test_every_backend_failing_keeps_the_initial_point(monkeypatch):
     sc = _scenario()
     _patch_cvxpy(monkeypatch, {"CLARABEL", "SCS"}, "raise")
-    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, trajectory_model="cvxpy")
     faults = _assert_safe(sc, sol, "injected")
     assert any(f["action"] == "kept previous" for f in faults)
     assert sol.objective == pytest.approx(sol.initial_objective, rel=1e-12)
@@ -158,10 +161,45 @@ def test_real_time_limit(monkeypatch):
             d["time_limit"] = 1e-7
         return d
 
+    from uavcvx.blocks import cone
+
     monkeypatch.setattr(gateway, "profile", tiny)
+    monkeypatch.setattr(cone, "profile", tiny)
     sc = _scenario()
-    sol = uavcvx.solve(sc, "sca", max_iter=2)
-    _assert_safe(sc, sol, "time_limit")
+    for model in ("direct", "cvxpy"):
+        sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, trajectory_model=model)
+        _assert_safe(sc, sol, "time_limit")
+
+
+@pytest.mark.parametrize("mode", ["raise", "numerical"])
+def test_direct_clarabel_failure_falls_back_to_cvxpy_then_scs(monkeypatch, mode):
+    """Clarabel itself broken: the direct programs fail, then the CVXPY models (also Clarabel),
+    then SCS takes the step; every failure is in the history."""
+    import clarabel
+
+    real = clarabel.DefaultSolver
+
+    class Broken:
+        def __init__(self, *a, **k):
+            self._inner = real(*a, **k)
+
+        def solve(self):
+            if mode == "raise":
+                raise RuntimeError("injected clarabel crash")
+            sol = self._inner.solve()
+            return type("S", (), {"status": "NumericalError", "x": sol.x, "r_prim": sol.r_prim,
+                                  "iterations": sol.iterations})()
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", Broken)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2)
+    assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective - 1e-12
+    first = sol.history[1]["blocks"]["trajectory"]["attempts"]
+    assert first[0]["backend"] == "clarabel" and first[0]["extras"]["direct_status"] == "error"
+    assert first[-1]["backend"] == "scs"
+    used = {a["backend"] for h in sol.history[1:] for b in ("trajectory", "power")
+            for a in h["blocks"][b]["attempts"] if a["status"] in ("optimal", "inaccurate")}
+    assert used == {"scs"}
 
 
 def test_inaccurate_but_better_step_is_accepted_and_recorded(monkeypatch):
@@ -174,7 +212,7 @@ def test_inaccurate_but_better_step_is_accepted_and_recorded(monkeypatch):
 
     monkeypatch.setattr(cp.Problem, "solve", fake)
     sc = _scenario()
-    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, trajectory_model="cvxpy")
     faults = _assert_safe(sc, sol)
     assert any(f["action"].startswith("accepted") for f in faults)
     assert sol.objective > sol.initial_objective

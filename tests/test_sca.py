@@ -62,92 +62,97 @@ def test_cvxpy_model_value_matches_numpy_bound():
     q = initial_trajectory(sc, "circle")
     p = np.full((2, sc.n_slots), sc.p_max)
     a, _ = uavcvx.optimize_schedule(sc, q, p, "min")
-    for parametrize in (False, True):
-        blk = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=parametrize)
-        q2, res = blk.solve(q, p, a, 100.0)
-        assert res.found
-        assert blk._problem.value == pytest.approx(res.objective, rel=1e-5)
-        assert res.objective >= channel.objective_value("min", channel.user_rates(sc, q, p, a)) - 1e-7
-        assert channel.objective_value("min", channel.user_rates(sc, q2, p, a)) >= res.objective - 1e-7
+    blk = uavcvx.SCATrajectoryBlock(sc, "min", model="cvxpy")
+    q2, res = blk.solve(q, p, a, 100.0)
+    assert res.found
+    assert blk._problem.value == pytest.approx(res.objective, rel=1e-5)
+    assert res.objective >= channel.objective_value("min", channel.user_rates(sc, q, p, a)) - 1e-7
+    assert channel.objective_value("min", channel.user_rates(sc, q2, p, a)) >= res.objective - 1e-7
 
 
-def test_parametrised_model_reused_and_equal_to_rebuilt():
-    """The DPP model is built once; later calls only assign parameters and give the rebuilt step."""
-    sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
-    q = initial_trajectory(sc, "circle")
-    p = np.full((2, sc.n_slots), sc.p_max)
-    p[1, ::3] = 0.0  # a silent UAV in some slots
-    dpp = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=True)
-    const = uavcvx.SCATrajectoryBlock(sc, "min")
-    problem = None
-    for call in range(3):
-        a, _ = uavcvx.optimize_schedule(sc, q, p, "min")
-        qd, rd = dpp.solve(q, p, a, 60.0)
-        qc, rc = const.solve(q, p, a, 60.0)
-        assert rd.found and rc.found
-        assert rd.extras["first_call"] == (call == 0)
-        if problem is None:
-            problem = dpp._problem
-        assert dpp._problem is problem
-        assert rd.objective == pytest.approx(rc.objective, rel=1e-5)
-        assert uavcvx.check(sc, trajectory=qd, power=p, schedule=a).ok
-        q = qc
-
-
-@pytest.mark.parametrize("model", ["dpp", "direct"])
 @pytest.mark.parametrize("objective", ["min", "pf"])
-def test_solve_with_other_trajectory_models_matches_default(model, objective):
-    """trajectory_model="dpp" (built once) and "direct" follow the default's iterates.
+def test_solve_with_cvxpy_models_matches_default(objective):
+    """trajectory_model="cvxpy" (the reference models) follows the direct programs' iterates.
 
-    To 1e-3: max-min optimisers are not unique, so the paths drift apart at the solvers'
-    tolerance (measured up to 1.2e-4 here)."""
+    To 1e-3 for the first five iterations and 1 % after six: max-min optimisers are not unique,
+    so the paths drift apart from the solvers' tolerance on (measured: 1e-5 after five
+    iterations, 2.6e-3 after six for "min")."""
     sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
-    ref = uavcvx.solve(sc, "sca", objective, max_iter=6)
-    sol = uavcvx.solve(sc, "sca", objective, max_iter=6, trajectory_model=model)
-    assert sol.options["trajectory_model"] == model and ref.options["trajectory_model"] == "rebuild"
+    ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6)
+    sol = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy")
+    assert sol.options["trajectory_model"] == "cvxpy" and ref.options["trajectory_model"] == "direct"
     assert uavcvx.check(sc, sol).ok and _monotone(sol.history)
-    att = [a for r in sol.history[1:] for a in r["blocks"]["trajectory"]["attempts"] if a["backend"] == "clarabel"]
-    assert len(att) >= 6
-    if model == "dpp":
-        assert all(a["extras"]["parametrized"] for a in att)
-        assert [a["extras"]["first_call"] for a in att] == [True] + [False] * (len(att) - 1)
-    else:
-        assert all(a["extras"].get("direct") for a in att)
-    assert len(sol.history) == len(ref.history)
-    for a, b in zip(sol.history, ref.history):
+    for s_, direct in ((sol, False), (ref, True)):
+        att = [a for r in s_.history[1:] for blk in ("trajectory", "power")
+               for a in r["blocks"][blk]["attempts"] if a["backend"] == "clarabel"]
+        assert len(att) >= 12
+        assert all(a["extras"]["direct"] is direct for a in att)
+    assert len(sol.history) == len(ref.history) == 7
+    for a, b in zip(sol.history[:6], ref.history[:6]):
         assert a["objective"] == pytest.approx(b["objective"], rel=1e-3)
+    assert sol.objective == pytest.approx(ref.objective, rel=1e-2)
 
 
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 @pytest.mark.parametrize("m", [1, 2, 3])
 def test_direct_program_equals_cvxpy_model(m, objective):
-    """The directly assembled Clarabel program has the CVXPY model's optimum."""
+    """The directly assembled Clarabel programs (trajectory and power) have the CVXPY models' optima."""
     sc = small(n_users=5, n_uavs=m, period=15.0, seed=3)
     q = initial_trajectory(sc, "circle")
     p = np.full((m, sc.n_slots), sc.p_max)
     if m > 1:
         p[1, ::4] = 0.0  # a silent UAV in some slots
     a, _ = uavcvx.optimize_schedule(sc, q, p, objective)
-    q1, r1 = uavcvx.SCATrajectoryBlock(sc, objective).solve(q, p, a, 80.0)
-    q2, r2 = uavcvx.SCATrajectoryBlock(sc, objective, direct=True).solve(q, p, a, 80.0)
-    assert r1.found and r2.found and r2.extras["direct"]
+    q1, r1 = uavcvx.SCATrajectoryBlock(sc, objective, model="cvxpy").solve(q, p, a, 80.0)
+    q2, r2 = uavcvx.SCATrajectoryBlock(sc, objective).solve(q, p, a, 80.0)
+    assert r1.found and r2.found and r2.extras["direct"] and not r1.extras["direct"]
     assert r2.objective == pytest.approx(r1.objective, rel=1e-6)
     assert r2.objective >= channel.objective_value(objective, channel.user_rates(sc, q, p, a)) - 1e-7
     assert uavcvx.check(sc, trajectory=q2, power=p, schedule=a).ok
     assert np.all(np.linalg.norm(q2 - q, axis=-1) <= 80.0 * (1 + 1e-6))
+    if m == 1:
+        return
+    p1, s1 = uavcvx.SCAPowerBlock(sc, objective, model="cvxpy").solve(q, p, a, 0.3)
+    p2, s2 = uavcvx.SCAPowerBlock(sc, objective).solve(q, p, a, 0.3)
+    assert s1.found and s2.found and s2.extras["direct"] and not s1.extras["direct"]
+    assert s2.objective == pytest.approx(s1.objective, rel=1e-6)
+    assert s2.objective >= channel.objective_value(objective, channel.user_rates(sc, q, p, a)) - 1e-7
+    assert uavcvx.check(sc, trajectory=q, power=p2, schedule=a).ok
+    assert np.all(np.abs(p2 - p) <= 0.3 * sc.p_max * (1 + 1e-6))
 
 
-def test_dpp_refused_when_too_large():
-    """A parametrised model estimated above the memory limit is refused before it is built."""
-    from uavcvx.blocks.trajectory import DPP_MEMORY_LIMIT_GB, dpp_memory_estimate_gb
+def test_clarabel_status_table_is_complete_and_stalled_iterates_checked():
+    """Every Clarabel status is mapped; a stalled solve's iterate is used only when nearly feasible."""
+    import clarabel
+    import scipy.sparse as sp
 
-    sc = uavcvx.Scenario.random(6, 3, 90.0, rng=0)
-    assert dpp_memory_estimate_gb(sc) > DPP_MEMORY_LIMIT_GB
-    with pytest.raises(uavcvx.OptionsError, match="dpp"):
-        uavcvx.solve(sc, "sca", max_iter=1, trajectory_model="dpp")
-    blk = uavcvx.SCATrajectoryBlock(sc, "min", parametrize=True, memory_limit_gb=None)
-    assert blk._problem is None  # allowed when asked for, and nothing built yet
-    assert dpp_memory_estimate_gb(small(n_users=3, n_uavs=2, period=8.0)) < 0.1
+    from uavcvx.blocks.cone import CLARABEL_STATUS, ConeProgram, Variables, solve_clarabel
+
+    names = {n for n in dir(clarabel.SolverStatus) if not n.startswith("_")}
+    assert names == set(CLARABEL_STATUS)
+    assert set(CLARABEL_STATUS.values()) <= {"optimal", "inaccurate", "infeasible", "unbounded",
+                                             "stalled", "time_limit", "error"}
+    # max x1 + x2 s.t. x1^2 + x2^2 <= 1 (SOC): optimum sqrt(2)
+    x = Variables()
+    x.add("x", 2)
+    prog = ConeProgram(x)
+    prog.cones("soc", [(x.zeros(1), 1.0), (x.eye("x", [0]), 0.0), (x.eye("x", [1]), 0.0)])
+    prog.c[:] = -1.0
+    sol, status, _, raw = solve_clarabel(prog)
+    assert status == "optimal" and raw == "Solved"
+    np.testing.assert_allclose(sol, [2**-0.5] * 2, atol=1e-6)
+    # with x1 + x2 = 1.3 added and cut off after one iteration: "stalled", its iterate off the
+    # constraints (relative residual 2.6e-2), so not used; run to the end it is solved
+    prog.linear("zero", x.eye("x", [0]) + x.eye("x", [1]), -1.3)
+    sol, status, iters, raw = solve_clarabel(prog, {"max_iter": 1})
+    assert raw == "MaxIterations" and sol is None and status == "error"
+    sol, status, iters, raw = solve_clarabel(prog)
+    assert status == "optimal" and sol.sum() == pytest.approx(1.3, abs=1e-7)
+    # infeasible: x1 >= 2 inside the unit disc
+    prog.linear("nonneg", x.eye("x", [0]), -2.0)
+    sol, status, _, _ = solve_clarabel(prog)
+    assert sol is None and status == "infeasible"
+    assert sp.issparse(prog.assemble()[0])
 
 
 def test_one_user_hovers_above_it():
@@ -159,10 +164,12 @@ def test_one_user_hovers_above_it():
     assert np.max(np.linalg.norm(sol.trajectory[0] - sc.users[0], axis=1)) < 2.0
 
 
+@pytest.mark.parametrize("init", ["best", None])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_mean_single_uav_reaches_analytic_optimum(seed):
+def test_mean_single_uav_reaches_analytic_optimum(seed, init):
+    """init="best" and the default (the portfolio, with its hover-above-each-user members)."""
     sc = uavcvx.Scenario.random(6, 1, 15.0, rng=seed)
-    sol = uavcvx.solve(sc, "sca", "mean", init="best", max_iter=5)
+    sol = uavcvx.solve(sc, "sca", "mean", init=init, max_iter=5)
     assert sol.objective == pytest.approx(1.6612, abs=1e-4)
     assert sol.objective == pytest.approx(sc.upper_bound, rel=1e-9)
 

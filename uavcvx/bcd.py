@@ -18,7 +18,8 @@ from .blocks.scheduling import ScheduleBlock
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
-from .init import INITS, initial_trajectory
+from .blocks.trajectory import check_model
+from .init import INITS, START_CHOICES, initial_trajectory
 from .profiles import profile
 from .scenario import Scenario, as_rng
 from .solution import Solution
@@ -27,13 +28,16 @@ __all__ = ["METHODS", "BACKENDS", "solve", "BCDDriver"]
 
 METHODS = ("static", "circular", "sca", "nonconvex", "hybrid")
 BACKENDS = ("clarabel", "osqp", "scs")
-_DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "circle",
-                 "nonconvex": "kmeans", "hybrid": "circle"}
+_DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "portfolio",
+                 "nonconvex": "kmeans", "hybrid": "portfolio"}
 
 
 #: Relative decrease of the true objective treated as solver noise: a block whose optimal step
 #: changes the objective by less than this has converged, and is not retried.
 STALL = 1e-8
+
+#: Iterations over which the relative gain is measured for the stopping rule.
+STOP_WINDOW = 5
 
 
 def _true_objective(sc, objective, q, p, a):
@@ -58,11 +62,15 @@ class BCDDriver:
     trajectory_block, power_block : block objects or None (None: that block is held fixed)
     backend : str, the backend passed to the trajectory and power blocks
     fallback : callable(kind) -> (block, backend) or None, the alternative for a failing block
-    tol, max_iter, time_limit : stopping rules
+    tol, window, max_iter, time_limit : stopping rules (see :meth:`advance`)
+    max_resets : int, how often collapsed trust regions may be reset to their starting radii
+    schedule_block : ScheduleBlock, optional; one may be shared by drivers on the same
+        scenario and objective (it holds no state of a run)
     """
 
     def __init__(self, scenario, objective, trajectory_block, power_block, backend,
-                 fallback=None, tol=1e-4, max_iter=60, time_limit=None, schedule_solver="auto"):
+                 fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
+                 max_resets=2, schedule_block=None):
         self.sc = scenario
         self.objective = objective
         self.tblock = trajectory_block
@@ -72,7 +80,9 @@ class BCDDriver:
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.time_limit = time_limit
-        self.schedule = ScheduleBlock(scenario, objective, schedule_solver)
+        self.window = int(window)
+        self.max_resets = int(max_resets)
+        self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, objective)
         sc = scenario
         self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
         self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.altitude)
@@ -173,23 +183,71 @@ class BCDDriver:
         return rec, False
 
     # ------------------------------------------------------------------ the loop
-    def run(self, q0, p0, a0=None):
-        """Run BCD from ``(q0, p0)``; returns ``(q, p, a, history)``."""
-        t_start = time.perf_counter()
-        state = {"q": np.array(q0, dtype=float), "p": np.array(p0, dtype=float), "a": a0,
-                 "objective": -np.inf}
+    def start(self, q0, p0, a0=None, t_start=None):
+        """Begin a run at ``(q0, p0)``: optimise the schedule and record iteration 0.
+
+        ``t_start`` (a ``time.perf_counter()`` value) is the origin of ``time_limit``; several
+        drivers racing from different starts share one. Continue with :meth:`advance`.
+        """
+        self.t_start = time.perf_counter() if t_start is None else t_start
+        self.state = {"q": np.array(q0, dtype=float), "p": np.array(p0, dtype=float), "a": a0,
+                      "objective": -np.inf}
+        state = self.state
         faults0 = []
         if a0 is None:
             rec, ok = self._schedule_step(state, faults0)
             if not ok:  # no schedule at all: serve nobody (feasible, objective from that)
                 state["a"] = np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
         state["objective"] = _true_objective(self.sc, self.objective, state["q"], state["p"], state["a"])
-        history = [{"iteration": 0, "objective": state["objective"], "time": time.perf_counter() - t_start,
-                    "radius_q": self.radius_q, "radius_p": self.radius_p, "faults": faults0}]
-        stalled = 0
-        for it in range(1, self.max_iter + 1):
+        self.history = [{"iteration": 0, "objective": state["objective"],
+                         "time": time.perf_counter() - self.t_start,
+                         "radius_q": self.radius_q, "radius_p": self.radius_p, "faults": faults0}]
+        self.stopped = None if self.max_iter > 0 else "max_iter"
+        self._resets = 0
+        self._since_reset = 0
+        self._radius0 = (self.radius_q, self.radius_p)
+        return self
+
+    @property
+    def iteration(self):
+        """BCD iterations done in this run."""
+        return len(self.history) - 1
+
+    def _window_gain_small(self):
+        """Mean relative gain per iteration over the last ``window`` iterations below ``tol``
+        (False while fewer than ``window`` iterations have run since the start or a reset)."""
+        w = self.window
+        if self.iteration < w or self._since_reset < w:
+            return False
+        now, before = self.history[-1]["objective"], self.history[-1 - w]["objective"]
+        if not (np.isfinite(now) and np.isfinite(before)):
+            return False
+        return (now - before) / max(abs(before), 1e-12) < self.tol * w
+
+    def _collapsed(self):
+        """Has a trust region shrunk to 1/64 of its starting radius or less?"""
+        rq0, rp0 = self._radius0
+        coll = self.tblock is not None and self.radius_q <= rq0 / 64
+        return coll or (self.pblock is not None and self.radius_p <= rp0 / 64)
+
+    def advance(self, n_iter=None):
+        """Run up to ``n_iter`` more iterations (all that remain by default); True when finished.
+
+        The run stops as "converged" when the objective gained less than ``tol`` (relative) per
+        iteration on average over the last ``window`` iterations, while the trust regions are
+        intact; a single iteration of little gain (a rejected step, a slow one) does not stop it. If they have
+        collapsed (to 1/64 of their starting radii or less), the slow progress may be the
+        regions' doing, not the point's: they are reset to their starting radii (recorded as
+        ``trust_region_reset`` in the history, at most ``max_resets`` times) and the run goes
+        on for at least another window. It also stops at ``max_iter`` iterations and after
+        ``time_limit`` seconds.
+        """
+        state = self.state
+        todo = self.max_iter if n_iter is None else int(n_iter)
+        while self.stopped is None and todo > 0:
+            todo -= 1
             t_it = time.perf_counter()
-            prev = state["objective"]
+            it = self.iteration + 1
             faults = []
             blocks = {}
             accepted = {}
@@ -200,24 +258,35 @@ class BCDDriver:
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
             if self.pblock is not None:
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
-            history.append({"iteration": it, "objective": state["objective"],
-                            "lower_bound": surrogate, "radius_q": self.radius_q,
-                            "radius_p": self.radius_p, "accepted": accepted, "blocks": blocks,
-                            "faults": faults, "iteration_time": time.perf_counter() - t_it,
-                            "time": time.perf_counter() - t_start})
-            gain = state["objective"] - prev
-            scale = max(abs(prev), 1e-12) if np.isfinite(prev) else 1.0
-            small = np.isfinite(prev) and gain / scale < self.tol
-            stalled = stalled + 1 if small else 0
-            # converged: a small gain from accepted steps, or three small gains in a row (the
-            # trust regions shrink after rejected steps, so one rejection is not the end)
-            if small and (all(accepted.values()) or stalled >= 3):
-                history[-1]["stopped"] = "converged"
-                break
-            if self.time_limit is not None and time.perf_counter() - t_start > self.time_limit:
-                history[-1]["stopped"] = "time_limit"
-                break
-        return state["q"], state["p"], state["a"], history
+            rec = {"iteration": it, "objective": state["objective"],
+                   "lower_bound": surrogate, "radius_q": self.radius_q,
+                   "radius_p": self.radius_p, "accepted": accepted, "blocks": blocks,
+                   "faults": faults, "iteration_time": time.perf_counter() - t_it,
+                   "time": time.perf_counter() - self.t_start}
+            self.history.append(rec)
+            self._since_reset += 1
+            if self._window_gain_small():
+                if self._collapsed() and self._resets < self.max_resets:
+                    self.radius_q, self.radius_p = self._radius0
+                    self._resets += 1
+                    self._since_reset = 0
+                    rec["trust_region_reset"] = True
+                else:
+                    self.stopped = "converged"
+            if self.stopped is None and it >= self.max_iter:
+                self.stopped = "max_iter"
+            if self.stopped is None and self.time_limit is not None and \
+                    time.perf_counter() - self.t_start > self.time_limit:
+                self.stopped = "time_limit"
+            if self.stopped is not None:
+                rec["stopped"] = self.stopped
+        return self.stopped is not None
+
+    def run(self, q0, p0, a0=None):
+        """Run BCD from ``(q0, p0)`` to the end; returns ``(q, p, a, history)``."""
+        self.start(q0, p0, a0)
+        self.advance()
+        return self.state["q"], self.state["p"], self.state["a"], self.history
 
 
 # ---------------------------------------------------------------------- public entry point
@@ -230,11 +299,11 @@ def _validate(scenario, method, objective, backend, init):
         raise OptionsError(f"objective: expected one of {', '.join(channel.OBJECTIVES)}, got {objective!r}")
     if backend not in BACKENDS:
         raise OptionsError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-    if isinstance(init, str) and init not in INITS + ("best",):
-        raise OptionsError(f"init: expected one of {', '.join(INITS + ('best',))} or an array, got {init!r}")
+    if isinstance(init, str) and init not in START_CHOICES:
+        raise OptionsError(f"init: expected one of {', '.join(START_CHOICES)} or an array, got {init!r}")
 
 
-def _blocks(scenario, objective, method, backend, power_control, trajectory_model="rebuild"):
+def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct"):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -246,8 +315,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif backend == "osqp":
         tb = QPTrajectoryBlock(scenario, objective)
     else:
-        tb = SCATrajectoryBlock(scenario, objective, parametrize=trajectory_model == "dpp",
-                                direct=trajectory_model == "direct")
+        tb = SCATrajectoryBlock(scenario, objective, model=trajectory_model)
     if not use_power:
         pb = None
     elif method == "nonconvex":
@@ -257,24 +325,18 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif backend == "osqp":
         pb = QPPowerBlock(scenario, objective)
     else:
-        pb = SCAPowerBlock(scenario, objective)
+        pb = SCAPowerBlock(scenario, objective, model=trajectory_model)
     return tb, pb
 
 
-def _fallback_factory(scenario, objective, method, backend):
+def _fallback_factory(scenario, objective, method, backend, model="direct"):
     cache = {}
 
     def fallback(kind):
         if kind not in cache:
-            if method == "nonconvex" or backend == "osqp":
-                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
-                cache[kind] = (blk, "clarabel")
-            elif backend == "clarabel":
-                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
-                cache[kind] = (blk, "scs")
-            else:
-                blk = SCATrajectoryBlock(scenario, objective) if kind == "trajectory" else SCAPowerBlock(scenario, objective)
-                cache[kind] = (blk, "clarabel")
+            cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
+            alt = "scs" if (method != "nonconvex" and backend == "clarabel") else "clarabel"
+            cache[kind] = (cls(scenario, objective, model=model), alt)
         return cache[kind]
 
     return fallback
@@ -282,7 +344,7 @@ def _fallback_factory(scenario, objective, method, backend):
 
 def solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
-          polish_rounds=3, trajectory_model="rebuild") -> Solution:
+          polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -295,31 +357,35 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         "hybrid": "sca", then a joint non-convex polish of trajectory and power.
     objective : {"min", "mean", "pf"}
     init : str or ndarray (M, N, 2) [m], optional
-        "circle", "kmeans", "kmeans_noga", "static", "hover", "best" (run from each and keep
-        the best) or an explicit trajectory. Default: "circle" for sca/hybrid, "kmeans" for
-        nonconvex. Ignored by "static" and "circular".
+        "portfolio" (the default for sca and hybrid): several starts raced by successive
+        halving, the survivor run to the end (:mod:`uavcvx.portfolio`; the race is recorded in
+        ``Solution.options["portfolio"]``). Single starts: "circle" ([23]'s circle packing),
+        "kmeans" (the seed's K-means + GA tour, the default for nonconvex), "kmeans_noga",
+        "kmeans_circles" (circles about the K-means centres), "hover_tour" (fly between hover
+        points above each cluster's users), "static", "hover". "best": every single start run
+        to the end, the best kept (the most expensive). Or an explicit trajectory. Ignored by
+        "static" and "circular".
     backend : {"clarabel", "osqp", "scs"}
         Backend of the SCA trajectory and power blocks.
     power_control : bool
         False keeps every UAV at p_max ([23]'s full-power scheme).
-    tol : float
-        Stop when the relative gain of an iteration is below ``tol``.
+    tol, window : float, int
+        Stop when the objective gained less than ``tol`` (relative) per iteration on average
+        over the last ``window`` iterations, with the trust regions intact
+        (see :meth:`BCDDriver.advance`).
     max_iter : int
+        Most BCD iterations of the run that is returned (each portfolio member's too).
     seed : int
         Seeds every random choice (K-means, GA); recorded in ``Solution.options``.
     time_limit : float, optional [s]
-        Stop iterating (keeping the best point so far) after this much time.
+        Stop iterating (keeping the best point so far) after this much time in all.
     polish_rounds : int
         hybrid only: rounds of the non-convex polish after sca.
-    trajectory_model : {"rebuild", "dpp", "direct"}
-        How sca and hybrid (Clarabel or SCS backend) pose the SCA trajectory model; the model
-        itself is the same. "rebuild" (default): a CVXPY problem with constant data, rebuilt
-        at every call. "dpp": one CVXPY problem with parameters (DPP), built once; later
-        iterations only assign values. Its one-off canonicalisation needs memory growing with
-        the square of M K N (about 1 GB at M = 2, K = 6, N = 40), and sizes estimated above
-        4 GB are refused. "direct": assembled as a Clarabel cone program without CVXPY (with
-        Clarabel; SCS fallback calls use "rebuild"). ``python -m solvers.bench_dpp`` compares
-        the three.
+    trajectory_model : {"direct", "cvxpy"}
+        How sca and hybrid (Clarabel backend) pose the SCA trajectory and power programs; the
+        programs are the same. "direct" (default): assembled with SciPy sparse matrices and
+        handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
+        "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
 
     Returns
     -------
@@ -338,46 +404,62 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         raise OptionsError(f"tol: expected a non-negative number, got {tol!r}")
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
         raise OptionsError(f"max_iter: expected a non-negative integer, got {max_iter!r}")
+    if not (isinstance(window, (int, np.integer)) and not isinstance(window, bool) and window >= 1):
+        raise OptionsError(f"window: expected a positive integer, got {window!r}")
     if time_limit is not None and not (isinstance(time_limit, (int, float)) and not isinstance(time_limit, bool)
                                        and time_limit > 0 and not np.isnan(time_limit)):
         raise OptionsError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
     if not isinstance(power_control, (bool, np.bool_)):
         raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
-    if trajectory_model not in ("rebuild", "dpp", "direct"):
-        raise OptionsError(f"trajectory_model: expected rebuild, dpp or direct, got {trajectory_model!r}")
+    check_model(trajectory_model)
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
+    common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
+                  time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
+                  window=window)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
-            sol = solve(scenario, method, objective, name, backend=backend,
-                        power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
-                        time_limit=time_limit, polish_rounds=polish_rounds,
-                        trajectory_model=trajectory_model)
+            sol = solve(scenario, method, objective, name, **common)
             if best is None or sol.objective > best.objective:
                 best = sol
         best.options["init"] = f"best ({best.options['init']})"
         return best
     t0 = time.perf_counter()
-    rng = as_rng(seed)
-    q0 = initial_trajectory(scenario, init, rng)
     p0 = np.full((scenario.n_uavs, scenario.n_slots), scenario.p_max)
     options = {"method": method, "objective": objective,
-               "init": init if isinstance(init, str) else "array", "backend": backend,
-               "power_control": bool(power_control), "tol": tol, "max_iter": int(max_iter),
-               "seed": seed, "time_limit": time_limit, "trajectory_model": trajectory_model}
-    if not check(scenario, trajectory=q0, power=p0,
-                 schedule=np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))).ok:
+               "init": init if isinstance(init, str) else "array", **common}
+    if isinstance(init, str) and init == "portfolio":
+        from .portfolio import portfolio_members
+
+        starts = portfolio_members(scenario, objective, seed)
+    else:
+        starts = [(options["init"], initial_trajectory(scenario, init, as_rng(seed)))]
+    zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
+    starts = [(n, q) for n, q in starts if check(scenario, trajectory=q, power=p0, schedule=zero).ok]
+    if not starts:
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
                            "collision constraints")
     base_method = "sca" if method == "hybrid" else method
-    tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model)
-    driver = BCDDriver(scenario, objective, tb, pb, backend,
-                       fallback=_fallback_factory(scenario, objective, base_method, backend),
-                       tol=tol, max_iter=max_iter, time_limit=time_limit)
-    q, p, a, history = driver.run(q0, p0)
+    drivers = []
+    for _, q0 in starts:
+        tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model)
+        drv = BCDDriver(scenario, objective, tb, pb, backend,
+                        fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model),
+                        tol=tol, max_iter=max_iter, time_limit=time_limit, window=window)
+        drivers.append(drv.start(q0, p0, t_start=t0))
+    if len(drivers) > 1:
+        from .portfolio import race
+
+        winner, record = race(drivers, [n for n, _ in starts])
+        options["portfolio"] = record
+    else:
+        winner = 0
+        drivers[0].advance()
+    driver = drivers[winner]
+    q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
     if method == "hybrid":
         from .blocks.nonconvex import polish
 

@@ -7,7 +7,8 @@ import sys
 from .bcd import BACKENDS, METHODS
 from .channel import OBJECTIVES
 from .errors import UavcvxError
-from .init import INITS
+from .blocks.trajectory import MODELS
+from .init import START_CHOICES
 
 
 class _UsageError(Exception):
@@ -28,12 +29,14 @@ def _parser():
     s.add_argument("scenario", nargs="?", help="scenario TOML file (default: 3 UAVs, 6 users, T = 90 s)")
     s.add_argument("--method", default="sca", choices=METHODS)
     s.add_argument("--objective", default="min", choices=OBJECTIVES)
-    s.add_argument("--init", default=None, help=f"one of {', '.join(INITS + ('best',))}")
+    s.add_argument("--init", default=None,
+                   help=f"one of {', '.join(START_CHOICES)} (default: portfolio for sca and hybrid, "
+                        "kmeans for nonconvex)")
     s.add_argument("--backend", default="clarabel", choices=BACKENDS)
     s.add_argument("--no-power-control", action="store_true", help="keep every UAV at p_max")
-    s.add_argument("--trajectory-model", default="rebuild", choices=("rebuild", "dpp", "direct"),
-                   help="how the SCA trajectory model is posed: CVXPY rebuilt each call (default), "
-                        "CVXPY with parameters built once (small instances only), or a direct Clarabel program")
+    s.add_argument("--trajectory-model", default="direct", choices=MODELS,
+                   help="how the SCA trajectory and power programs are posed: assembled directly for "
+                        "Clarabel (default) or as CVXPY models (the reference)")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)

@@ -116,8 +116,12 @@ class Solution:
 
         rep = check(self.scenario, self)
         rates = ", ".join(f"{r:.4f}" for r in self.user_rates)
+        init = self.options.get("init")
+        race = self.options.get("portfolio")
+        if isinstance(race, dict) and race.get("winner"):
+            init = f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
         return "\n".join([
-            f"method     {self.method} (init {self.options.get('init')}, objective {self.objective_name})",
+            f"method     {self.method} (init {init}, objective {self.objective_name})",
             f"scenario   {self.scenario!r}",
             f"objective  {self.objective:.6f} bps/Hz" + (" (sum of log rates)" if self.objective_name == "pf" else ""),
             f"user rates {rates}",

@@ -138,6 +138,9 @@ def run_case(case: Case, solutions_dir=None) -> dict:
                check_message=rep.message, n_faults=len(sol.faults()),
                fallback_steps=_fallback_steps(sol.history), statuses=_statuses(sol.history),
                error="", history=";".join(f"{h['objective']:.6g}" for h in sol.history))
+    race = sol.options.get("portfolio")
+    if isinstance(race, dict):
+        row["start_winner"] = race.get("winner", "")
     if solutions_dir is not None:
         Path(solutions_dir).mkdir(parents=True, exist_ok=True)
         sol.save(Path(solutions_dir) / f"{case.case_id}.json")
@@ -146,13 +149,20 @@ def run_case(case: Case, solutions_dir=None) -> dict:
 
 # ---------------------------------------------------------------------- the CSV file
 
+def _races(case):
+    """Does this case start from the raced portfolio (by name, or as the sca/hybrid default)?"""
+    return case.init == "portfolio" or (case.init is None and case.method in ("sca", "hybrid"))
+
+
 def _fields(cases):
     tags = []
     for c in cases:
         for k in c.tags:
             if k not in tags and k not in CORE_FIELDS:
                 tags.append(k)
-    return CORE_FIELDS + tags + ["history"]
+    # the portfolio's winning start, only in sweeps that race (older CSVs keep their columns)
+    extra = ["start_winner"] if any(_races(c) for c in cases) else []
+    return CORE_FIELDS + extra + tags + ["history"]
 
 
 def _repair(path):

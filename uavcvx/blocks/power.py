@@ -1,6 +1,8 @@
 """The power block for fixed schedule and trajectory.
 
-* :class:`SCAPowerBlock` (backend "clarabel"): [23] eq. (34), the interference log replaced by
+* :class:`SCAPowerBlock` (backend "clarabel"; assembled directly as a Clarabel cone program by
+  default, or as the equivalent CVXPY model with ``model="cvxpy"``): [23] eq. (34), the
+  interference log replaced by
   its tangent (an upper bound), so the user-rate surrogate is a concave lower bound, tight at
   the expansion point ``P^r``, with a box trust region ``|p - p^r| <= Delta_p``:
 
@@ -28,7 +30,8 @@ from ..errors import OptionsError
 from ..gateway import call_backend, solve_cvxpy
 from ..units import LOG2E
 from .base import BlockResult, OSQPWorkspace
-from .trajectory import _objective_expr, _objective_np
+from .cone import ConeProgram, Variables, solve_clarabel
+from .trajectory import _objective_expr, _objective_np, check_model
 
 __all__ = ["SCAPowerBlock", "QPPowerBlock", "power_lower_bound"]
 
@@ -57,19 +60,73 @@ def power_lower_bound(scenario, trajectory, power, ref_power, schedule):
     return np.sum(ref.a * sig, axis=1) / iu.n_slots - cp_mat @ p.ravel() - ck
 
 
-class SCAPowerBlock:
-    """Convex SCA power subproblem ([23] eq. (34)) in CVXPY, solved by Clarabel (or SCS).
+def power_program(objective, gsel, wsig, cp_mat, ck, lo, hi):
+    """The SCA power subproblem as a :class:`~uavcvx.blocks.cone.ConeProgram`.
 
-    The problem is built at each call with constants, keeping only the signal terms of
-    user-slots with positive schedule weight (exact: the others are multiplied by zero).
+    Variables: ``p`` (M N, normalised power), ``y`` (one per served user-slot,
+    ``y <= log(1 + gsel p)`` as exponential cones), then ``eta`` (``min``) or ``v`` (K, ``pf``:
+    ``v_k <= log R^lb_k``). ``R^lb = wsig y - cp_mat p - ck``.
+
+    Parameters
+    ----------
+    gsel : sparse (S, M N), channel gains of each served user-slot (normalised by the noise)
+    wsig : sparse (K, S), weight of each user-slot's signal log in each user rate [bps/Hz]
+    cp_mat : ndarray (K, M N), ck : ndarray (K,), the tangent of the interference logs
+    lo, hi : ndarray (M N,), the box (bounds and trust region) of ``p``
+    """
+    k, mn = cp_mat.shape
+    ns = gsel.shape[0]
+    x = Variables()
+    x.add("p", mn)
+    x.add("y", ns)
+    if objective == "min":
+        x.add("eta", 1)
+    elif objective == "pf":
+        x.add("v", k)
+    prog = ConeProgram(x)
+    lb = x.put("y", sp.csr_matrix(wsig)) - x.put("p", sp.csr_matrix(cp_mat))
+    rows = [x.eye("p"), -x.eye("p")]
+    consts = [-lo, hi]
+    if objective == "min":
+        rows.append(lb - x.put("eta", np.ones((k, 1))))
+        consts.append(-ck)
+    prog.linear("nonneg", sp.vstack(rows), np.concatenate(consts))
+    # y <= log(1 + g p):  (y, 1, 1 + g p) in the exponential cone
+    prog.cones("exp", [(x.eye("y"), 0.0), (x.zeros(ns), 1.0), (x.put("p", gsel), 1.0)])
+    if objective == "min":
+        prog.c[x.offset["eta"]] = -1.0
+    elif objective == "mean":
+        prog.c[:] = -np.asarray(lb.sum(axis=0)).ravel() / k
+    else:
+        prog.cones("exp", [(x.eye("v"), 0.0), (x.zeros(k), 1.0), (lb, -ck)])
+        prog.c[x.offset["v"]:x.offset["v"] + k] = -1.0
+    return prog
+
+
+class SCAPowerBlock:
+    """Convex SCA power subproblem ([23] eq. (34)), solved by Clarabel (or SCS).
+
+    Only the signal terms of user-slots with positive schedule weight are kept (exact: the
+    others are multiplied by zero).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    objective : {"min", "mean", "pf"}
+    model : {"direct", "cvxpy"}
+        "direct" (default): :func:`power_program` passed to Clarabel without CVXPY (a call where
+        that fails is solved through the CVXPY model, and ``extras["direct_status"]`` says so);
+        "cvxpy": the same program as a CVXPY problem, built at each call (the reference; SCS
+        always uses it).
     """
 
     block = "power"
 
-    def __init__(self, scenario, objective="min"):
+    def __init__(self, scenario, objective="min", model="direct"):
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
+        self.model = check_model(model)
 
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``power`` (the expansion point).
@@ -99,24 +156,51 @@ class SCAPowerBlock:
         vals = ref.g[jj, np.repeat(act_k, m), np.repeat(act_n, m)]
         gsel = sp.csr_matrix((vals, (rows, cols)), shape=(ns, m * n))
         wsig = sp.csr_matrix((ref.a[act_k, act_n] * (LOG2E / n), (act_k, np.arange(ns))), shape=(k, ns))
+        r = float(radius)
+        lo, hi = np.maximum(0.0, pr.ravel() - r), np.minimum(1.0, pr.ravel() + r)
+        direct_status = None
+        if self.model == "direct" and backend == "clarabel":
+            info = {}
+
+            def run():
+                prog = power_program(self.objective, gsel, wsig, cp_mat, ck, lo, hi)
+                tb = time.perf_counter()
+                xs, status, iters, raw = solve_clarabel(prog, options)
+                info.update(raw_status=raw, solve=time.perf_counter() - tb)
+                return (None if xs is None else prog.x.get("p", xs)), status, iters
+
+            xp, att = call_backend("clarabel", run)
+            build = time.perf_counter() - t0 - info.get("solve", att.wall_time)
+            extras = {"raw_status": info.get("raw_status", att.raw_status), "error": att.error,
+                      "wall_time": att.wall_time, "direct": True}
+            if xp is not None:
+                return self._step(xp, trajectory, power, a, "clarabel", att, build,
+                                  info.get("solve", att.solve_time), extras)
+            direct_status = att.status
         p = cp.Variable(m * n, name="power")
         lb = wsig @ cp.log(1 + gsel @ p) - cp_mat @ p - ck
-        r = float(radius)
-        cons = [p >= np.maximum(0.0, pr.ravel() - r), p <= np.minimum(1.0, pr.ravel() + r)]
+        cons = [p >= lo, p <= hi]
         obj, extra = _objective_expr(self.objective, lb, k)
         problem = cp.Problem(obj, cons + extra)
         build = time.perf_counter() - t0
         att = solve_cvxpy(problem, backend, **(options or {}))
-        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
+        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
+                  "direct": False}
+        if direct_status is not None:
+            extras["direct_status"] = direct_status
         if not att.found:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras=extras)
-        p_new = np.clip(p.value.reshape(m, n), 0.0, 1.0) * sc.p_max
+        return self._step(p.value, trajectory, power, a, backend, att, build, att.solve_time, extras)
+
+    def _step(self, pv, trajectory, power, a, backend, att, build, solve_time, extras):
+        """The new power (M, N) [W] from the solver's normalised (M N,) vector, and its BlockResult."""
+        sc = self.scenario
+        p_new = np.clip(np.asarray(pv, dtype=float).reshape(sc.n_uavs, sc.n_slots), 0.0, 1.0) * sc.p_max
         lbv = power_lower_bound(sc, trajectory, p_new, power, a)
         return p_new, BlockResult(self.block, backend, att.status, True,
                                   objective=_objective_np(self.objective, lbv), build_time=build,
-                                  solve_time=att.solve_time, iterations=att.iterations,
-                                  extras=extras)
+                                  solve_time=solve_time, iterations=att.iterations, extras=extras)
 
 
 class QPPowerBlock:

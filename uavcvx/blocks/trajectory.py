@@ -10,7 +10,8 @@ Three forms are provided:
       \\|q_m[n] - q_m^r[n]\\| \\le \\Delta
 
   where ``R^lb`` is a global lower bound of the user rate, tight at the expansion point
-  ``Q^r``. Built once in CVXPY with parameters (DPP) and re-solved with new parameter values.
+  ``Q^r``. Assembled at each call as a Clarabel cone program (:mod:`.trajectory_direct`,
+  the default), or as the equivalent CVXPY model (``model="cvxpy"``, the reference).
 * :class:`QPTrajectoryBlock` (backend "osqp"): the exact rates linearised at ``Q^r`` with a
   proximal term and a box trust region; speed as an inscribed polygon, collision linearised:
   a QP solved by OSQP with a persistent, warm-started workspace.
@@ -33,24 +34,23 @@ from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult, OSQPWorkspace
 
 __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
-           "POWER_FLOOR", "FEAS_MARGIN"]
+           "POWER_FLOOR", "FEAS_MARGIN", "MODELS"]
 
 #: Normalised power below which a UAV is treated as silent inside the exponential-cone model
 #: (log 0 is avoided); its interference is then below 1e-13 of the noise power.
 POWER_FLOOR = 1e-15
 #: Relative margin by which the blocks stay inside the speed and collision limits.
 FEAS_MARGIN = 1e-6
-# The parametrised (DPP) trajectory model: CVXPY's one-off canonicalisation needs memory that
-# grows with the square of the number of links M K N. Measured peaks (solvers/bench_dpp.py):
-# 1.0, 3.6 and 9.1 GiB at M K N = 480, 960 and 1440 links, i.e. at most about 4.8 kB * (M K N)^2.
-DPP_BYTES_PER_LINK_SQUARED = 4.8e3
-DPP_MEMORY_LIMIT_GB = 4.0
+#: How the SCA blocks pose their convex subproblem: "direct" (assembled as a Clarabel cone
+#: program, :mod:`uavcvx.blocks.cone`) or "cvxpy" (the readable CVXPY reference model).
+MODELS = ("direct", "cvxpy")
 
 
-def dpp_memory_estimate_gb(scenario):
-    """Estimated peak memory [GB] of building the parametrised trajectory model for ``scenario``."""
-    links = scenario.n_uavs * scenario.n_users * scenario.n_slots
-    return DPP_BYTES_PER_LINK_SQUARED * links**2 / 2**30
+def check_model(model):
+    """Validate a ``model=`` / ``trajectory_model=`` option."""
+    if model not in MODELS:
+        raise OptionsError(f"trajectory_model: expected one of {', '.join(MODELS)}, got {model!r}")
+    return model
 
 
 def _pairs(m):
@@ -122,21 +122,14 @@ class SCATrajectoryBlock:
     ----------
     scenario : Scenario
     objective : {"min", "mean", "pf"}
-    parametrize : bool
-        False (default): build the problem at each call with constants, keeping only the links
-        with positive schedule weight (exact: the others contribute nothing).
-        True: build one DPP problem over every link, once, and only assign parameter values at
-        later calls. CVXPY's parameter canonicalisation of this model needs memory that grows
-        roughly with the square of the problem size (measured: 9.3 GB for M = 3, K = 6, N = 80),
-        so this mode is only usable for small instances: it raises ``OptionsError`` when
-        :func:`dpp_memory_estimate_gb` exceeds ``memory_limit_gb``.
-    memory_limit_gb : float or None
-        With ``parametrize``: refuse to build a model estimated to need more than this
-        (default ``DPP_MEMORY_LIMIT_GB`` = 4 GB); None builds it whatever the size.
-    direct : bool
-        Assemble the same program with SciPy sparse matrices and solve it with Clarabel without
-        CVXPY (:mod:`uavcvx.blocks.trajectory_direct`). A call where that fails is solved through
-        CVXPY as with the default, and ``extras["direct_status"]`` records the failure.
+    model : {"direct", "cvxpy"}
+        "direct" (default): the program assembled with SciPy sparse matrices and solved by
+        Clarabel without CVXPY (:mod:`uavcvx.blocks.trajectory_direct`); a call where that
+        fails is solved through the CVXPY model instead, and ``extras["direct_status"]``
+        records the failure. "cvxpy": the CVXPY model, built at each call with constant data
+        (links with zero schedule weight dropped, which is exact); the reference that the
+        direct program is tested against. Both pose the same program; the SCS backend always
+        uses the CVXPY model.
 
     Notes
     -----
@@ -146,22 +139,12 @@ class SCATrajectoryBlock:
 
     block = "trajectory"
 
-    def __init__(self, scenario, objective="min", parametrize=False, memory_limit_gb=DPP_MEMORY_LIMIT_GB,
-                 direct=False):
+    def __init__(self, scenario, objective="min", model="direct"):
         self.scenario = scenario
         self.objective = objective
         self.iu = Internal.of(scenario)
         n = scenario.n_slots
-        self.parametrize = bool(parametrize)
-        self.direct = bool(direct)
-        if self.direct and self.parametrize:
-            raise OptionsError("SCATrajectoryBlock: direct and parametrize exclude each other")
-        if (self.parametrize and memory_limit_gb is not None
-                and dpp_memory_estimate_gb(scenario) > memory_limit_gb):
-            raise OptionsError(
-                f"trajectory_model='dpp': the parametrised trajectory model for M K N = {scenario.n_uavs} x {scenario.n_users} "
-                f"x {scenario.n_slots} links would need about {dpp_memory_estimate_gb(scenario):.0f} GB to build "
-                f"(limit {memory_limit_gb:g} GB); use trajectory_model='rebuild' (the default) or 'direct'")
+        self.model = check_model(model)
         self._problem = None
         self.build_time = 0.0
         m, k = scenario.n_uavs, scenario.n_users
@@ -177,21 +160,11 @@ class SCATrajectoryBlock:
         self._dn = sp.kron(sp.csr_matrix(dmat), sp.eye(n), format="csr")
 
     # ---------------------------------------------------------------- model
-    def _shapes(self):
-        m, k, n = self.scenario.n_uavs, self.scenario.n_users, self.scenario.n_slots
-        mn, pn = m * n, len(self._pairs) * n
-        shapes = {"c0": (k,), "fs": (k, mn), "fx": (k, mn), "fy": (k, mn), "qrx": (mn,),
-                  "qry": (mn,), "radius": ()}
-        if m > 1:
-            shapes.update({"r2": (mn,), "cz": (mn,), "gx": (pn,), "gy": (pn,), "gc": (pn,),
-                           "wt": (k, len(self._terms))})
-        return shapes
-
     def _set_terms(self, active):
         """Interference terms kept in the model: links (m, k, n) with ``active`` True.
 
         A link with zero schedule weight contributes exactly nothing to any user rate, so
-        dropping it is exact. The parametrised model keeps every link (its structure is fixed).
+        dropping it is exact.
         """
         m, k, n = self.scenario.n_uavs, self.scenario.n_users, self.scenario.n_slots
         terms = np.flatnonzero(np.asarray(active).ravel())          # (m, k, n) flat indices
@@ -308,14 +281,14 @@ class SCATrajectoryBlock:
             tb = time.perf_counter()
             prog = trajectory_direct.build(self, V)
             assembly["t"] = time.perf_counter() - tb
-            return trajectory_direct.solve_program(prog, options)
+            return trajectory_direct.solve_program(prog, options, assembly)
 
         xq, att = call_backend("clarabel", run)
         t_asm = assembly.get("t", 0.0)
         build = t_asm + (time.perf_counter() - t0 - att.wall_time)  # expansion point + assembly
         solve_time = att.solve_time - t_asm
-        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
-                  "first_call": None, "parametrized": False, "direct": True}
+        extras = {"raw_status": assembly.get("raw_status", att.raw_status), "error": att.error,
+                  "wall_time": att.wall_time, "direct": True}
         if xq is None:
             return None, BlockResult(self.block, "clarabel", att.status, False, build_time=build,
                                      solve_time=solve_time, extras=extras)
@@ -345,37 +318,21 @@ class SCATrajectoryBlock:
         qr = iu.q_in(trajectory)
         p = np.asarray(power, dtype=float) / sc.p_max
         a = np.asarray(schedule, dtype=float)
-        first = self._problem is None
-        if self.parametrize:
-            if first:
-                self._set_terms(np.ones(a.shape, dtype=bool))
-        else:
-            self._set_terms(a > 0)
+        self._set_terms(a > 0)
         V = self._values(qr, p, a)
         V["radius"] = float(radius) / LENGTH_SCALE
         direct_status = None
-        if self.direct and backend == "clarabel":
+        if self.model == "direct" and backend == "clarabel":
             out = self._solve_direct(trajectory, power, a, V, t0, options)
             if out[0] is not None:
                 return out
-            # the direct program failed: solve the same model through CVXPY, as by default
+            # the direct program failed: solve the same model through CVXPY
             direct_status = out[1].status
-        if self.parametrize:
-            if first:
-                self._par = {name: cp.Parameter(shape, name=name,
-                                                nonneg=name in ("radius", "fs", "wt"))
-                             for name, shape in self._shapes().items()}
-                self._problem, self._qx, self._qy = self._formulate(self._par)
-                if not self._problem.is_dcp(dpp=True):  # pragma: no cover - a modelling bug
-                    raise RuntimeError("trajectory SCA model is not DPP")
-            for name, val in V.items():
-                self._par[name].value = val
-        else:
-            self._problem, self._qx, self._qy = self._formulate(V)
+        self._problem, self._qx, self._qy = self._formulate(V)
         build = time.perf_counter() - t0
         att = solve_cvxpy(self._problem, backend, **(options or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
-                  "first_call": first, "parametrized": self.parametrize}
+                  "direct": False}
         if direct_status is not None:
             extras["direct_status"] = direct_status
         if not att.found:

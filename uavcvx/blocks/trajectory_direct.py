@@ -16,75 +16,17 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..profiles import profile
-
-
-class _Vars:
-    def __init__(self):
-        self.offset, self.size, self.n = {}, {}, 0
-
-    def add(self, name, size):
-        self.offset[name], self.size[name] = self.n, int(size)
-        self.n += int(size)
-
-    def put(self, name, mat):
-        """``mat`` (rows x size of ``name``) placed at the variable's columns (rows x n)."""
-        mat = sp.coo_matrix(mat)
-        return sp.csr_matrix((mat.data, (mat.row, mat.col + self.offset[name])), shape=(mat.shape[0], self.n))
-
-    def eye(self, name, idx=None, scale=1.0):
-        """Rows selecting ``scale * name[idx]``."""
-        size = self.size[name]
-        idx = np.arange(size) if idx is None else np.asarray(idx)
-        vals = np.broadcast_to(np.asarray(scale, dtype=float), idx.shape)
-        return self.put(name, sp.csr_matrix((vals, (np.arange(len(idx)), idx)), shape=(len(idx), size)))
-
-
-class _Program:
-    """Cone blocks in order; each block is ``count`` cones of dimension ``dim``."""
-
-    def __init__(self):
-        self.blocks = []  # (kind, dim, count, A_rows (csr), b)
-
-    def cones(self, kind, comps):
-        """``comps``: one (matrix, constant) per cone component, each with ``count`` rows."""
-        dim, count = len(comps), comps[0][0].shape[0]
-        if count == 0:
-            return
-        mats = sp.vstack([c[0] for c in comps], format="csr")
-        consts = np.concatenate([np.broadcast_to(np.asarray(c[1], dtype=float), (count,)) for c in comps])
-        perm = (np.arange(count)[:, None] + count * np.arange(dim)[None, :]).ravel()  # cone-major rows
-        self.blocks.append((kind, dim, count, -mats[perm], consts[perm]))
-
-    def linear(self, kind, mat, const):
-        self.cones(kind, [(mat, const)])
-
-    def assemble(self):
-        import clarabel
-
-        a = sp.vstack([blk[3] for blk in self.blocks], format="csc")
-        b = np.concatenate([blk[4] for blk in self.blocks])
-        cones = []
-        for kind, dim, count, _, _ in self.blocks:
-            if kind == "zero":
-                cones.append(clarabel.ZeroConeT(count))
-            elif kind == "nonneg":
-                cones.append(clarabel.NonnegativeConeT(count))
-            elif kind == "soc":
-                cones.extend(clarabel.SecondOrderConeT(dim) for _ in range(count))
-            else:
-                cones.extend(clarabel.ExponentialConeT() for _ in range(count))
-        return a, b, cones
+from .cone import ConeProgram, Variables, solve_clarabel
 
 
 def build(block, V):
-    """Assemble ``(c, A, b, cones, vars)`` for the expansion-point values ``V`` of ``block``."""
+    """The :class:`~uavcvx.blocks.cone.ConeProgram` for the expansion-point values ``V`` of ``block``."""
     from .trajectory import FEAS_MARGIN
 
     sc, iu = block.scenario, block.iu
     m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
     mn = m * n
-    x = _Vars()
+    x = Variables()
     for name in ("qx", "qy", "s"):
         x.add(name, mn)
     if m > 1:
@@ -98,7 +40,7 @@ def build(block, V):
         x.add("eta", 1)
     elif block.objective == "pf":
         x.add("v", k)
-    prog = _Program()
+    prog = ConeProgram(x)
     # rate lower bounds R^lb (K rows): c0 - fs s + fx qx + fy qy - wt t
     lb = x.put("s", -sp.csr_matrix(V["fs"])) + x.put("qx", sp.csr_matrix(V["fx"])) + x.put("qy", sp.csr_matrix(V["fy"]))
     if m > 1 and len(block._terms):
@@ -155,32 +97,26 @@ def build(block, V):
             for r, arg in enumerate(args):  # exp(arg_r - t) <= u_r
                 prog.cones("exp", [(arg - x.eye("t"), 0.0), (sp.csr_matrix((nt, x.n)), 1.0),
                                    (x.eye("u", np.arange(nt) * m + r), 0.0)])
-    c = np.zeros(x.n)
+    c = prog.c
     if block.objective == "min":
         c[x.offset["eta"]] = -1.0
     elif block.objective == "mean":
-        c = -np.asarray(lb.sum(axis=0)).ravel() / k
+        c[:] = -np.asarray(lb.sum(axis=0)).ravel() / k
     else:
-        prog.cones("exp", [(x.eye("v"), 0.0), (sp.csr_matrix((k, x.n)), 1.0), (lb, lb_const)])
+        prog.cones("exp", [(x.eye("v"), 0.0), (x.zeros(k), 1.0), (lb, lb_const)])
         c[x.offset["v"]:x.offset["v"] + k] = -1.0
-    a, b, cones = prog.assemble()
-    return c, a, b, cones, x
+    return prog
 
 
-def solve_program(prog, options=None):
-    """Solve a :func:`build` result with Clarabel: ``(concatenated qx, qy or None, status, iterations)``."""
-    import clarabel
+def solve_program(prog, options=None, info=None):
+    """Solve a :func:`build` result with Clarabel: ``(concatenated qx, qy or None, status, iterations)``.
 
-    c, a, b, cones, x = prog
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    for key, val in {**profile("clarabel"), **(options or {})}.items():
-        setattr(settings, key, val)
-    solver = clarabel.DefaultSolver(sp.csc_matrix((x.n, x.n)), c, a, b, cones, settings)
-    sol = solver.solve()
-    status = {"Solved": "optimal", "AlmostSolved": "inaccurate"}.get(str(sol.status), str(sol.status).lower())
-    if status not in ("optimal", "inaccurate"):
-        return None, status, int(sol.iterations)
-    xs = np.asarray(sol.x)
-    o = x.offset
-    return np.concatenate([xs[o["qx"]:o["qx"] + x.size["qx"]], xs[o["qy"]:o["qy"] + x.size["qy"]]]), status, int(sol.iterations)
+    ``info``, a dict, receives Clarabel's raw status under ``"raw_status"``.
+    """
+    xs, status, iters, raw = solve_clarabel(prog, options)
+    if info is not None:
+        info["raw_status"] = raw
+    if xs is None:
+        return None, status, iters
+    x = prog.x
+    return np.concatenate([x.get("qx", xs), x.get("qy", xs)]), status, iters

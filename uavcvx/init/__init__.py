@@ -6,17 +6,22 @@ import numpy as np
 from ..errors import OptionsError
 from .circle import PACKING_RADII, circle_packing, circular_trajectory
 from .common import separate
-from .kmeans_ga import (ga_tour, hover_trajectory_users, kmeans_clusters, kmeans_trajectory,
-                        static_positions, static_trajectory, tour_length)
+from .kmeans_ga import (ga_tour, hover_above_user_trajectory, hover_tour_trajectory,
+                        hover_trajectory_users, kmeans_circle_trajectory, kmeans_clusters,
+                        kmeans_trajectory, static_positions, static_trajectory, tour_length)
 
 __all__ = [
     "INITS", "initial_trajectory", "circular_trajectory", "circle_packing", "PACKING_RADII",
     "kmeans_trajectory", "kmeans_clusters", "ga_tour", "tour_length", "static_trajectory",
-    "static_positions", "hover_trajectory_users", "separate",
+    "static_positions", "hover_trajectory_users", "separate", "kmeans_circle_trajectory",
+    "hover_tour_trajectory", "hover_above_user_trajectory", "START_CHOICES",
 ]
 
-#: Named initialisations accepted by ``init=``.
-INITS = ("circle", "kmeans", "kmeans_noga", "static", "hover")
+#: Named single initial trajectories accepted by ``init=``.
+INITS = ("circle", "kmeans", "kmeans_noga", "kmeans_circles", "hover_tour", "static", "hover")
+#: Everything ``init=`` accepts by name: the single starts, the raced portfolio of several
+#: (:mod:`uavcvx.portfolio`) and "best" (every single start run to the end, the best kept).
+START_CHOICES = INITS + ("portfolio", "best")
 
 
 def initial_trajectory(scenario, init="kmeans", rng=None):
@@ -32,7 +37,11 @@ def initial_trajectory(scenario, init="kmeans", rng=None):
             return static_trajectory(scenario, rng)
         if init == "hover":
             return hover_trajectory_users(scenario, rng)
-        raise OptionsError(f"init: expected one of {', '.join(INITS + ('best',))} or an array, got {init!r}")
+        if init == "kmeans_circles":
+            return kmeans_circle_trajectory(scenario, rng)
+        if init == "hover_tour":
+            return hover_tour_trajectory(scenario, rng)
+        raise OptionsError(f"init: expected one of {', '.join(INITS)} or an array, got {init!r}")
     try:
         q = np.array(init, dtype=float)
     except (TypeError, ValueError):

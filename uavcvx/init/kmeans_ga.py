@@ -11,7 +11,8 @@ from ..scenario import as_rng
 from .common import MARGIN, hover_trajectory, min_separation, separate
 
 __all__ = ["kmeans_clusters", "ga_tour", "tour_length", "kmeans_trajectory",
-           "static_positions", "static_trajectory", "hover_positions", "hover_trajectory_users"]
+           "static_positions", "static_trajectory", "hover_positions", "hover_trajectory_users",
+           "kmeans_circle_trajectory", "hover_tour_trajectory", "hover_above_user_trajectory"]
 
 
 def kmeans_clusters(users, n_clusters, rng):
@@ -203,3 +204,95 @@ def hover_positions(scenario, rng=None):
 def hover_trajectory_users(scenario, rng=None):
     """UAVs hovering above users (see :func:`hover_positions`), shape (M, N, 2) [m]."""
     return hover_trajectory(hover_positions(scenario, rng), scenario.n_slots)
+
+
+def kmeans_circle_trajectory(scenario, rng=None):
+    """Circles about the K-means centres, sized from V_max T: shape (M, N, 2) [m].
+
+    Each UAV flies a circle about its cluster's centre with radius
+    ``min(V_max T / (2 pi), r_c)``, where ``r_c`` is the largest distance from the centre to a
+    user of the cluster (a one-user cluster gives a hover above that user's centre), capped so
+    that the chord flown per slot stays within S_max. Circles closer than d_min are separated
+    and shrunk as for :func:`kmeans_trajectory`.
+    """
+    gen = as_rng(rng)
+    m, n = scenario.n_uavs, scenario.n_slots
+    labels, centres = _cluster_centres(scenario, gen)
+    chord_cap = scenario.max_step * (1 - MARGIN) / (2 * np.sin(np.pi / (n - 1)))
+    theta = 2 * np.pi * np.arange(n) / (n - 1)
+    ring = np.column_stack([np.cos(theta), np.sin(theta)])
+    q = np.empty((m, n, 2))
+    for c in range(m):
+        members = scenario.users[labels == c]
+        r_c = float(np.max(np.linalg.norm(members - centres[c], axis=1))) if len(members) else 0.0
+        r = min(scenario.v_max * scenario.period / (2 * np.pi), r_c, chord_cap)
+        q[c] = centres[c] + r * ring
+    q[:, -1] = q[:, 0]
+    return _repair_collisions(q, scenario.d_min, gen)
+
+
+def _hover_and_fly(points, n_slots, step):
+    """Closed path through ``points`` (in order): fly each leg in straight steps of at most
+    ``step``, spend the remaining slots hovering above the points, shared equally.
+
+    Returns (N, 2) [m], or None if the legs alone need more than N - 1 steps.
+    """
+    pts = np.asarray(points, dtype=float)
+    c = len(pts)
+    if c == 1:
+        return np.repeat(pts, n_slots, axis=0)
+    nxt = np.roll(pts, -1, axis=0)
+    legs = np.linalg.norm(nxt - pts, axis=1)
+    fly = np.maximum(np.ceil(legs / step - 1e-12).astype(int), 1)
+    spare = (n_slots - 1) - int(fly.sum())
+    if spare < 0:
+        return None
+    hover = np.full(c, spare // c)
+    hover[: spare % c] += 1
+    out = [pts[0]]
+    for i in range(c):
+        out.extend([pts[i]] * int(hover[i]))
+        frac = np.arange(1, fly[i] + 1) / fly[i]
+        out.extend(pts[i] + frac[:, None] * (nxt[i] - pts[i]))
+    q = np.asarray(out)
+    q[-1] = q[0]
+    return q
+
+
+def hover_tour_trajectory(scenario, rng=None):
+    """Hover-and-fly tours: shape (M, N, 2) [m].
+
+    K-means clusters, the GA's shortest tour through each cluster's users, flown at full speed
+    between hover points above the users, the spare time shared equally among the users of
+    the cluster. A tour too long to fly in the period is laid along its scaled-down path as in
+    :func:`kmeans_trajectory`. Collisions are repaired as there.
+    """
+    gen = as_rng(rng)
+    m, n = scenario.n_uavs, scenario.n_slots
+    labels, centres = _cluster_centres(scenario, gen)
+    step = scenario.max_step * (1 - 10 * MARGIN)
+    max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
+    tours = []
+    for c in range(m):
+        members = scenario.users[labels == c] if c < labels.max() + 1 else np.empty((0, 2))
+        if len(members) == 0:
+            tours.append(np.repeat(centres[c][None], n, axis=0))
+            continue
+        order = ga_tour(members, gen)
+        path = _hover_and_fly(members[order], n, step)
+        tours.append(path if path is not None else _lay_along_tour(members[order], n, max_len))
+    return _repair_collisions(np.stack(tours), scenario.d_min, gen)
+
+
+def hover_above_user_trajectory(scenario, user, rng=None):
+    """UAV 1 hovering above user ``user``, the others at :func:`hover_positions` (kept d_min
+    apart): shape (M, N, 2) [m]. With one UAV and the ``mean`` objective, hovering above any
+    single user is optimal."""
+    gen = as_rng(rng)
+    pos = hover_positions(scenario, gen)
+    pos[0] = scenario.users[int(user)]
+    if scenario.n_uavs > 1:
+        others = separate(np.vstack([pos[:1], pos[1:]]), scenario.d_min, gen)
+        shift = others[0] - pos[0]
+        pos = others - shift  # keep UAV 1 exactly above its user
+    return hover_trajectory(pos, scenario.n_slots)

@@ -1,0 +1,87 @@
+"""The raced start portfolio (the default start of sca and hybrid) and the stopping rule."""
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.portfolio import PORTFOLIO, portfolio_members
+
+from .conftest import small
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+def test_portfolio_result_never_below_any_member_and_recorded(objective):
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    sol = uavcvx.solve(sc, "sca", objective, max_iter=20)
+    assert sol.options["init"] == "portfolio"
+    race = sol.options["portfolio"]
+    assert [m["name"] for m in race["members"]] == list(PORTFOLIO)
+    seen = [v for m in race["members"] for v in [m["start"], *m["rungs"]]]
+    assert sol.objective >= max(seen) - 1e-12
+    # every member's start is what that start gives on its own, schedule optimised
+    for m in race["members"]:
+        alone = uavcvx.solve(sc, "sca", objective, init=m["name"], max_iter=0)
+        assert m["start"] == pytest.approx(alone.objective, rel=1e-9)
+    # one winner, who survived every rung; the others left at a rung and ran no further
+    assert race["winner"] in race["rungs"][-1]["survivors"] and len(race["rungs"][-1]["survivors"]) == 1
+    for m in race["members"]:
+        if m["name"] != race["winner"]:
+            assert m["left_at"] == len(m["rungs"])
+    # the winner's run is the one it makes alone: racing does not perturb it
+    alone = uavcvx.solve(sc, "sca", objective, init=race["winner"], max_iter=20)
+    assert len(alone.history) == len(sol.history)
+    for a, b in zip(alone.history, sol.history):
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
+    assert uavcvx.check(sc, sol).ok
+    assert "won by " + race["winner"] in sol.summary()
+
+
+def test_portfolio_members_feasible_and_mean_hovers():
+    sc = uavcvx.Scenario.random(6, 1, 20.0, rng=3)
+    names = [n for n, _ in portfolio_members(sc, "mean")]
+    assert names == list(PORTFOLIO) + [f"hover_user_{k}" for k in range(6)]
+    assert [n for n, _ in portfolio_members(sc, "min")] == list(PORTFOLIO)
+    for m in (1, 2, 3, 5):
+        sc = uavcvx.Scenario.random(7, m, 30.0, rng=m)
+        zero = np.zeros((m, 7, sc.n_slots))
+        for name, q in portfolio_members(sc, "mean"):
+            rep = uavcvx.check(sc, trajectory=q, power=np.full((m, sc.n_slots), sc.p_max), schedule=zero)
+            assert rep.ok, (m, name, rep.message)
+
+
+def test_hover_tour_hovers_above_users():
+    """One UAV, a short tour: it flies the legs at full speed and hovers above every user."""
+    users = np.array([[0.0, 0.0], [400.0, 0.0], [400.0, 300.0]])
+    sc = uavcvx.Scenario(users, 1, 60.0)
+    q = uavcvx.initial_trajectory(sc, "hover_tour", rng=0)[0]
+    steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    assert np.all(steps <= sc.max_step * (1 + 1e-9))
+    moving = int(np.sum(steps > 1e-9))
+    # legs of 400, 300 and 500 m at (just under) 25 m a step: 16 + 12 + 20, plus one each at most
+    assert 48 <= moving <= 51
+    spare = sc.n_slots - 1 - moving
+    for w in users:  # the spare slots shared out as hovers above the three users
+        assert np.sum(np.linalg.norm(q - w, axis=1) < 1e-9) >= spare // 3
+
+
+def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
+    """window=1 (stop at the first iteration of small gain, the old rule) stops early here; the
+    default window of 5 follows the same path further and ends more than 1 % higher."""
+    sc = small(n_users=4, n_uavs=2, period=15.0, seed=2)
+    early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60)
+    full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60)
+    assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
+    assert full.iterations > early.iterations
+    for a, b in zip(early.history, full.history):
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
+    assert full.objective > 1.01 * early.objective
+    last = [r["objective"] for r in full.history]
+    if full.history[-1]["stopped"] == "converged":
+        assert (last[-1] - last[-6]) / last[-6] < 5 * 1e-4
+    assert uavcvx.check(sc, full).ok
+
+
+def test_bad_window_refused():
+    sc = small()
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(uavcvx.OptionsError, match="window"):
+            uavcvx.solve(sc, "sca", window=bad)

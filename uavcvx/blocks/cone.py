@@ -1,0 +1,158 @@
+"""Cone programs assembled directly for Clarabel, without CVXPY.
+
+The SCA trajectory and power blocks state their convex subproblems in CVXPY (the readable
+reference, ``model="cvxpy"``) and assemble the same program here for the hot path
+(``model="direct"``):
+
+.. math::
+    \\min_x\\ c^T x \\quad \\text{s.t.}\\quad A x + s = b,\\ s \\in \\mathcal K
+
+Every cone entry is an affine expression ``e = a^T x + d`` of the variables; it becomes the row
+``-a`` of ``A`` and the entry ``d`` of ``b``. :class:`Variables` names column ranges of ``x``;
+:class:`ConeProgram` collects cone blocks and hands them to Clarabel; :data:`CLARABEL_STATUS`
+maps every Clarabel status to the package's vocabulary.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..profiles import profile
+
+__all__ = ["Variables", "ConeProgram", "CLARABEL_STATUS", "ACCEPT_RESIDUAL", "solve_clarabel"]
+
+#: Every Clarabel status, mapped explicitly (no substring matching). ``"stalled"`` marks the
+#: statuses after which Clarabel still returns its last iterate: that iterate is used (as
+#: ``"inaccurate"``) when its primal residual is below :data:`ACCEPT_RESIDUAL`, as CVXPY's
+#: ``accept_unknown`` does; the driver re-checks every returned step against the exact
+#: constraints and the exact objective before it accepts it.
+CLARABEL_STATUS = {
+    "Solved": "optimal",
+    "AlmostSolved": "inaccurate",
+    "PrimalInfeasible": "infeasible",
+    "AlmostPrimalInfeasible": "infeasible",
+    "DualInfeasible": "unbounded",
+    "AlmostDualInfeasible": "unbounded",
+    "MaxIterations": "stalled",
+    "MaxTime": "time_limit",
+    "InsufficientProgress": "stalled",
+    "NumericalError": "error",
+    "CallbackTerminated": "error",
+    "Unsolved": "error",
+}
+
+#: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
+ACCEPT_RESIDUAL = 1e-5
+
+
+class Variables:
+    """Named, contiguous column ranges of the variable vector ``x``."""
+
+    def __init__(self):
+        self.offset, self.size, self.n = {}, {}, 0
+
+    def add(self, name, size):
+        self.offset[name], self.size[name] = self.n, int(size)
+        self.n += int(size)
+
+    def put(self, name, mat):
+        """``mat`` (rows x size of ``name``) placed at the variable's columns: (rows x n) CSR."""
+        mat = sp.coo_matrix(mat)
+        return sp.csr_matrix((mat.data, (mat.row, mat.col + self.offset[name])), shape=(mat.shape[0], self.n))
+
+    def eye(self, name, idx=None, scale=1.0):
+        """Rows selecting ``scale * name[idx]`` (all of ``name`` by default)."""
+        size = self.size[name]
+        idx = np.arange(size) if idx is None else np.asarray(idx)
+        vals = np.broadcast_to(np.asarray(scale, dtype=float), idx.shape)
+        return self.put(name, sp.csr_matrix((vals, (np.arange(len(idx)), idx)), shape=(len(idx), size)))
+
+    def zeros(self, rows):
+        """``rows`` all-zero rows (a constant cone entry)."""
+        return sp.csr_matrix((rows, self.n))
+
+    def get(self, name, x):
+        """The slice of the solution vector ``x`` that holds ``name``."""
+        o = self.offset[name]
+        return np.asarray(x)[o:o + self.size[name]]
+
+
+class ConeProgram:
+    """Cone blocks in order; each block is ``count`` cones of dimension ``dim``."""
+
+    def __init__(self, variables):
+        self.x = variables
+        self.blocks = []  # (kind, dim, count, A rows (csr), b)
+        self.c = np.zeros(variables.n)
+
+    def cones(self, kind, comps):
+        """``comps``: one (matrix, constant) per cone component, each with ``count`` rows.
+
+        ``kind`` is "zero" (entries = 0), "nonneg" (>= 0), "soc" (first component >= norm of
+        the others) or "exp" (components (a, b, c) with ``b exp(a / b) <= c``).
+        """
+        dim, count = len(comps), comps[0][0].shape[0]
+        if count == 0:
+            return
+        mats = sp.vstack([c[0] for c in comps], format="csr")
+        consts = np.concatenate([np.broadcast_to(np.asarray(c[1], dtype=float), (count,)) for c in comps])
+        perm = (np.arange(count)[:, None] + count * np.arange(dim)[None, :]).ravel()  # cone-major rows
+        self.blocks.append((kind, dim, count, -mats[perm], consts[perm]))
+
+    def linear(self, kind, mat, const):
+        """``mat x + const`` in the zero ("zero") or nonnegative ("nonneg") cone."""
+        self.cones(kind, [(mat, const)])
+
+    def assemble(self):
+        """``(A (csc), b, cones)`` in Clarabel's form."""
+        import clarabel
+
+        a = sp.vstack([blk[3] for blk in self.blocks], format="csc")
+        b = np.concatenate([blk[4] for blk in self.blocks])
+        cones = []
+        for kind, dim, count, _, _ in self.blocks:
+            if kind == "zero":
+                cones.append(clarabel.ZeroConeT(count))
+            elif kind == "nonneg":
+                cones.append(clarabel.NonnegativeConeT(count))
+            elif kind == "soc":
+                cones.extend(clarabel.SecondOrderConeT(dim) for _ in range(count))
+            elif kind == "exp":
+                cones.extend(clarabel.ExponentialConeT() for _ in range(count))
+            else:  # pragma: no cover - a modelling bug
+                raise ValueError(f"unknown cone kind {kind!r}")
+        return a, b, cones
+
+
+def solve_clarabel(program, options=None):
+    """Solve a :class:`ConeProgram` with Clarabel under the "clarabel" profile.
+
+    Returns
+    -------
+    x : ndarray (n,) or None
+        The solution, or None when no usable point came back.
+    status : str
+        From :data:`CLARABEL_STATUS` ("stalled" becomes "inaccurate" when its iterate is used).
+    iterations : int
+    raw : str
+        Clarabel's own status.
+    """
+    import clarabel
+
+    a, b, cones = program.assemble()
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, val in {**profile("clarabel"), **(options or {})}.items():
+        setattr(settings, key, val)
+    n = program.x.n
+    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
+    sol = solver.solve()
+    raw = str(sol.status)
+    status = CLARABEL_STATUS.get(raw, "error")
+    x = np.asarray(sol.x, dtype=float)
+    if status == "stalled":
+        usable = np.isfinite(sol.r_prim) and sol.r_prim <= ACCEPT_RESIDUAL and np.all(np.isfinite(x))
+        status = "inaccurate" if usable else "error"
+    if status not in ("optimal", "inaccurate"):
+        return None, status, int(sol.iterations), raw
+    return x, status, int(sol.iterations), raw

@@ -1,0 +1,93 @@
+"""The start portfolio: several initial trajectories raced by successive halving.
+
+Which local optimum BCD reaches depends mostly on where it starts, and no single start is
+best on every layout ([23]'s circles lose to K-means tours on most random layouts, and the
+``mean`` objective with one UAV is solved exactly only by hovering above a user). The
+portfolio starts BCD from each member, runs every member for ``rung`` iterations, keeps the
+better half (by the exact objective), runs the survivors for twice as many iterations in all,
+and so on until one is left, which then runs to the end. Each member's run is the one it would
+have made alone, so the survivor's history is a complete BCD history.
+
+Because every member's objective is non-decreasing and members leave the race only behind a
+survivor, the result is never below any member's value at any rung, including its start.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .init import hover_above_user_trajectory, initial_trajectory
+from .scenario import as_rng
+
+__all__ = ["PORTFOLIO", "portfolio_members", "race", "RUNG_ITERATIONS"]
+
+#: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
+PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
+
+#: Iterations of the first rung; rung r ends after ``RUNG_ITERATIONS * 2**(r-1)`` in all.
+RUNG_ITERATIONS = 3
+
+
+def portfolio_members(scenario, objective, seed=0):
+    """The portfolio's members: a list of ``(name, trajectory (M, N, 2) [m])``.
+
+    :data:`PORTFOLIO`, each built from its own generator seeded by ``seed`` (so a member is the
+    start that ``init=name, seed=seed`` gives); for the ``mean`` objective with one UAV, also
+    a hover above each user ("hover_user_k"), one of which is optimal.
+    """
+    out = [(name, initial_trajectory(scenario, name, as_rng(seed))) for name in PORTFOLIO]
+    if objective == "mean" and scenario.n_uavs == 1:
+        out += [(f"hover_user_{k}", hover_above_user_trajectory(scenario, k, as_rng(seed)))
+                for k in range(scenario.n_users)]
+    return out
+
+
+def race(drivers, names, rung=RUNG_ITERATIONS):
+    """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
+
+    Parameters
+    ----------
+    drivers : list of BCDDriver, each already ``start``-ed from its member's trajectory
+    names : list of str, the members' names
+    rung : int, iterations of the first rung
+
+    Returns
+    -------
+    winner : int, index of the surviving driver, run to its end
+    record : dict, JSON-ready: ``members`` (name, start objective, objective at the end of
+        each rung it ran, the rung it left at), ``rungs`` (the cumulative iteration count of
+        each rung and who survived it) and ``winner``
+    """
+    alive = list(range(len(drivers)))
+    members = [{"name": n, "start": float(d.history[0]["objective"]), "rungs": [], "left_at": None}
+               for n, d in zip(names, drivers)]
+    rungs = []
+    budget = rung
+    r = 0
+    while len(alive) > 1:
+        r += 1
+        for i in alive:
+            d = drivers[i]
+            d.advance(max(budget - d.iteration, 0))
+            members[i]["rungs"].append(float(d.state["objective"]))
+        order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
+        keep = order[: max(1, len(order) // 2)]
+        for i in order[len(keep):]:
+            members[i]["left_at"] = r
+        rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
+        alive = keep
+        if any(drivers[i].stopped == "time_limit" for i in alive):
+            break
+        budget *= 2
+    winner = alive[0]
+    drivers[winner].advance()
+    members[winner]["final"] = float(drivers[winner].state["objective"])
+    # by construction the winner is the best; guard against a tie broken the other way
+    best = max(range(len(drivers)), key=lambda i: (_score(drivers[i]), -i))
+    if _score(drivers[best]) > _score(drivers[winner]):
+        winner = best
+    return winner, {"members": members, "rungs": rungs, "winner": names[winner]}
+
+
+def _score(driver):
+    v = driver.state["objective"]
+    return float(v) if np.isfinite(v) else -np.inf
