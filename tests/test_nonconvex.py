@@ -91,9 +91,12 @@ def test_nonconvex_never_below_initial_and_feasible():
 
 @pytest.mark.parametrize("objective", ["min", "pf"])
 def test_nonconvex_steps_come_from_trust_constr(objective):
-    """The direct method's steps are trust-constr's own (not all from the SCA fallback)."""
+    """The direct method's steps are trust-constr's own (not all from the SCA fallback).
+
+    Six iterations: for "min" the power block's first trust-constr step accepted here is the
+    fourth (the first three are rejected as worse and the SCA fallback takes them)."""
     sc = uavcvx.Scenario.random(6, 2, 20.0, rng=1)
-    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=3)
+    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=6)
     for block in ("trajectory", "power"):
         own = [h for h in sol.history[1:] if h["blocks"][block].get("accepted")
                and h["blocks"][block]["accepted_backend"] == "trust-constr"]
