@@ -33,13 +33,7 @@ def layout(index, n_users=6, n_uavs=2, period=90.0, **fields):
 
 
 def case(index, n_users, n_uavs, period, method, **kw):
-    """A Case on random layout ``index``, tagged with ``layout``.
-
-    sca and hybrid cases without an ``init`` start from [23]'s circles, named explicitly: the
-    package's default start is the raced portfolio, which a study asks for by name.
-    """
-    if method in ("sca", "hybrid") and kw.get("init") is None:
-        kw["init"] = "circle"
+    """A Case on random layout ``index``, tagged with ``layout``."""
     tags = dict(kw.pop("tags", {}))
     tags.setdefault("layout", int(index))
     return Case(scenario=layout(index, n_users, n_uavs, period), method=method, tags=tags, **kw)
