@@ -33,7 +33,15 @@ def layout(index, n_users=6, n_uavs=2, period=90.0, **fields):
 
 
 def case(index, n_users, n_uavs, period, method, **kw):
-    """A Case on random layout ``index``, tagged with ``layout``."""
+    """A Case on random layout ``index``, tagged with ``layout``.
+
+    sca and hybrid cases without an ``init`` start from [23]'s circles, named explicitly: the
+    package's default start is the raced portfolio, which a study asks for by name
+    (``init="portfolio"``). Rows written before the portfolio existed, when circles were the
+    default, were relabelled ``init="circle"`` (see studies/README.md).
+    """
+    if method in ("sca", "hybrid") and kw.get("init") is None:
+        kw["init"] = "circle"
     tags = dict(kw.pop("tags", {}))
     tags.setdefault("layout", int(index))
     return Case(scenario=layout(index, n_users, n_uavs, period), method=method, tags=tags, **kw)
@@ -42,6 +50,8 @@ def case(index, n_users, n_uavs, period, method, **kw):
 def label(row):
     """A readable method label: sca (pc), sca (full power), nonconvex, ..."""
     m = row["method"]
+    if m in ("sca", "hybrid") and row.get("init") == "portfolio":
+        return f"{m} (portfolio)" if row.get("power_control") != "False" else f"{m} (portfolio, full power)"
     if m in ("sca", "hybrid", "nonconvex") and row.get("power_control") == "False":
         return f"{m} (full power)"
     if m == "sca":

@@ -10,7 +10,9 @@ cut short leaves whole cells (the sweep resumes where it stopped):
 2. T = 60, 90 s for M = 1, 2, 3 with Clarabel, nonconvex and hybrid;
 3. the OSQP backend at those cells;
 4. T = 210 s with Clarabel, nonconvex and hybrid, for M = 1, 2, 3;
-5. the OSQP backend at T = 210 s.
+5. the OSQP backend at T = 210 s;
+6. sca from the raced start portfolio (the package's default start, ``sca (portfolio)``), cell
+   by cell in the same order; the other sca columns start from [23]'s circles.
 
     python -m studies.sca_baselines [--quick] [--scheduler ADDRESS] [--workers N]
 
@@ -42,8 +44,8 @@ def settings(quick):
 
 
 def _cell_cases(s, m, t, group):
-    """The cases of one (M, T) cell; group "clarabel" (static, circular, sca, nonconvex, hybrid)
-    or "osqp" (sca with the OSQP backend)."""
+    """The cases of one (M, T) cell; group "clarabel" (static, circular, sca, nonconvex, hybrid),
+    "osqp" (sca with the OSQP backend) or "portfolio" (sca from the start portfolio)."""
     pcs = (True, False) if m > 1 else (True,)  # M = 1: full power is optimal, the schemes coincide
     out = []
     for lay in range(s["layouts"]):
@@ -56,6 +58,8 @@ def _cell_cases(s, m, t, group):
             out.append(c.case(lay, 6, m, t, "hybrid", max_iter=s["max_iter"]))
             out.append(c.case(lay, 6, m, t, "nonconvex", max_iter=s["nonconvex_max_iter"],
                               options={"time_limit": s["nonconvex_time_limit"]}))
+        elif group == "portfolio":
+            out.append(c.case(lay, 6, m, t, "sca", init="portfolio", max_iter=s["max_iter"]))
         else:
             for pc in pcs:
                 out.append(c.case(lay, 6, m, t, "sca", backend="osqp", power_control=pc,
@@ -71,7 +75,8 @@ def cases(quick):
     long_ = [x for x in cells if x[1] >= 200]
     order = ([(x, "clarabel") for x in first] + [(x, "osqp") for x in first]
              + [(x, "clarabel") for x in short] + [(x, "osqp") for x in short]
-             + [(x, "clarabel") for x in long_] + [(x, "osqp") for x in long_])
+             + [(x, "clarabel") for x in long_] + [(x, "osqp") for x in long_]
+             + [(x, "portfolio") for x in first + short + long_])
     out = []
     for (m, t), g in order:
         out += _cell_cases(s, m, t, g)
@@ -124,7 +129,9 @@ def _compare(per, a, b):
 
 
 PAIRS = (("nonconvex", "sca (pc) [clarabel]"), ("hybrid", "sca (pc) [clarabel]"), ("nonconvex", "hybrid"),
-         ("sca (pc) [osqp]", "sca (pc) [clarabel]"), ("sca (pc) [clarabel]", "circular"))
+         ("sca (pc) [osqp]", "sca (pc) [clarabel]"), ("sca (pc) [clarabel]", "circular"),
+         ("sca (portfolio) [clarabel]", "sca (pc) [clarabel]"), ("sca (portfolio) [clarabel]", "hybrid"),
+         ("sca (portfolio) [clarabel]", "nonconvex"))
 
 
 def table(rows):

@@ -2,8 +2,10 @@
 
 Per layout (K = 6 users in a 2 km square, M = 2, T = 40 s, N = 80; 50 layouts): the max-min rate,
 time and iterations of ``sca`` (from [23]'s circles), ``sca_kmeans`` (sca from the K-means + GA
-tour), ``nonconvex`` (the seed's method from K-means + GA) and ``hybrid`` (sca, then the joint trust-constr polish). Figure: the distributions
-of objective and time, and nonconvex against sca per layout. Table: summary and win/loss counts.
+tour), ``nonconvex`` (the seed's method from K-means + GA), ``hybrid`` (sca from circles, then the
+joint trust-constr polish) and ``sca_portfolio`` (sca from the raced start portfolio, the
+package's default). Figure: the distributions of objective and time, and each method against sca
+per layout. Table: summary and win/loss counts.
 
     python -m studies.sca_vs_nonconvex [--quick] [--scheduler ADDRESS] [--workers N]
 """
@@ -17,7 +19,7 @@ NAME = "sca_vs_nonconvex"
 #: (key, method, init): sca is run from [23]'s circles and also from the K-means + GA tour the
 #: non-convex method starts from, to separate the effect of the start from that of the solver
 VARIANTS = (("sca", "sca", None), ("sca_kmeans", "sca", "kmeans"), ("nonconvex", "nonconvex", None),
-            ("hybrid", "hybrid", None))
+            ("hybrid", "hybrid", None), ("sca_portfolio", "sca", "portfolio"))
 METHODS = tuple(v[0] for v in VARIANTS)
 #: relative difference below which two objectives count as a tie
 TIE = 1e-3
@@ -67,7 +69,8 @@ def plot(rows, out_dir):
     axes[0][1].set_title("time")
     ax = axes[0][2]
     x = np.array([c.fnum(v["sca"], "objective") for v in per.values()])
-    for m, col in (("nonconvex", "tab:red"), ("hybrid", "tab:purple"), ("sca_kmeans", "tab:green")):
+    for m, col in (("nonconvex", "tab:red"), ("hybrid", "tab:purple"), ("sca_kmeans", "tab:green"),
+                   ("sca_portfolio", "tab:orange")):
         ax.scatter(x, [c.fnum(v[m], "objective") for v in per.values()], s=12, label=m, color=col)
     if x.size:
         lo, hi = float(np.nanmin(x)) * 0.9, float(np.nanmax(x)) * 1.3
@@ -97,7 +100,8 @@ def table(rows):
                        "median iters", "fallback steps", "all feasible"], body)
     wl = []
     for a, b in (("nonconvex", "sca"), ("nonconvex", "sca_kmeans"), ("sca_kmeans", "sca"),
-                 ("hybrid", "sca"), ("nonconvex", "hybrid")):
+                 ("hybrid", "sca"), ("nonconvex", "hybrid"), ("sca_portfolio", "sca"),
+                 ("sca_portfolio", "sca_kmeans"), ("sca_portfolio", "nonconvex"), ("sca_portfolio", "hybrid")):
         w, l, t = _wins(per, a, b)
         wl.append([f"{a} vs {b}", w, l, t])
     text += "\n" + c.md_table(["pair", "wins", "losses", f"ties (within {TIE:g} relative)"], wl)
