@@ -178,3 +178,25 @@ def test_error_recorded_not_raised(tmp_path):
     bad = Case(scenario=sc, method="sca", init="nonexistent")
     rows = run_sweep([bad], tmp_path / "s.csv", workers=0, progress=False)
     assert rows[0]["feasible"] == "False" and "init" in rows[0]["error"]
+
+
+def test_portfolio_cases_record_the_winner_and_resume_an_older_csv(tmp_path):
+    """A sweep that races starts gets a start_winner column; a CSV written before that column
+    existed is resumed with its own columns (no error, no column added)."""
+    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1).to_dict()
+    plain = Case(scenario=sc, method="sca", init="circle", max_iter=1)
+    race = Case(scenario=sc, method="sca", init="portfolio", max_iter=1)
+    out = tmp_path / "new.csv"
+    rows = run_sweep([plain, race], out, workers=0, progress=False)
+    header = next(csv.reader(open(out)))
+    assert "start_winner" in header
+    by = {r["init"]: r for r in rows}
+    assert by["portfolio"]["start_winner"] in ("circle", "kmeans", "kmeans_circles", "hover_tour")
+    assert by["circle"]["start_winner"] == ""
+    old = tmp_path / "old.csv"
+    run_sweep([plain], old, workers=0, progress=False)
+    before = next(csv.reader(open(old)))
+    assert "start_winner" not in before
+    rows = run_sweep([plain, race], old, workers=0, progress=False)
+    assert next(csv.reader(open(old))) == before and len(read_rows(old)) == 2
+    assert all(r["feasible"] == "True" for r in rows)

@@ -154,6 +154,16 @@ def _races(case):
     return case.init == "portfolio" or (case.init is None and case.method in ("sca", "hybrid"))
 
 
+#: Columns a row may have or not; a CSV written without them is resumed with its own columns.
+OPTIONAL_FIELDS = ("start_winner",)
+
+
+def _same_but_optional(header, fields):
+    """Do two column lists differ only in :data:`OPTIONAL_FIELDS`?"""
+    strip = lambda cols: [c for c in cols if c not in OPTIONAL_FIELDS]  # noqa: E731
+    return strip(header) == strip(fields)
+
+
 def _fields(cases):
     tags = []
     for c in cases:
@@ -209,6 +219,8 @@ class _Writer:
                 header = next(csv.reader(fh), None)
             if header is None:
                 self.path.write_text("")
+            elif header != fields and _same_but_optional(header, fields):
+                self.fields = header  # a CSV from before an optional column existed: keep its columns
             elif header != fields:
                 raise OptionsError(
                     f"{self.path}: its columns differ from this sweep's (a different sweep wrote it); "
