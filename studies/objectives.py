@@ -3,7 +3,7 @@
 
 Per layout (K = 6, T = 60 s, M = 1 and 2): the minimum, mean and maximum user rate and Jain's
 fairness index. With M = 1 the mean objective is maximised by hovering above any single user
-(MODEL.md §1: 1.6612 bps/Hz for the defaults, whatever the layout), which leaves the other users
+(the README's Model section: 1.6612 bps/Hz for the defaults, whatever the layout), which leaves the other users
 with little: the table shows that degeneracy and its cost in fairness. Every objective is run
 from the default start (circles); ``mean`` is also run with ``init="best"`` (every
 initialisation, the best result kept, which includes hovering above a user), since from circles

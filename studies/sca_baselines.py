@@ -2,7 +2,7 @@
 nonconvex and hybrid on the same random layouts: the numbers of the SCA and non-convex issues,
 beside [23]'s 1.8434 (power control) and 1.5947 (full power) for M = 2, T = 90 s.
 
-Layouts: K = 6 users uniform in a 2 km square (seed = layout index), MODEL.md defaults, N = 2T.
+Layouts: K = 6 users uniform in a 2 km square (seed = layout index), the README's Model defaults, N = 2T.
 The cases run in priority order, each (M, T) cell over all layouts before the next, so a sweep
 cut short leaves whole cells (the sweep resumes where it stopped):
 

@@ -1,7 +1,7 @@
 """Property-based tests (hypothesis) on random small scenarios, across the parameters' valid
 ranges including extremes (users up to 50 km apart, H = 10 m and 1000 m, tiny P_max): every
 method returns a solution that passes check, a non-decreasing history, and an objective no
-higher than the upper bound of MODEL.md §1."""
+higher than the upper bound of the README's Model section."""
 import math
 
 import numpy as np

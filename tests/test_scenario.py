@@ -33,7 +33,7 @@ def test_defaults_and_derived():
     assert sc.max_step == pytest.approx(25.0)
     assert sc.noise == pytest.approx(1e-14)
     assert sc.beta0 == pytest.approx(1e-6)
-    # MODEL.md: log2(1 + P beta0 / (H^2 sigma^2)) = log2(1 + 1e3)
+    # README, Model: log2(1 + P beta0 / (H^2 sigma^2)) = log2(1 + 1e3)
     assert sc.hover_rate == pytest.approx(np.log2(1001.0))
     six = Scenario(np.zeros((6, 2)) + np.arange(6)[:, None], 1, 30.0)
     assert six.upper_bound == pytest.approx(1.6612, abs=1e-4)

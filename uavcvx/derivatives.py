@@ -1,6 +1,6 @@
 """Exact user rates and their first and second derivatives, in internal scaled units.
 
-Internal units (MODEL.md section 5): positions in km relative to the users' centre, power
+Internal units (the README's "Internal units"): positions in km relative to the users' centre, power
 normalised by p_max, noise normalised to one. With
 
     s_jkn = p_jn G / (h2 + ||q_jn - w_k||^2),   D_kn = 1 + sum_j s_jkn,   D_mkn = D_kn - s_mkn,

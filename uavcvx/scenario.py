@@ -219,7 +219,7 @@ class Scenario:
         """Upper bound on the max-min (and mean) rate, ``min(M, K)/K * hover_rate`` ([23] eq. (41))."""
         return min(self.n_uavs, self.n_users) / self.n_users * self.hover_rate
 
-    # internal scaled quantities (MODEL.md section 5)
+    # internal scaled quantities (the README's "Internal units")
     @property
     def gain_ref(self) -> float:
         """Reference SNR in internal units: p_max beta0 / (sigma^2 L^2) with L = 1 km."""

@@ -6,7 +6,7 @@ The public API speaks SI units (metres, watts, seconds).  The solvers work inter
 * power normalised by ``p_max`` with the noise power normalised to one,
 
 so that the reference SNR ``p_max * beta0 / (noise * LENGTH_SCALE**2)`` is of order ten for the
-default parameters instead of ``1e7`` m^2 (MODEL.md section 5).
+default parameters instead of ``1e7`` m^2 (the README's "Internal units").
 """
 from __future__ import annotations
 
