@@ -1,6 +1,7 @@
 """The catalogue of bad inputs: each raises ScenarioError or a sibling UavcvxError naming the
 field, from the library, and gives one line on stderr and exit code 2 from the CLI."""
 import json
+import os
 import math
 import subprocess
 import sys
@@ -10,6 +11,8 @@ import pytest
 
 import uavcvx
 from uavcvx.errors import OptionsError, ResultFileError, ScenarioError, UavcvxError
+
+from .conftest import small
 
 GOOD = "users = [[0.0, 0.0], [500.0, 100.0], [900.0, 800.0]]\nn_uavs = 2\nperiod = 10.0\n"
 USERS = [[0.0, 0.0], [500.0, 100.0], [900.0, 800.0]]
@@ -179,3 +182,43 @@ def test_result_file_catalogue(name, content, needle, tmp_path):
 
 def test_catalogue_size():
     assert len(SCENARIO_CASES) + len(TOML_CASES) + len(OPTION_CASES) + len(RESULT_CASES) + 1 >= 20
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[clarabel]\ntol_gap_abz = 1e-7\n", "unknown setting 'tol_gap_abz'"),
+    ("[clarabel]\nmax_iter = 'many'\n", "max_iter must be a int"),
+    ("[clarabel]\nmax_iter = 1.5\n", "max_iter must be a int"),
+    ("[osqp]\npolishing = 1\n", "polishing must be a bool"),
+    ("[gurobi]\nthreads = 2\n", "unknown solver profile [gurobi]"),
+    ("[clarabel\n", "cannot be read"),
+])
+def test_bad_profiles_file_refused(tmp_path, monkeypatch, text, needle):
+    """A typo in the solver profiles is an OptionsError naming it, not a fault on every call."""
+    from uavcvx import profiles
+
+    path = tmp_path / "profiles.toml"
+    path.write_text(text)
+    monkeypatch.setenv("UAVCVX_PROFILES", str(path))
+    monkeypatch.setattr(profiles, "_cache", None)
+    with pytest.raises(uavcvx.OptionsError) as exc:
+        uavcvx.solve(small(), "sca", init="circle", max_iter=1)
+    assert needle in str(exc.value) and str(path) in str(exc.value)
+    monkeypatch.setattr(profiles, "_cache", None)
+    out = subprocess.run([sys.executable, "-m", "uavcvx", "solve", "--max-iter", "1"], capture_output=True,
+                         text=True, env={**os.environ, "UAVCVX_PROFILES": str(path)}, timeout=120)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and needle in out.stderr
+
+
+@pytest.mark.parametrize("block", ["trajectory", "power"])
+@pytest.mark.parametrize("model", ["direct", "cvxpy"])
+def test_bad_per_call_solver_options_refused(block, model):
+    sc = small(n_users=3, n_uavs=2, period=6.0)
+    q = uavcvx.initial_trajectory(sc, "circle")
+    p = np.full((2, sc.n_slots), sc.p_max)
+    a, _ = uavcvx.optimize_schedule(sc, q, p, "min")
+    cls = uavcvx.SCATrajectoryBlock if block == "trajectory" else uavcvx.SCAPowerBlock
+    radius = 50.0 if block == "trajectory" else 0.3
+    with pytest.raises(uavcvx.OptionsError, match="unknown setting 'max_iters'"):
+        cls(sc, "min", model=model).solve(q, p, a, radius, options={"max_iters": 5})
+    with pytest.raises(uavcvx.OptionsError, match="tol_feas must be a float"):
+        cls(sc, "min", model=model).solve(q, p, a, radius, options={"tol_feas": "tight"})

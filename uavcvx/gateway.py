@@ -17,7 +17,8 @@ from dataclasses import asdict, dataclass
 import cvxpy as cp
 import numpy as np
 
-from .profiles import profile
+from .errors import OptionsError
+from .profiles import check_settings, profile
 
 __all__ = ["Attempt", "solve_cvxpy", "call_backend", "CVXPY_NAMES"]
 
@@ -84,7 +85,7 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     """Solve a CVXPY problem with ``backend`` ("clarabel", "scs", "highs", "osqp")."""
     global _highs_banner_done
     opts = profile(backend)
-    opts.update(overrides)
+    opts.update(check_settings(backend, dict(overrides), "solver options"))
     name = CVXPY_NAMES[backend]
     t0 = time.perf_counter()
     err = ""
@@ -127,6 +128,8 @@ def call_backend(backend, fn):
     err = ""
     try:
         x, status, iters = fn()
+    except OptionsError:  # invalid settings are the caller's error, not a solver fault
+        raise
     except Exception as exc:
         x, status, iters, err = None, "error", -1, f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - t0

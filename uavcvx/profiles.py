@@ -16,7 +16,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["DEFAULT_PROFILES", "profile", "profiles_path"]
+from .errors import OptionsError
+
+__all__ = ["DEFAULT_PROFILES", "profile", "profiles_path", "check_settings"]
 
 DEFAULT_PROFILES = {
     "clarabel": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 100,
@@ -44,15 +46,57 @@ def profiles_path() -> Path | None:
     return p if p.is_file() else None
 
 
+def _known(table):
+    """The settings a table may hold: its built-in keys (a ``*_relaxed`` table: its base's too)."""
+    keys = dict(DEFAULT_PROFILES.get(table, {}))
+    if table.endswith("_relaxed"):
+        keys = {**DEFAULT_PROFILES.get(table[: -len("_relaxed")], {}), **keys}
+    return keys
+
+
+def check_settings(table, settings, source="options"):
+    """Validate backend settings against the built-in profile of ``table``; returns them.
+
+    An unknown table, an unknown key, or a value of the wrong type (a float setting takes an
+    int or a float, an int setting an int, a bool setting a bool) raises :class:`OptionsError`
+    naming ``source``, the table and the key.
+    """
+    name = table.replace("-", "_")
+    if name not in DEFAULT_PROFILES:
+        raise OptionsError(f"{source}: unknown solver profile [{table}]; expected one of "
+                           f"{', '.join(sorted(DEFAULT_PROFILES))}")
+    if not isinstance(settings, dict):
+        raise OptionsError(f"{source}: [{table}] must be a table of settings, got {type(settings).__name__}")
+    known = _known(name)
+    for key, val in settings.items():
+        if key not in known:
+            raise OptionsError(f"{source}: [{table}] has unknown setting {key!r}; known: {', '.join(sorted(known))}")
+        ref = known[key]
+        if isinstance(ref, bool):
+            ok = isinstance(val, bool)
+        elif isinstance(ref, int):
+            ok = isinstance(val, int) and not isinstance(val, bool)
+        else:
+            ok = isinstance(val, (int, float)) and not isinstance(val, bool)
+        if not ok:
+            raise OptionsError(f"{source}: [{table}] {key} must be a {type(ref).__name__}, got {val!r}")
+    return settings
+
+
 def _load() -> dict:
     global _cache
     if _cache is None:
         data = copy.deepcopy(DEFAULT_PROFILES)
         path = profiles_path()
         if path is not None:
-            with open(path, "rb") as fh:
-                for name, table in tomllib.load(fh).items():
-                    data.setdefault(name, {}).update(table)
+            try:
+                with open(path, "rb") as fh:
+                    tables = tomllib.load(fh)
+            except (OSError, tomllib.TOMLDecodeError) as exc:
+                raise OptionsError(f"solver profiles {path}: cannot be read ({exc})") from None
+            for name, table in tables.items():
+                check_settings(name, table, f"solver profiles {path}")
+                data[name.replace("-", "_")].update(table)
         _cache = data
     return _cache
 

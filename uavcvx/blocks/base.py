@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..profiles import profile
+from ..profiles import check_settings, profile
 
 
 @dataclass
@@ -69,6 +69,7 @@ class OSQPWorkspace:
         pu = sp.triu(P, format="csc")
         pattern = (A.shape, A.nnz, pu.nnz)
         if options:
+            check_settings("osqp", dict(options), "solver options")
             solver = osqp.OSQP()
             solver.setup(P=pu, q=q, A=A, l=lo, u=hi, verbose=False, **dict(profile("osqp"), **options))
         elif self._solver is not None and self._pattern == pattern:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from ..profiles import profile
+from ..profiles import check_settings, profile
 
 __all__ = ["Variables", "ConeProgram", "CLARABEL_STATUS", "ACCEPT_RESIDUAL", "solve_clarabel"]
 
@@ -142,7 +142,7 @@ def solve_clarabel(program, options=None):
     a, b, cones = program.assemble()
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    for key, val in {**profile("clarabel"), **(options or {})}.items():
+    for key, val in {**profile("clarabel"), **check_settings("clarabel", dict(options or {}), "solver options")}.items():
         setattr(settings, key, val)
     n = program.x.n
     solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
