@@ -84,7 +84,6 @@ def report(rows):
              "median objective circle / kmeans / portfolio | time: median per-case ratio to the slower single start | "
              "time: ratio of medians | median portfolio time [s] | winners |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    tot = {"n": 0, "ok": 0, "gain": [], "gain_old": [], "ratio": [], "tp": [], "ts": []}
     for m, t in cells + [(None, None)]:
         if m is None:
             keys = [k for k in by if len(by[k]) == 3]

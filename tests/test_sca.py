@@ -126,12 +126,20 @@ def test_clarabel_status_table_is_complete_and_stalled_iterates_checked():
     import clarabel
     import scipy.sparse as sp
 
-    from uavcvx.blocks.cone import CLARABEL_STATUS, ConeProgram, Variables, solve_clarabel
+    from uavcvx.blocks.cone import ConeProgram, Variables, solve_clarabel
+    from uavcvx.status import CLARABEL_STATUS, OSQP_STATUS, Status
 
     names = {n for n in dir(clarabel.SolverStatus) if not n.startswith("_")}
     assert names == set(CLARABEL_STATUS)
-    assert set(CLARABEL_STATUS.values()) <= {"optimal", "inaccurate", "infeasible", "unbounded",
-                                             "stalled", "time_limit", "error"}
+    assert all(isinstance(v, Status) for v in CLARABEL_STATUS.values())
+    import osqp
+
+    # OSQP: every status of the installed version has an entry (its names, as info.status spells them)
+    spelled = {s.name.removeprefix("OSQP_").lower().replace("_", " ") for s in osqp.SolverStatus}
+    spelled = {x.replace("max iter reached", "maximum iterations reached").replace("non cvx", "problem non convex")
+               .replace("time limit reached", "run time limit reached").replace("sigint", "interrupted")
+               for x in spelled}
+    assert spelled == set(OSQP_STATUS)
     # max x1 + x2 s.t. x1^2 + x2^2 <= 1 (SOC): optimum sqrt(2)
     x = Variables()
     x.add("x", 2)

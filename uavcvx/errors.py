@@ -19,10 +19,3 @@ class OptionsError(UavcvxError, ValueError):
 
 class ResultFileError(UavcvxError, ValueError):
     """A saved result file is missing, unreadable, truncated or corrupted."""
-
-
-class SolverFault(UavcvxError, RuntimeError):
-    """A backend failed in a way the gateway could not recover from (internal use).
-
-    :func:`uavcvx.solve` never lets this escape: it keeps the previous iterate instead.
-    """

@@ -19,21 +19,13 @@ import numpy as np
 
 from .errors import OptionsError
 from .profiles import check_settings, profile
+from .status import CVXPY_STATUS, Status, map_status
 
 __all__ = ["Attempt", "solve_cvxpy", "call_backend", "CVXPY_NAMES"]
 
 #: uavcvx backend name -> CVXPY solver name.
 CVXPY_NAMES = {"clarabel": "CLARABEL", "scs": "SCS", "highs": "HIGHS", "osqp": "OSQP"}
 
-_STATUS = {
-    cp.OPTIMAL: "optimal",
-    cp.OPTIMAL_INACCURATE: "inaccurate",
-    cp.INFEASIBLE: "infeasible",
-    cp.INFEASIBLE_INACCURATE: "infeasible",
-    cp.UNBOUNDED: "infeasible",
-    cp.UNBOUNDED_INACCURATE: "infeasible",
-    cp.USER_LIMIT: "time_limit",
-}
 
 _highs_banner_done = False
 
@@ -100,15 +92,15 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
             warnings.simplefilter("ignore")  # inaccuracy is reported through the status
             problem.solve(solver=name, **opts)
         raw = str(problem.status)
-        status = _STATUS.get(problem.status, "error")
+        status = map_status(CVXPY_STATUS, raw)
     except cp.error.SolverError as exc:
-        raw, status, err = "solver_error", "error", str(exc)
+        raw, status, err = "solver_error", Status.ERROR, str(exc)
     except Exception as exc:  # a backend crash must never escape the gateway
-        raw, status, err = "exception", "error", f"{type(exc).__name__}: {exc}"
+        raw, status, err = "exception", Status.ERROR, f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - t0
-    found = status in ("optimal", "inaccurate") and _values_finite(problem)
-    if status in ("optimal", "inaccurate") and not found:
-        status, err = "error", err or "non-finite values returned"
+    found = status.usable and _values_finite(problem)
+    if status.usable and not found:
+        status, err = Status.ERROR, err or "non-finite values returned"
     try:
         stats = problem.solver_stats
     except Exception:
@@ -131,9 +123,10 @@ def call_backend(backend, fn):
     except OptionsError:  # invalid settings are the caller's error, not a solver fault
         raise
     except Exception as exc:
-        x, status, iters, err = None, "error", -1, f"{type(exc).__name__}: {exc}"
+        x, status, iters, err = None, Status.ERROR, -1, f"{type(exc).__name__}: {exc}"
     wall = time.perf_counter() - t0
+    status = Status(status)
     if x is not None and not np.all(np.isfinite(x)):
-        x, status, err = None, "error", "non-finite values returned"
-    found = x is not None and status in ("optimal", "inaccurate")
+        x, status, err = None, Status.ERROR, "non-finite values returned"
+    found = x is not None and status.usable
     return (x if found else None), Attempt(backend, status, found, wall, wall, int(iters), status, err)

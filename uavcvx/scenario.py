@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 import numbers
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -111,7 +111,6 @@ class Scenario:
     p_max: float = 0.1
     noise_dbm: float = -110.0
     beta0_db: float = -60.0
-    _derived: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         set_ = object.__setattr__

@@ -36,11 +36,6 @@ def watt_to_dbm(w):
     return 10.0 * np.log10(np.asarray(w, dtype=float)) + 30.0
 
 
-def to_internal_length(x_m):
-    """Metres -> internal length units (km)."""
-    return np.asarray(x_m, dtype=float) / LENGTH_SCALE
-
-
 def from_internal_length(x):
     """Internal length units (km) -> metres."""
     return np.asarray(x, dtype=float) * LENGTH_SCALE

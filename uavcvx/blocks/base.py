@@ -7,6 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..profiles import check_settings, profile
+from ..status import OSQP_STATUS, map_status
 
 
 @dataclass
@@ -19,9 +20,10 @@ class BlockResult:
         "schedule", "trajectory", "power" or "joint".
     backend : str
         The solver used ("clarabel", "osqp", "highs", "trust-constr", "assignment", ...).
-    status : str
-        The solver's status mapped to "optimal", "inaccurate", "infeasible", "error" or
-        "time_limit"; ``found`` is True only for "optimal" and "inaccurate" with a finite point.
+    status : uavcvx.status.Status (a str)
+        The solver's status in the package's one vocabulary (each backend's table is in
+        :mod:`uavcvx.status`); ``found`` is True only for "optimal" and "inaccurate" with a
+        finite point.
     found : bool
         Whether a usable point came back.
     objective : float
@@ -46,6 +48,7 @@ class BlockResult:
 
     def to_dict(self):
         d = asdict(self)
+        d["status"] = str(self.status)
         d["extras"] = {k: v for k, v in self.extras.items()
                        if isinstance(v, (int, float, str, bool, type(None)))}
         return d
@@ -81,14 +84,6 @@ class OSQPWorkspace:
             solver.setup(P=pu, q=q, A=A, l=lo, u=hi, verbose=False, warm_starting=True, **profile("osqp"))
             self._solver, self._pattern = solver, pattern
         res = solver.solve(raise_error=False)
-        st = str(res.info.status).lower()
-        if "time" in st:
-            status = "time_limit"
-        elif "inaccurate" in st:
-            status = "inaccurate"
-        elif st.startswith("solved"):
-            status = "optimal"
-        else:
-            status = "error"
+        status = map_status(OSQP_STATUS, str(res.info.status))
         x = None if res.x is None else np.asarray(res.x)
         return x, status, int(res.info.iter)

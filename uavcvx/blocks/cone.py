@@ -9,8 +9,12 @@ reference, ``model="cvxpy"``) and assemble the same program here for the hot pat
 
 Every cone entry is an affine expression ``e = a^T x + d`` of the variables; it becomes the row
 ``-a`` of ``A`` and the entry ``d`` of ``b``. :class:`Variables` names column ranges of ``x``;
-:class:`ConeProgram` collects cone blocks and hands them to Clarabel; :data:`CLARABEL_STATUS`
-maps every Clarabel status to the package's vocabulary.
+:class:`ConeProgram` collects cone blocks and hands them to Clarabel, whose statuses are mapped
+by :data:`uavcvx.status.CLARABEL_STATUS`. After "InsufficientProgress" or "MaxIterations"
+(:attr:`Status.STALLED`) Clarabel's last iterate is used, as ``"inaccurate"``, when its primal
+residual is below :data:`ACCEPT_RESIDUAL` (as CVXPY's ``accept_unknown`` does); the driver
+re-checks every returned step against the exact constraints and the exact objective before it
+accepts it.
 """
 from __future__ import annotations
 
@@ -18,28 +22,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..profiles import check_settings, profile
+from ..status import CLARABEL_STATUS, Status, map_status
 
-__all__ = ["Variables", "ConeProgram", "CLARABEL_STATUS", "ACCEPT_RESIDUAL", "solve_clarabel"]
-
-#: Every Clarabel status, mapped explicitly (no substring matching). ``"stalled"`` marks the
-#: statuses after which Clarabel still returns its last iterate: that iterate is used (as
-#: ``"inaccurate"``) when its primal residual is below :data:`ACCEPT_RESIDUAL`, as CVXPY's
-#: ``accept_unknown`` does; the driver re-checks every returned step against the exact
-#: constraints and the exact objective before it accepts it.
-CLARABEL_STATUS = {
-    "Solved": "optimal",
-    "AlmostSolved": "inaccurate",
-    "PrimalInfeasible": "infeasible",
-    "AlmostPrimalInfeasible": "infeasible",
-    "DualInfeasible": "unbounded",
-    "AlmostDualInfeasible": "unbounded",
-    "MaxIterations": "stalled",
-    "MaxTime": "time_limit",
-    "InsufficientProgress": "stalled",
-    "NumericalError": "error",
-    "CallbackTerminated": "error",
-    "Unsolved": "error",
-}
+__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -148,11 +133,11 @@ def solve_clarabel(program, options=None):
     solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
     sol = solver.solve()
     raw = str(sol.status)
-    status = CLARABEL_STATUS.get(raw, "error")
+    status = map_status(CLARABEL_STATUS, raw)
     x = np.asarray(sol.x, dtype=float)
-    if status == "stalled":
+    if status is Status.STALLED:
         usable = np.isfinite(sol.r_prim) and sol.r_prim <= ACCEPT_RESIDUAL and np.all(np.isfinite(x))
-        status = "inaccurate" if usable else "error"
-    if status not in ("optimal", "inaccurate"):
+        status = Status.INACCURATE if usable else Status.ERROR
+    if not status.usable:
         return None, status, int(sol.iterations), raw
     return x, status, int(sol.iterations), raw

@@ -27,6 +27,7 @@ from scipy.sparse.linalg import LinearOperator
 
 from .. import channel
 from ..check import check
+from ..status import TRUST_CONSTR_STATUS, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
 from ..profiles import profile
@@ -327,12 +328,7 @@ class NonconvexProblem:
 
 
 def _status(info):
-    # trust-constr: 1 gtol met, 2 xtol met, 0 iteration limit, 3 callback, -1 error
-    if info["status"] in (1, 2):
-        return "optimal"
-    if info["status"] == 0:
-        return "inaccurate"
-    return "error"
+    return map_status(TRUST_CONSTR_STATUS, info["status"])
 
 
 class _NonconvexBlock:

@@ -1,0 +1,95 @@
+"""One status vocabulary for every backend, and one explicit table per backend.
+
+Every solver's own status is mapped to a :class:`Status` through its table below (no substring
+matching); a status missing from a table is :attr:`Status.ERROR`. A step is usable only for
+:attr:`Status.OPTIMAL` and :attr:`Status.INACCURATE` (``Status.usable``); the BCD driver then
+still checks it against the exact constraints and objective.
+"""
+from __future__ import annotations
+
+from enum import Enum
+
+__all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS", "map_status"]
+
+
+class Status(str, Enum):
+    """What a backend call ended with (a ``str``, so it compares and serialises as its value)."""
+
+    OPTIMAL = "optimal"
+    INACCURATE = "inaccurate"          #: a point within relaxed tolerances
+    INFEASIBLE = "infeasible"
+    UNBOUNDED = "unbounded"
+    ITERATION_LIMIT = "iteration_limit"
+    TIME_LIMIT = "time_limit"
+    STALLED = "stalled"                #: stopped making progress; its last iterate may be usable
+    ERROR = "error"
+
+    def __str__(self):
+        return self.value
+
+    @property
+    def usable(self):
+        return self in (Status.OPTIMAL, Status.INACCURATE)
+
+
+#: CVXPY's problem statuses (for every backend run through CVXPY: Clarabel, SCS, HiGHS).
+CVXPY_STATUS = {
+    "optimal": Status.OPTIMAL,
+    "optimal_inaccurate": Status.INACCURATE,
+    "infeasible": Status.INFEASIBLE,
+    "infeasible_inaccurate": Status.INFEASIBLE,
+    "unbounded": Status.UNBOUNDED,
+    "unbounded_inaccurate": Status.UNBOUNDED,
+    "infeasible_or_unbounded": Status.INFEASIBLE,
+    "user_limit": Status.TIME_LIMIT,  # CVXPY reports iteration and time limits alike
+    "solver_error": Status.ERROR,
+}
+
+#: Clarabel's own statuses (the directly assembled programs). After "InsufficientProgress" and
+#: "MaxIterations" Clarabel returns its last iterate, which :mod:`uavcvx.blocks.cone` uses when
+#: it is nearly feasible.
+CLARABEL_STATUS = {
+    "Solved": Status.OPTIMAL,
+    "AlmostSolved": Status.INACCURATE,
+    "PrimalInfeasible": Status.INFEASIBLE,
+    "AlmostPrimalInfeasible": Status.INFEASIBLE,
+    "DualInfeasible": Status.UNBOUNDED,
+    "AlmostDualInfeasible": Status.UNBOUNDED,
+    "MaxIterations": Status.STALLED,
+    "MaxTime": Status.TIME_LIMIT,
+    "InsufficientProgress": Status.STALLED,
+    "NumericalError": Status.ERROR,
+    "CallbackTerminated": Status.ERROR,
+    "Unsolved": Status.ERROR,
+}
+
+#: OSQP's statuses (``info.status`` strings of OSQP 1.x).
+OSQP_STATUS = {
+    "solved": Status.OPTIMAL,
+    "solved inaccurate": Status.INACCURATE,
+    "primal infeasible": Status.INFEASIBLE,
+    "primal infeasible inaccurate": Status.INFEASIBLE,
+    "dual infeasible": Status.UNBOUNDED,
+    "dual infeasible inaccurate": Status.UNBOUNDED,
+    "maximum iterations reached": Status.ITERATION_LIMIT,
+    "run time limit reached": Status.TIME_LIMIT,
+    "problem non convex": Status.ERROR,
+    "interrupted": Status.ERROR,
+    "unsolved": Status.ERROR,
+}
+
+#: SciPy ``minimize(method="trust-constr")`` status codes: 1 gradient tolerance met, 2 step
+#: tolerance met, 0 iteration limit (its point is feasible and is checked like any other),
+#: 3 stopped by a callback, -1 an error.
+TRUST_CONSTR_STATUS = {
+    1: Status.OPTIMAL,
+    2: Status.OPTIMAL,
+    0: Status.INACCURATE,
+    3: Status.ERROR,
+    -1: Status.ERROR,
+}
+
+
+def map_status(table, raw):
+    """``table[raw]``, or :attr:`Status.ERROR` for a status the table does not know."""
+    return table.get(raw, Status.ERROR)
