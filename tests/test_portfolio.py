@@ -85,3 +85,41 @@ def test_bad_window_refused():
     for bad in (0, -1, 2.5, True):
         with pytest.raises(uavcvx.OptionsError, match="window"):
             uavcvx.solve(sc, "sca", window=bad)
+
+
+def test_callback_sees_every_iteration_and_can_stop():
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=3)
+    seen = []
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=8, callback=seen.append)
+    assert [r["iteration"] for r in seen] == list(range(1, sol.iterations + 1))
+    assert seen[-1] is sol.history[-1] and sol.status in ("converged", "max_iter")
+    # a race: records name their start; returning False stops the whole solve at once
+    calls = []
+
+    def stop_at_five(rec):
+        calls.append(rec)
+        return len(calls) < 5
+
+    sol = uavcvx.solve(sc, "sca", max_iter=30, callback=stop_at_five)
+    assert len(calls) == 5 and all(r["start"] in PORTFOLIO for r in calls)
+    assert sol.status == "callback" and uavcvx.check(sc, sol).ok
+    assert sol.objective >= max(m["start"] for m in sol.options["portfolio"]["members"]) - 1e-12
+    with pytest.raises(uavcvx.OptionsError, match="callback"):
+        uavcvx.solve(sc, "sca", callback=3)
+
+
+def test_cli_verbose_prints_each_iteration(tmp_path):
+    import subprocess
+    import sys
+
+    toml = tmp_path / "s.toml"
+    small(n_users=3, n_uavs=2, period=6.0).to_toml(toml)
+    out = subprocess.run([sys.executable, "-m", "uavcvx", "solve", str(toml), "-v", "--max-iter", "4",
+                          "--init", "circle"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = [ln for ln in out.stderr.splitlines() if ln.startswith("iter ")]
+    assert [int(ln.split()[1]) for ln in lines] == list(range(1, len(lines) + 1)) and len(lines) >= 1
+    assert "objective" in lines[0] and "bound" in lines[0]
+    quiet = subprocess.run([sys.executable, "-m", "uavcvx", "solve", str(toml), "--max-iter", "2",
+                            "--init", "circle"], capture_output=True, text=True, timeout=300)
+    assert quiet.returncode == 0 and "iter " not in quiet.stderr  # not a terminal: nothing extra

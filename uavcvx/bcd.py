@@ -66,11 +66,14 @@ class BCDDriver:
     max_resets : int, how often collapsed trust regions may be reset to their starting radii
     schedule_block : ScheduleBlock, optional; one may be shared by drivers on the same
         scenario and objective (it holds no state of a run)
+    callback : callable(record) or None, called after each iteration with its history record;
+        returning False stops the run ("callback"), keeping the best point so far
+    label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)
     """
 
     def __init__(self, scenario, objective, trajectory_block, power_block, backend,
                  fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
-                 max_resets=2, schedule_block=None):
+                 max_resets=2, schedule_block=None, callback=None, label=None):
         self.sc = scenario
         self.objective = objective
         self.tblock = trajectory_block
@@ -82,6 +85,8 @@ class BCDDriver:
         self.time_limit = time_limit
         self.window = int(window)
         self.max_resets = int(max_resets)
+        self.callback = callback
+        self.label = label
         self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, objective)
         sc = scenario
         self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
@@ -280,6 +285,11 @@ class BCDDriver:
                 self.stopped = "time_limit"
             if self.stopped is not None:
                 rec["stopped"] = self.stopped
+            if self.callback is not None:
+                if self.label is not None:
+                    rec["start"] = self.label
+                if self.callback(rec) is False and self.stopped is None:
+                    self.stopped = rec["stopped"] = "callback"
         return self.stopped is not None
 
     def run(self, q0, p0, a0=None):
@@ -344,7 +354,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct"):
 
 def solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
-          polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW) -> Solution:
+          polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -386,6 +396,11 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
+    callback : callable(record) -> bool or None, optional
+        Called after every BCD iteration (of every portfolio member while they race) with that
+        iteration's history record (``record["start"]`` names the member in a race). Returning
+        ``False`` stops the solve cleanly: the best point so far is returned, with
+        ``Solution.status == "callback"``.
 
     Returns
     -------
@@ -414,6 +429,8 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
     check_model(trajectory_model)
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
+    if callback is not None and not callable(callback):
+        raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
@@ -422,7 +439,7 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
-            sol = solve(scenario, method, objective, name, **common)
+            sol = solve(scenario, method, objective, name, callback=callback, **common)
             if best is None or sol.objective > best.objective:
                 best = sol
         best.options["init"] = f"best ({best.options['init']})"
@@ -444,11 +461,12 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
                            "collision constraints")
     base_method = "sca" if method == "hybrid" else method
     drivers = []
-    for _, q0 in starts:
+    for name, q0 in starts:
         tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model),
-                        tol=tol, max_iter=max_iter, time_limit=time_limit, window=window)
+                        tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
+                        callback=callback, label=name if len(starts) > 1 else None)
         drivers.append(drv.start(q0, p0, t_start=t0))
     if len(drivers) > 1:
         from .portfolio import race
@@ -459,6 +477,10 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         winner = 0
         drivers[0].advance()
     driver = drivers[winner]
+    if driver.stopped is None:  # the race itself was cut short: say why on the returned run
+        why = next((r for r in ("callback", "time_limit") if any(d.stopped == r for d in drivers)), None)
+        if why is not None:
+            driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
     if method == "hybrid":
         from .blocks.nonconvex import polish

@@ -41,11 +41,50 @@ def _parser():
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
+    s.add_argument("-v", "--verbose", action="store_true",
+                   help="print one line per BCD iteration as it happens (on stderr)")
     s.add_argument("--out", help="write the solution as JSON")
     s.add_argument("--plot", help="write a trajectory figure (PNG)")
     c = sub.add_parser("check", help="re-check a saved solution")
     c.add_argument("result")
     return ap
+
+
+class _Progress:
+    """The ``callback`` of ``uavcvx solve``: with ``verbose`` one line per iteration; otherwise,
+    on a terminal, one line rewritten in place; otherwise nothing."""
+
+    def __init__(self, stream, verbose):
+        self.stream, self.verbose = stream, verbose
+        try:
+            self.tty = stream.isatty()
+        except (AttributeError, ValueError):
+            self.tty = False
+        self.shown = False
+
+    @staticmethod
+    def line(rec):
+        lb = rec.get("lower_bound", float("nan"))
+        start = f"  [{rec['start']}]" if rec.get("start") else ""
+        faults = len(rec.get("faults") or [])
+        return (f"iter {rec['iteration']:3d}  objective {rec['objective']:.6f}  bound {lb:.6f}  "
+                f"radius {rec.get('radius_q', float('nan')):.1f} m / {rec.get('radius_p', float('nan')):.3g}  "
+                f"{rec.get('time', 0.0):6.1f} s  faults {faults}{start}"
+                + (f"  {rec['stopped']}" if rec.get("stopped") else ""))
+
+    def __call__(self, rec):
+        text = self.line(rec)
+        if self.verbose:
+            print(text, file=self.stream, flush=True)
+        elif self.tty:
+            print("\r" + text[:100].ljust(100), end="", file=self.stream, flush=True)
+            self.shown = True
+        return True
+
+    def close(self):
+        if self.shown:
+            print(file=self.stream, flush=True)
+            self.shown = False
 
 
 def main(argv=None) -> int:
@@ -82,10 +121,14 @@ def _run(args) -> int:
         from .errors import OptionsError
 
         raise OptionsError(f"--max-iter: expected a non-negative integer, got {args.max_iter}")
-    sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
-                backend=args.backend, power_control=not args.no_power_control,
-                max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
-                trajectory_model=args.trajectory_model)
+    progress = _Progress(sys.stderr, args.verbose)
+    try:
+        sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
+                    backend=args.backend, power_control=not args.no_power_control,
+                    max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
+                    trajectory_model=args.trajectory_model, callback=progress)
+    finally:
+        progress.close()
     print(sol.summary())
     if args.out:
         sol.save(args.out)

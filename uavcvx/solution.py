@@ -100,6 +100,15 @@ class Solution:
         return max(len(self.history) - 1, 0)
 
     @property
+    def status(self) -> str:
+        """How the run ended: "converged", "max_iter", "time_limit" or "callback"
+        ("none" for a result without iterations, e.g. ``max_iter=0``)."""
+        for rec in reversed(self.history):
+            if rec.get("stopped"):
+                return str(rec["stopped"])
+        return "none"
+
+    @property
     def initial_objective(self) -> float:
         return float(self.history[0]["objective"]) if self.history else float("nan")
 
