@@ -47,6 +47,9 @@ def _parser():
     s.add_argument("--plot", help="write a trajectory figure (PNG)")
     c = sub.add_parser("check", help="re-check a saved solution")
     c.add_argument("result")
+    pl = sub.add_parser("plot", help="draw the trajectory figure of a saved solution")
+    pl.add_argument("result")
+    pl.add_argument("--out", required=True, help="the figure file (PNG, PDF, SVG, ...)")
     return ap
 
 
@@ -116,6 +119,10 @@ def _run(args) -> int:
         rep = check(sol.scenario, sol)
         print(sol.summary())
         return 0 if rep.ok else 1
+    if args.command == "plot":
+        _save_figure(Solution.load(args.result), args.out, "--out")
+        print(f"figure     {args.out}")
+        return 0
     sc = Scenario.from_toml(args.scenario) if args.scenario else default_scenario()
     if args.max_iter < 0:
         from .errors import OptionsError
@@ -134,16 +141,19 @@ def _run(args) -> int:
         sol.save(args.out)
         print(f"saved      {args.out}")
     if args.plot:
-        from .plotting import plot_trajectories
-
-        try:
-            plot_trajectories(sol).savefig(args.plot, dpi=110)
-        except (OSError, ValueError) as exc:
-            from .errors import OptionsError
-
-            raise OptionsError(f"--plot: cannot write {args.plot}: {exc}") from None
+        _save_figure(sol, args.plot, "--plot")
         print(f"figure     {args.plot}")
     return 0
+
+
+def _save_figure(sol, path, option):
+    from .errors import OptionsError
+    from .plotting import plot_trajectories
+
+    try:
+        plot_trajectories(sol).savefig(path, dpi=110)
+    except (OSError, ValueError) as exc:
+        raise OptionsError(f"{option}: cannot write {path}: {str(exc).splitlines()[0]}") from None
 
 
 if __name__ == "__main__":  # pragma: no cover
