@@ -66,3 +66,66 @@ def test_cli_bad_toml_field(tmp_path):
     assert proc.returncode == 2
     assert "period" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def _start_long_solve(tmp_path, extra=()):
+    """`uavcvx solve -v` on a scenario that takes well over a minute; returns the process once
+    its first iteration line has appeared (so the signal lands inside the BCD loop)."""
+    sc = uavcvx.Scenario.random(8, 3, 60.0, rng=3)
+    path = tmp_path / "big.toml"
+    sc.to_toml(path)
+    proc = subprocess.Popen([sys.executable, "-m", "uavcvx", "solve", str(path), "-v", *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()
+    assert first.startswith("iter "), first
+    return proc
+
+
+def test_sigint_returns_the_best_point_so_far(tmp_path):
+    """A real SIGINT to `uavcvx solve`: it stops at once, writes --out and --plot, exits 130."""
+    import signal
+    import time
+
+    out, fig = tmp_path / "r.json", tmp_path / "f.png"
+    proc = _start_long_solve(tmp_path, ["--out", str(out), "--plot", str(fig)])
+    proc.send_signal(signal.SIGINT)
+    t0 = time.perf_counter()
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert time.perf_counter() - t0 < 30  # one block call at most, not the rest of the solve
+    assert "interrupted" in err
+    sol = uavcvx.Solution.load(out)
+    assert sol.status == "interrupted" and uavcvx.check(sol.scenario, sol).ok
+    assert sol.objective >= sol.initial_objective and fig.stat().st_size > 1000
+
+
+def test_second_sigint_ends_the_command_at_once(tmp_path):
+    import signal
+    import time
+
+    proc = _start_long_solve(tmp_path, ["--out", str(tmp_path / "r.json")])
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode in (-signal.SIGINT, 130)
+
+
+def test_sigint_in_library_use_gives_status_interrupted(tmp_path):
+    import signal
+    import textwrap
+
+    code = textwrap.dedent("""
+        import sys, uavcvx
+        sc = uavcvx.Scenario.random(8, 3, 60.0, rng=3)
+        def tick(rec):
+            print("tick", flush=True)
+        sol = uavcvx.solve(sc, callback=tick)
+        print(sol.status, uavcvx.check(sc, sol).ok, flush=True)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "tick"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert out.strip().splitlines()[-1] == "interrupted True"

@@ -8,6 +8,7 @@ value is kept. Every fault and what was done about it goes into the history.
 """
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -19,6 +20,7 @@ from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
 from .blocks.trajectory import check_model
+from . import interrupt
 from .init import INITS, START_CHOICES, initial_trajectory
 from .profiles import profile
 from .scenario import Scenario, as_rng
@@ -114,7 +116,11 @@ class BCDDriver:
         cur = state["objective"]
         record = {"attempts": []}
         for i, (blk, backend, rad, options) in enumerate(ladder):
+            if interrupt.requested():
+                break
             value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
+            if res.status == "interrupted":
+                interrupt.request()
             entry = res.to_dict()
             entry["radius"] = rad
             if options:
@@ -249,7 +255,7 @@ class BCDDriver:
         """
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
-        while self.stopped is None and todo > 0:
+        while self.stopped is None and todo > 0 and not interrupt.requested():
             todo -= 1
             t_it = time.perf_counter()
             it = self.iteration + 1
@@ -258,10 +264,10 @@ class BCDDriver:
             accepted = {}
             blocks["schedule"], accepted["schedule"] = self._schedule_step(state, faults)
             surrogate = float("nan")
-            if self.tblock is not None:
+            if self.tblock is not None and not interrupt.requested():
                 blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
-            if self.pblock is not None:
+            if self.pblock is not None and not interrupt.requested():
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
             rec = {"iteration": it, "objective": state["objective"],
                    "lower_bound": surrogate, "radius_q": self.radius_q,
@@ -278,6 +284,8 @@ class BCDDriver:
                     rec["trust_region_reset"] = True
                 else:
                     self.stopped = "converged"
+            if interrupt.requested():
+                self.stopped = "interrupted"
             if self.stopped is None and it >= self.max_iter:
                 self.stopped = "max_iter"
             if self.stopped is None and self.time_limit is not None and \
@@ -352,7 +360,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct"):
     return fallback
 
 
-def solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
+def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
@@ -406,6 +414,9 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
     -------
     Solution
         Always feasible (``uavcvx.check(...).ok``) and never worse than its initial point.
+        ``Solution.status`` says how it ended. The first Ctrl-C (SIGINT) in the main thread
+        stops the solve after the block call under way and returns the best point so far with
+        status "interrupted"; a second one raises ``KeyboardInterrupt`` (:mod:`uavcvx.interrupt`).
 
     Raises
     ------
@@ -439,9 +450,11 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
-            sol = solve(scenario, method, objective, name, callback=callback, **common)
+            sol = _solve(scenario, method, objective, name, callback=callback, **common)
             if best is None or sol.objective > best.objective:
                 best = sol
+            if interrupt.requested():
+                break
         best.options["init"] = f"best ({best.options['init']})"
         return best
     t0 = time.perf_counter()
@@ -478,11 +491,11 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
         drivers[0].advance()
     driver = drivers[winner]
     if driver.stopped is None:  # the race itself was cut short: say why on the returned run
-        why = next((r for r in ("callback", "time_limit") if any(d.stopped == r for d in drivers)), None)
+        why = next((r for r in ("interrupted", "callback", "time_limit") if any(d.stopped == r for d in drivers)), None)
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
-    if method == "hybrid":
+    if method == "hybrid" and not interrupt.requested():
         from .blocks.nonconvex import polish
 
         q, p, a, history = polish(scenario, objective, q, p, a, history, driver,
@@ -492,3 +505,10 @@ def solve(scenario, method="sca", objective="min", init=None, *, backend="clarab
                     objective=channel.objective_value(objective, rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+@functools.wraps(_solve)
+def solve(*args, **kwargs) -> Solution:
+    # the first Ctrl-C stops the run with the best point so far (status "interrupted")
+    with interrupt.interrupt_guard():
+        return _solve(*args, **kwargs)

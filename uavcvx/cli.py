@@ -128,6 +128,9 @@ def _run(args) -> int:
         from .errors import OptionsError
 
         raise OptionsError(f"--max-iter: expected a non-negative integer, got {args.max_iter}")
+    from . import interrupt
+
+    interrupt.SECOND_SIGINT_KILLS = True  # a second Ctrl-C ends the command at once
     progress = _Progress(sys.stderr, args.verbose)
     try:
         sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
@@ -143,6 +146,9 @@ def _run(args) -> int:
     if args.plot:
         _save_figure(sol, args.plot, "--plot")
         print(f"figure     {args.plot}")
+    if sol.status == "interrupted":
+        print("uavcvx: interrupted; the best point so far was kept", file=sys.stderr)
+        return 130
     return 0
 
 

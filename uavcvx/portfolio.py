@@ -67,7 +67,7 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
         r += 1
         for i in alive:
             d = drivers[i]
-            if not any(x.stopped == "callback" for x in drivers):
+            if not any(x.stopped in ("callback", "interrupted") for x in drivers):
                 d.advance(max(budget - d.iteration, 0))
             members[i]["rungs"].append(float(d.state["objective"]))
         order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
@@ -76,11 +76,11 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
             members[i]["left_at"] = r
         rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
         alive = keep
-        if any(d.stopped in ("time_limit", "callback") for d in drivers):
+        if any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers):
             break
         budget *= 2
     winner = alive[0]
-    if not any(d.stopped == "callback" for d in drivers):
+    if not any(d.stopped in ("callback", "interrupted") for d in drivers):
         drivers[winner].advance()
     members[winner]["final"] = float(drivers[winner].state["objective"])
     # by construction the winner is the best; guard against a tie broken the other way

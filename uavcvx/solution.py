@@ -101,7 +101,7 @@ class Solution:
 
     @property
     def status(self) -> str:
-        """How the run ended: "converged", "max_iter", "time_limit" or "callback"
+        """How the run ended: "converged", "max_iter", "time_limit", "callback" or "interrupted"
         ("none" for a result without iterations, e.g. ``max_iter=0``)."""
         for rec in reversed(self.history):
             if rec.get("stopped"):

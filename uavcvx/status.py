@@ -22,6 +22,7 @@ class Status(str, Enum):
     ITERATION_LIMIT = "iteration_limit"
     TIME_LIMIT = "time_limit"
     STALLED = "stalled"                #: stopped making progress; its last iterate may be usable
+    INTERRUPTED = "interrupted"        #: the user's Ctrl-C, reported by the backend itself
     ERROR = "error"
 
     def __str__(self):
@@ -74,7 +75,7 @@ OSQP_STATUS = {
     "maximum iterations reached": Status.ITERATION_LIMIT,
     "run time limit reached": Status.TIME_LIMIT,
     "problem non convex": Status.ERROR,
-    "interrupted": Status.ERROR,
+    "interrupted": Status.INTERRUPTED,
     "unsolved": Status.ERROR,
 }
 
