@@ -129,3 +129,27 @@ def test_sigint_in_library_use_gives_status_interrupted(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     assert out.strip().splitlines()[-1] == "interrupted True"
+
+
+def test_cli_animate_writes_a_gif(tmp_path):
+    from PIL import Image
+
+    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
+    res = tmp_path / "r.json"
+    uavcvx.solve(sc, "circular").save(res)
+    gif = tmp_path / "fly.gif"
+    assert main(["animate", str(res), "--out", str(gif), "--frames", "5", "--fps", "4"]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 5
+    for args, needle in [(["--out", str(tmp_path / "fly.avi")], "unknown animation format"),
+                         (["--out", str(gif), "--fps", "0"], "--fps"),
+                         (["--out", str(gif), "--frames", "0"], "--frames")]:
+        proc = subprocess.run([sys.executable, "-m", "uavcvx", "animate", str(res), *args],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2 and needle in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+    for bad, needle in [("missing.json", "does not exist"), ("not_a_result.json", "not a uavcvx solution")]:
+        (tmp_path / "not_a_result.json").write_text("[]")
+        proc = subprocess.run([sys.executable, "-m", "uavcvx", "animate", str(tmp_path / bad), "--out", str(gif)],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -50,6 +50,11 @@ def _parser():
     pl = sub.add_parser("plot", help="draw the trajectory figure of a saved solution")
     pl.add_argument("result")
     pl.add_argument("--out", required=True, help="the figure file (PNG, PDF, SVG, ...)")
+    an = sub.add_parser("animate", help="animate a saved solution over its period (GIF, or MP4 with ffmpeg)")
+    an.add_argument("result")
+    an.add_argument("--out", required=True, help="fly.gif (Pillow) or fly.mp4 (needs ffmpeg)")
+    an.add_argument("--fps", type=float, default=10.0)
+    an.add_argument("--frames", type=int, default=None, help="frames (slots sampled evenly; default: all, at most 200)")
     return ap
 
 
@@ -119,6 +124,19 @@ def _run(args) -> int:
         rep = check(sol.scenario, sol)
         print(sol.summary())
         return 0 if rep.ok else 1
+    if args.command == "animate":
+        from .errors import OptionsError
+        from .plotting import animate_solution, animation_writer, save_animation
+
+        animation_writer(args.out)  # an unusable format is refused before any work
+        if not args.fps > 0:
+            raise OptionsError(f"--fps: expected a positive number, got {args.fps:g}")
+        if args.frames is not None and args.frames < 1:
+            raise OptionsError(f"--frames: expected a positive integer, got {args.frames}")
+        sol = Solution.load(args.result)
+        save_animation(animate_solution(sol, args.frames, args.fps), args.out, args.fps)
+        print(f"animation  {args.out}")
+        return 0
     if args.command == "plot":
         _save_figure(Solution.load(args.result), args.out, "--out")
         print(f"figure     {args.out}")
