@@ -200,3 +200,69 @@ def test_portfolio_cases_record_the_winner_and_resume_an_older_csv(tmp_path):
     rows = run_sweep([plain, race], old, workers=0, progress=False)
     assert next(csv.reader(open(old))) == before and len(read_rows(old)) == 2
     assert all(r["feasible"] == "True" for r in rows)
+
+
+def test_second_sweep_on_the_same_csv_refused_and_stale_lock_taken_over(tmp_path):
+    import json
+
+    out = tmp_path / "s.csv"
+    code = textwrap.dedent(f"""
+        import uavcvx
+        from uavcvx.sweep import Case, run_sweep
+        cases = [Case(scenario=uavcvx.Scenario.random(6, 3, 40.0, rng=i).to_dict(), method="sca",
+                      init="circle", max_iter=60) for i in range(3)]
+        run_sweep(cases, {str(out)!r}, workers=0, progress=False)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        lock = tmp_path / "s.csv.lock"
+        for _ in range(300):
+            if lock.exists():
+                break
+            time.sleep(0.1)
+        assert lock.exists()
+        with pytest.raises(uavcvx.errors.OptionsError, match="another sweep"):
+            run_sweep(_cases(1), out, workers=0, progress=False)
+    finally:
+        proc.kill()
+        proc.wait()
+    # the killed sweep left its lock behind: it is stale and taken over
+    assert lock.exists() and json.loads(lock.read_text())["pid"] == proc.pid
+    other = tmp_path / "t.csv"
+    (tmp_path / "t.csv.lock").write_text(json.dumps({"pid": proc.pid, "host": os.uname().nodename}))
+    rows = run_sweep(_cases(2), other, workers=0, progress=False)
+    assert len(rows) == 2 and not (tmp_path / "t.csv.lock").exists()
+
+
+def test_dask_worker_killed_mid_sweep_each_case_once(tmp_path):
+    """A Dask worker killed while it runs a case: the case is run again elsewhere, and every
+    case's row is in the CSV exactly once."""
+    distributed = pytest.importorskip("distributed")
+    import threading
+
+    cases = [Case(scenario=uavcvx.Scenario.random(5, 2, 20.0, rng=i).to_dict(), method="sca", init="circle",
+                  max_iter=8, tags={"i": i}) for i in range(8)]
+    out = tmp_path / "dask.csv"
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        killed = []
+
+        def killer():
+            with distributed.Client(cluster.scheduler_address) as client:
+                for _ in range(600):
+                    busy = [w for w, tasks in client.processing().items() if tasks]
+                    if busy and out.exists() and len(read_rows(out)) >= 1:
+                        pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                        os.kill(pid, signal.SIGKILL)
+                        killed.append(pid)
+                        return
+                    time.sleep(0.1)
+
+        t = threading.Thread(target=killer)
+        t.start()
+        rows = run_sweep(cases, out, scheduler=cluster.scheduler_address, progress=False)
+        t.join()
+    assert killed, "no worker was killed while busy"
+    ids = [r["case_id"] for r in csv.DictReader(open(out))]
+    assert sorted(ids) == sorted(c.case_id for c in cases)  # each exactly once
+    assert all(r["feasible"] == "True" for r in rows)

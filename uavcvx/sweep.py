@@ -345,11 +345,78 @@ def run_sweep(cases, out, *, workers=None, scheduler=None, config=None, progress
     config : dict, recorded in the sidecar (the study's settings)
     progress : bool, a progress bar on stderr
     solutions_dir : optional directory to save each case's Solution as ``<case_id>.json``
+
+    Only one sweep at a time may write ``out``: a second one is refused with OptionsError while
+    the first runs (the lock file ``out + ".lock"``; one left by a crashed sweep is taken over).
     """
     cases = list(cases)
     ids = [c.case_id for c in cases]
     if len(set(ids)) != len(ids):
         raise OptionsError("a sweep's cases must be distinct (two cases have the same parameters)")
+    lock = _acquire_lock(out)
+    try:
+        return _run_sweep_locked(cases, ids, out, workers, scheduler, config, progress, solutions_dir)
+    finally:
+        _release_lock(lock)
+
+
+def _lock_path(out):
+    return Path(str(out) + ".lock")
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except (OverflowError, ValueError, OSError):
+        return False
+    return True
+
+
+def _acquire_lock(out):
+    """Take ``out + ".lock"`` (pid, host, start time), or refuse if a live sweep holds it.
+
+    A lock left by a sweep that crashed (its process is gone, or the file is unreadable) is
+    taken over, so a crash never leaves a CSV stuck.
+    """
+    path = _lock_path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    me = {"pid": os.getpid(), "host": platform.node(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                other = json.loads(path.read_text())
+            except (OSError, ValueError):
+                other = {}
+            if (isinstance(other, dict) and other.get("host") == me["host"] and other.get("pid") != me["pid"]
+                    and _pid_alive(other.get("pid", -1))):
+                raise OptionsError(
+                    f"{out}: another sweep (pid {other['pid']}, started {other.get('started', '?')}) is writing "
+                    f"this file; wait for it to finish or stop it (its lock: {path})") from None
+            try:  # stale: the sweep that held it is gone
+                path.unlink()
+            except FileNotFoundError:
+                pass
+            continue
+        with os.fdopen(fd, "w") as fh:
+            json.dump(me, fh)
+        return path
+    raise OptionsError(f"{out}: cannot take the sweep lock {path}")  # pragma: no cover - a race lost 3 times
+
+
+def _release_lock(path):
+    try:
+        path.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def _run_sweep_locked(cases, ids, out, workers, scheduler, config, progress, solutions_dir):
     runs = _previous_runs(out)
     writer = _Writer(out, _fields(cases))
     rows0 = read_rows(out)
