@@ -141,7 +141,15 @@ def test_cli_animate_writes_a_gif(tmp_path):
     assert main(["animate", str(res), "--out", str(gif), "--frames", "5", "--fps", "4"]) == 0
     with Image.open(gif) as im:
         assert im.n_frames == 5
-    for args, needle in [(["--out", str(tmp_path / "fly.avi")], "unknown animation format"),
+    from matplotlib.animation import FFMpegWriter
+
+    if FFMpegWriter.isAvailable():
+        mp4 = tmp_path / "fly.mp4"
+        assert main(["animate", str(res), "--out", str(mp4), "--frames", "3"]) == 0 and mp4.stat().st_size > 0
+        mp4_case = []
+    else:  # this machine has no ffmpeg: the .mp4 request is refused clearly
+        mp4_case = [(["--out", str(tmp_path / "fly.mp4")], "needs ffmpeg")]
+    for args, needle in mp4_case + [(["--out", str(tmp_path / "fly.avi")], "unknown animation format"),
                          (["--out", str(gif), "--fps", "0"], "--fps"),
                          (["--out", str(gif), "--frames", "0"], "--frames")]:
         proc = subprocess.run([sys.executable, "-m", "uavcvx", "animate", str(res), *args],
@@ -153,3 +161,31 @@ def test_cli_animate_writes_a_gif(tmp_path):
         proc = subprocess.run([sys.executable, "-m", "uavcvx", "animate", str(tmp_path / bad), "--out", str(gif)],
                               capture_output=True, text=True)
         assert proc.returncode == 2 and needle in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_progress_line_updates_in_place_on_a_terminal(tmp_path):
+    """Without -v, a terminal gets one line rewritten in place (carriage returns), ended by a newline."""
+    import os
+    import pty
+
+    toml = tmp_path / "s.toml"
+    uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1).to_toml(toml)
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "uavcvx", "solve", str(toml), "--max-iter", "3",
+                             "--init", "circle"], stdout=subprocess.PIPE, stderr=slave, text=True)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=120)
+    os.close(master)
+    err = b"".join(chunks).decode()
+    assert proc.returncode == 0
+    assert err.count("\r") >= 2 and "iter " in err and err.rstrip(" ").endswith("\n")
+    assert "objective" in proc.stdout.read()

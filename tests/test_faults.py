@@ -216,3 +216,27 @@ def test_inaccurate_but_better_step_is_accepted_and_recorded(monkeypatch):
     faults = _assert_safe(sc, sol)
     assert any(f["action"].startswith("accepted") for f in faults)
     assert sol.objective > sol.initial_objective
+
+
+def test_scs_reporting_the_users_interrupt_stops_the_solve(monkeypatch):
+    """SCS catches SIGINT itself while it runs and reports it as its status -5 (CVXPY would make
+    that a generic solver error): it is the user's interrupt, not a fault to retry."""
+    from cvxpy.reductions.solvers.solving_chain import SolvingChain
+
+    real = SolvingChain.solve_via_data
+
+    def fake(self, problem, data, *a, **k):
+        if self.solver.name() == "SCS":
+            return {"info": {"status_val": -5, "status": "interrupted"}}
+        return real(self, problem, data, *a, **k)
+
+    monkeypatch.setattr(SolvingChain, "solve_via_data", fake)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", init="circle", backend="scs", max_iter=5)
+    assert sol.status == "interrupted" and sol.iterations == 1
+    first = sol.history[1]["blocks"]["trajectory"]["attempts"]
+    assert [a["status"] for a in first] == ["interrupted"]  # no retries after the interrupt
+    assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective
+    # the next solve starts afresh
+    monkeypatch.setattr(SolvingChain, "solve_via_data", real)
+    assert uavcvx.solve(sc, "sca", init="circle", backend="scs", max_iter=1).status == "max_iter"

@@ -133,8 +133,10 @@ class BCDDriver:
                         self.radius_q_max = min(self.radius_q_max, max(rad / 2, 1e-3))
                     else:
                         self.radius_p_max = min(self.radius_p_max, max(rad / 2, 1e-6))
+                action = ("kept previous (interrupted)" if interrupt.requested()
+                          else "retry" if i + 1 < len(ladder) else "kept previous")
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
-                               "error": res.extras.get("error", ""), "action": "retry" if i + 1 < len(ladder) else "kept previous"})
+                               "error": res.extras.get("error", ""), "action": action})
                 continue
             q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
             rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a)

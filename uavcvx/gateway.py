@@ -17,6 +17,7 @@ from dataclasses import asdict, dataclass
 import cvxpy as cp
 import numpy as np
 
+from . import interrupt
 from .errors import OptionsError
 from .profiles import check_settings, profile
 from .status import CVXPY_STATUS, Status, map_status
@@ -73,6 +74,25 @@ def _values_finite(problem):
     return True
 
 
+class _Interrupted(Exception):
+    pass
+
+
+#: SCS's status value when it caught SIGINT itself (it installs its own handler while it runs).
+SCS_SIGINT = -5
+
+
+def _solve_scs(problem, opts):
+    """``problem.solve(solver="SCS")`` in its three documented steps, so that SCS's own report of
+    the user's Ctrl-C (which CVXPY turns into a generic solver error) is seen as an interrupt."""
+    data, chain, inverse = problem.get_problem_data("SCS")
+    raw = chain.solve_via_data(problem, data, False, False, opts)
+    info = raw.get("info", {}) if isinstance(raw, dict) else {}
+    if info.get("status_val") == SCS_SIGINT:
+        raise _Interrupted
+    problem.unpack_results(raw, chain, inverse)
+
+
 def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     """Solve a CVXPY problem with ``backend`` ("clarabel", "scs", "highs", "osqp")."""
     global _highs_banner_done
@@ -90,9 +110,15 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
             _highs_banner_done = True
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # inaccuracy is reported through the status
-            problem.solve(solver=name, **opts)
+            if backend == "scs":
+                _solve_scs(problem, opts)
+            else:
+                problem.solve(solver=name, **opts)
         raw = str(problem.status)
         status = map_status(CVXPY_STATUS, raw)
+    except _Interrupted:
+        raw, status, err = "interrupted", Status.INTERRUPTED, "SCS caught the user's interrupt (SIGINT)"
+        interrupt.request()
     except cp.error.SolverError as exc:
         raw, status, err = "solver_error", Status.ERROR, str(exc)
     except Exception as exc:  # a backend crash must never escape the gateway
