@@ -91,8 +91,12 @@ def test_callback_sees_every_iteration_and_can_stop():
     sc = small(n_users=4, n_uavs=2, period=10.0, seed=3)
     seen = []
     sol = uavcvx.solve(sc, "sca", init="circle", max_iter=8, callback=seen.append)
-    assert [r["iteration"] for r in seen] == list(range(1, sol.iterations + 1))
-    assert seen[-1] is sol.history[-1] and sol.status in ("converged", "max_iter")
+    assert all(isinstance(r, uavcvx.IterationRecord) for r in seen)
+    assert [r.iteration for r in seen] == list(range(1, sol.iterations + 1))
+    assert [r.objective for r in seen] == [h["objective"] for h in sol.history[1:]]
+    assert seen[-1].stopped == sol.status and sol.status in ("converged", "max_iter")
+    again = uavcvx.IterationRecord.from_dict(seen[-1].to_dict())
+    assert again == seen[-1]
     # a race: records name their start; returning False stops the whole solve at once
     calls = []
 
@@ -101,7 +105,7 @@ def test_callback_sees_every_iteration_and_can_stop():
         return len(calls) < 5
 
     sol = uavcvx.solve(sc, "sca", max_iter=30, callback=stop_at_five)
-    assert len(calls) == 5 and all(r["start"] in PORTFOLIO for r in calls)
+    assert len(calls) == 5 and all(r.start in PORTFOLIO for r in calls)
     assert sol.status == "callback" and uavcvx.check(sc, sol).ok
     assert sol.objective >= max(m["start"] for m in sol.options["portfolio"]["members"]) - 1e-12
     with pytest.raises(uavcvx.OptionsError, match="callback"):

@@ -15,6 +15,7 @@ from .channel import OBJECTIVES, objective_value, rates, sinr, user_rates
 from .check import CheckReport, check
 from .errors import OptionsError, ResultFileError, ScenarioError, UavcvxError
 from .init import INITS, initial_trajectory
+from .records import IterationRecord
 from .scenario import Scenario, default_scenario
 from .solution import Solution
 
@@ -26,5 +27,5 @@ __all__ = [
     "ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
     "SCATrajectoryBlock", "QPTrajectoryBlock", "SCAPowerBlock", "QPPowerBlock", "BlockResult",
     "rates", "sinr", "user_rates", "objective_value", "channel", "units",
-    "UavcvxError", "ScenarioError", "OptionsError", "ResultFileError", "__version__",
+    "UavcvxError", "ScenarioError", "OptionsError", "ResultFileError", "IterationRecord", "__version__",
 ]

@@ -21,6 +21,7 @@ from .check import check
 from .errors import OptionsError, ScenarioError
 from .blocks.trajectory import check_model
 from . import interrupt
+from .records import IterationRecord
 from .init import INITS, START_CHOICES, initial_trajectory
 from .profiles import profile
 from .scenario import Scenario, as_rng
@@ -68,7 +69,7 @@ class BCDDriver:
     max_resets : int, how often collapsed trust regions may be reset to their starting radii
     schedule_block : ScheduleBlock, optional; one may be shared by drivers on the same
         scenario and objective (it holds no state of a run)
-    callback : callable(record) or None, called after each iteration with its history record;
+    callback : callable(IterationRecord) or None, called after each iteration with its record;
         returning False stops the run ("callback"), keeping the best point so far
     label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)
     """
@@ -298,7 +299,7 @@ class BCDDriver:
             if self.callback is not None:
                 if self.label is not None:
                     rec["start"] = self.label
-                if self.callback(rec) is False and self.stopped is None:
+                if self.callback(IterationRecord.from_dict(rec)) is False and self.stopped is None:
                     self.stopped = rec["stopped"] = "callback"
         return self.stopped is not None
 
@@ -406,9 +407,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
-    callback : callable(record) -> bool or None, optional
+    callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
-        iteration's history record (``record["start"]`` names the member in a race). Returning
+        iteration's typed record (:class:`uavcvx.records.IterationRecord`; ``record.start``
+        names the member in a race). Returning
         ``False`` stops the solve cleanly: the best point so far is returned, with
         ``Solution.status == "callback"``.
 
@@ -493,7 +495,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         drivers[0].advance()
     driver = drivers[winner]
     if driver.stopped is None:  # the race itself was cut short: say why on the returned run
-        why = next((r for r in ("interrupted", "callback", "time_limit") if any(d.stopped == r for d in drivers)), None)
+        why = "interrupted" if interrupt.requested() else next(
+            (r for r in ("interrupted", "callback", "time_limit") if any(d.stopped == r for d in drivers)), None)
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history

@@ -72,13 +72,10 @@ class _Progress:
 
     @staticmethod
     def line(rec):
-        lb = rec.get("lower_bound", float("nan"))
-        start = f"  [{rec['start']}]" if rec.get("start") else ""
-        faults = len(rec.get("faults") or [])
-        return (f"iter {rec['iteration']:3d}  objective {rec['objective']:.6f}  bound {lb:.6f}  "
-                f"radius {rec.get('radius_q', float('nan')):.1f} m / {rec.get('radius_p', float('nan')):.3g}  "
-                f"{rec.get('time', 0.0):6.1f} s  faults {faults}{start}"
-                + (f"  {rec['stopped']}" if rec.get("stopped") else ""))
+        start = f"  [{rec.start}]" if rec.start else ""
+        return (f"iter {rec.iteration:3d}  objective {rec.objective:.6f}  bound {rec.lower_bound:.6f}  "
+                f"radius {rec.radius_q:.1f} m / {rec.radius_p:.3g}  {rec.time:6.1f} s  "
+                f"faults {len(rec.faults)}{start}" + (f"  {rec.stopped}" if rec.stopped else ""))
 
     def __call__(self, rec):
         text = self.line(rec)

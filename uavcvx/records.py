@@ -1,0 +1,52 @@
+"""Typed view of one BCD iteration, as passed to ``solve(callback=...)``."""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+__all__ = ["IterationRecord"]
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One BCD iteration (a record of ``Solution.history``, typed).
+
+    Attributes
+    ----------
+    iteration : int, 1 for the first iteration after the start
+    objective : float, the exact objective after the iteration [bps/Hz, or sum of logs for pf]
+    lower_bound : float, the trajectory block's surrogate (lower-bound) value, NaN if none
+    radius_q : float [m], radius_p : float [fraction of P_max], the trust radii after it
+    time : float [s], since the solve began; iteration_time : float [s], of this iteration
+    accepted : dict, block name -> whether its step was accepted
+    faults : tuple of dict, the faults of this iteration and what was done about them
+    start : str or None, the portfolio member this run started from, while starts race
+    stopped : str or None, set on the last iteration: "converged", "max_iter", "time_limit",
+        "callback" or "interrupted"
+    """
+
+    iteration: int
+    objective: float
+    lower_bound: float = math.nan
+    radius_q: float = math.nan
+    radius_p: float = math.nan
+    time: float = 0.0
+    iteration_time: float = 0.0
+    accepted: dict = field(default_factory=dict)
+    faults: tuple = ()
+    start: str | None = None
+    stopped: str | None = None
+
+    @classmethod
+    def from_dict(cls, d):
+        """From a history record (a dict as stored in ``Solution.history``)."""
+        return cls(iteration=int(d["iteration"]), objective=float(d["objective"]),
+                   lower_bound=float(d.get("lower_bound", math.nan)), radius_q=float(d.get("radius_q", math.nan)),
+                   radius_p=float(d.get("radius_p", math.nan)), time=float(d.get("time", 0.0)),
+                   iteration_time=float(d.get("iteration_time", 0.0)), accepted=dict(d.get("accepted") or {}),
+                   faults=tuple(d.get("faults") or ()), start=d.get("start"), stopped=d.get("stopped"))
+
+    def to_dict(self):
+        d = asdict(self)
+        d["faults"] = list(self.faults)
+        return d
