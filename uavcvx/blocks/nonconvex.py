@@ -193,8 +193,6 @@ class NonconvexProblem:
         r = np.maximum(self.rates(x), 1e-300)
         hb = self.rate_hess(x, 1.0 / r)
         jr = self.rate_jac(x) / r[:, None]
-        if self.epi:  # pragma: no cover
-            pass
         nv = self.nq + self.np_
 
         def mv(v):
