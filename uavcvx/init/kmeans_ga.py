@@ -135,19 +135,29 @@ def kmeans_trajectory(scenario, rng=None, use_ga=True):
     centres just enough to keep every pair of UAVs d_min apart.
     """
     gen = as_rng(rng)
+    n = scenario.n_slots
+    max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
+
+    def path(members):
+        order = ga_tour(members, gen) if use_ga else gen.permutation(len(members))
+        return _lay_along_tour(members[order], n, max_len)
+
+    return _cluster_paths(scenario, gen, path)
+
+
+def _cluster_paths(scenario, gen, path_of):
+    """One closed path per K-means cluster, ``path_of(members (C, 2)) -> (N, 2)`` [m]; a UAV
+    without users hovers at its centre; collisions repaired. Shape (M, N, 2) [m]."""
     m, n = scenario.n_uavs, scenario.n_slots
     labels, centres = _cluster_centres(scenario, gen)
-    max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
-    tours = []
+    paths = []
     for c in range(m):
         members = scenario.users[labels == c] if c < labels.max() + 1 else np.empty((0, 2))
         if len(members) == 0:
-            tours.append(np.repeat(centres[c][None], n, axis=0))
+            paths.append(np.repeat(centres[c][None], n, axis=0))
             continue
-        order = ga_tour(members, gen) if use_ga else gen.permutation(len(members))
-        tours.append(_lay_along_tour(members[order], n, max_len))
-    q = np.stack(tours)  # (M, N, 2)
-    return _repair_collisions(q, scenario.d_min, gen)
+        paths.append(path_of(members))
+    return _repair_collisions(np.stack(paths), scenario.d_min, gen)
 
 
 def _repair_collisions(q, d_min, rng):
@@ -268,20 +278,16 @@ def hover_tour_trajectory(scenario, rng=None):
     :func:`kmeans_trajectory`. Collisions are repaired as there.
     """
     gen = as_rng(rng)
-    m, n = scenario.n_uavs, scenario.n_slots
-    labels, centres = _cluster_centres(scenario, gen)
+    n = scenario.n_slots
     step = scenario.max_step * (1 - 10 * MARGIN)
     max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
-    tours = []
-    for c in range(m):
-        members = scenario.users[labels == c] if c < labels.max() + 1 else np.empty((0, 2))
-        if len(members) == 0:
-            tours.append(np.repeat(centres[c][None], n, axis=0))
-            continue
+
+    def path(members):
         order = ga_tour(members, gen)
-        path = _hover_and_fly(members[order], n, step)
-        tours.append(path if path is not None else _lay_along_tour(members[order], n, max_len))
-    return _repair_collisions(np.stack(tours), scenario.d_min, gen)
+        flown = _hover_and_fly(members[order], n, step)
+        return flown if flown is not None else _lay_along_tour(members[order], n, max_len)
+
+    return _cluster_paths(scenario, gen, path)
 
 
 def hover_above_user_trajectory(scenario, user, rng=None):
