@@ -17,7 +17,7 @@ import numpy as np
 
 from uavcvx.blocks.base import BlockResult
 from uavcvx.blocks.power import power_lower_bound
-from uavcvx.blocks.trajectory import FEAS_MARGIN, POWER_FLOOR, _objective_np, trajectory_lower_bound
+from uavcvx.blocks.trajectory import FEAS_MARGIN, POWER_FLOOR, trajectory_lower_bound
 from uavcvx.derivatives import Internal
 from uavcvx.gateway import solve_cvxpy
 from uavcvx.units import LENGTH_SCALE, LOG2E
@@ -25,20 +25,11 @@ from uavcvx.units import LENGTH_SCALE, LOG2E
 LN2 = math.log(2.0)
 
 
-def _finish(objective, lb_k, k):
-    if objective == "min":
-        eta = cp.Variable()
-        return cp.Maximize(eta), [lb >= eta for lb in lb_k]
-    if objective == "mean":
-        return cp.Maximize(sum(lb_k) / k), []
-    return cp.Maximize(sum(cp.log(lb) for lb in lb_k)), []
-
-
 def _solve_model(block, lb_k, cons, t0, backend, options):
     """Add the objective, build the problem and solve it: ``(attempt, build time, failure)``,
     ``failure`` being the BlockResult to return when nothing was found (else None)."""
     lbs = [cp.Constant(0.0) if isinstance(lb, int) else lb for lb in lb_k]
-    obj, extra = _finish(block.objective, lbs, len(lbs))
+    obj, extra = block.objective.cvxpy(cp.hstack(lbs))
     problem = cp.Problem(obj, cons + extra)
     build = time.perf_counter() - t0
     att = solve_cvxpy(problem, backend, **(options or {}))
@@ -51,7 +42,7 @@ def _solve_model(block, lb_k, cons, t0, backend, options):
 
 def _found(block, value, lower_bound, att, build, backend):
     return value, BlockResult(block.block, backend, att.status, True,
-                              objective=_objective_np(block.objective, lower_bound), build_time=build,
+                              objective=block.objective.value(lower_bound), build_time=build,
                               solve_time=att.solve_time, iterations=att.iterations,
                               extras={"wall_time": att.wall_time})
 
@@ -62,7 +53,7 @@ class NaiveTrajectoryBlock:
     block = "trajectory"
 
     def __init__(self, scenario, objective="min"):
-        self.scenario, self.objective, self.iu = scenario, objective, Internal.of(scenario)
+        self.scenario, self.objective, self.iu = scenario, scenario.objective(objective), Internal.of(scenario)
 
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         t0 = time.perf_counter()
@@ -137,7 +128,7 @@ class NaivePowerBlock:
     block = "power"
 
     def __init__(self, scenario, objective="min"):
-        self.scenario, self.objective, self.iu = scenario, objective, Internal.of(scenario)
+        self.scenario, self.objective, self.iu = scenario, scenario.objective(objective), Internal.of(scenario)
 
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         t0 = time.perf_counter()

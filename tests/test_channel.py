@@ -34,3 +34,90 @@ def test_objectives():
     assert channel.objective_value("mean", r) == pytest.approx(7 / 3)
     assert channel.objective_value("pf", r) == pytest.approx(np.log(8.0))
     assert channel.objective_value("pf", np.array([0.0, 1.0])) == -np.inf
+
+
+# ---------------------------------------------------------------------- Channel objects
+from uavcvx.channels import CHANNELS, FreeSpace  # noqa: E402
+from uavcvx.derivatives import Internal, RateModel  # noqa: E402
+import uavcvx  # noqa: E402
+
+
+class _FreeSpaceByFormula(FreeSpace):
+    """Free space that does not declare its inverse-square form: the blocks must take every
+    gain and derivative from the channel's own methods (the path new channels use)."""
+
+    name = "test-free-space-by-formula"
+
+    @property
+    def inverse_square(self):
+        return None
+
+    def derivatives_u(self, h, u):
+        d = self.derivatives(h, u)
+        return d.g, d.g_u, d.g_uu
+
+
+def test_free_space_derivatives_against_finite_differences():
+    ch = FreeSpace(1e-6)
+    h, u = 120.0, 3.0e4
+    d = ch.derivatives(h, u)
+    e_u, e_h = 1.0, 1e-3
+    fd = lambda f, a, b: (f(*a) - f(*b))  # noqa: E731
+    assert d.g == pytest.approx(1e-6 / (h**2 + u), rel=1e-14)
+    assert d.g_u == pytest.approx(fd(ch.gain, (h, u + e_u), (h, u - e_u)) / (2 * e_u), rel=1e-7)
+    assert d.g_h == pytest.approx(fd(ch.gain, (h + e_h, u), (h - e_h, u)) / (2 * e_h), rel=1e-7)
+    der = lambda name: (lambda hh, uu: getattr(ch.derivatives(hh, uu), name))  # noqa: E731
+    assert d.g_uu == pytest.approx(fd(der("g_u"), (h, u + e_u), (h, u - e_u)) / (2 * e_u), rel=1e-6)
+    assert d.g_hh == pytest.approx(fd(der("g_h"), (h + e_h, u), (h - e_h, u)) / (2 * e_h), rel=1e-6)
+    assert d.g_hu == pytest.approx(fd(der("g_h"), (h, u + e_u), (h, u - e_u)) / (2 * e_u), rel=1e-6)
+    assert d.g_hu == pytest.approx(fd(der("g_u"), (h + e_h, u), (h - e_h, u)) / (2 * e_h), rel=1e-6)
+
+
+def test_gains_come_from_the_scenario_channel():
+    sc = Scenario.random(3, 2, 5.0, side=800.0, rng=2)
+    q = uavcvx.initial_trajectory(sc, "circle")
+    d2 = channel.sq_distances(sc.users, q)
+    np.testing.assert_allclose(channel.gains(sc, q), sc.beta0 / (sc.altitude**2 + d2), rtol=1e-14)
+    doubled = sc.replace(channel=FreeSpace(2 * sc.beta0))
+    np.testing.assert_allclose(channel.gains(doubled, q), 2 * channel.gains(sc, q), rtol=1e-14)
+    assert doubled.hover_rate > sc.hover_rate
+
+
+def test_rate_model_through_the_channel_methods_equals_the_closed_form():
+    sc = Scenario.random(3, 2, 5.0, side=800.0, rng=3)
+    other = sc.replace(channel=_FreeSpaceByFormula(sc.beta0))
+    rng = np.random.default_rng(0)
+    q = uavcvx.initial_trajectory(sc, "circle")
+    p = rng.uniform(0.2, 1.0, (2, sc.n_slots))
+    a = rng.uniform(0.0, 0.5, (2, 3, sc.n_slots))
+    ms = [RateModel(Internal.of(s), Internal.of(s).q_in(q), p, a) for s in (sc, other)]
+    assert not np.isfinite(Internal.of(other).gain)
+    np.testing.assert_allclose(ms[1].user_rates(), ms[0].user_rates(), rtol=1e-12)
+    np.testing.assert_allclose(ms[1].grad_q(), ms[0].grad_q(), rtol=1e-9, atol=1e-12)
+    w = rng.uniform(0.5, 1.5, 3)
+    np.testing.assert_allclose(ms[1].hess_q_blocks(w), ms[0].hess_q_blocks(w), rtol=1e-8, atol=1e-10)
+
+
+def test_blocks_use_the_channel_and_sca_bound_needs_inverse_square():
+    sc = Scenario.random(3, 2, 5.0, side=800.0, rng=4)
+    other = sc.replace(channel=_FreeSpaceByFormula(sc.beta0))
+    with pytest.raises(uavcvx.OptionsError, match="free-space"):
+        uavcvx.solve(other, "sca", "min", init="circle", max_iter=1)
+    # the linearised (OSQP) and non-convex blocks take any channel: same answers as free space
+    for method, backend in (("sca", "osqp"), ("nonconvex", "clarabel")):
+        a = uavcvx.solve(sc, method, "min", init="circle", backend=backend, max_iter=2)
+        b = uavcvx.solve(other, method, "min", init="circle", backend=backend, max_iter=2)
+        assert b.objective == pytest.approx(a.objective, rel=1e-5)
+        assert uavcvx.check(other, b).ok
+
+
+def test_channel_input_errors():
+    users = [[0.0, 0.0]]
+    with pytest.raises(uavcvx.ScenarioError, match="channel"):
+        Scenario(users, 1, 5.0, channel="no-such-channel")
+    with pytest.raises(uavcvx.ScenarioError, match="channel"):
+        Scenario(users, 1, 5.0, channel=3.0)
+    with pytest.raises(uavcvx.ScenarioError, match="beta0"):
+        Scenario(users, 1, 5.0, channel={"name": "free-space", "beta0": float("nan")})
+    assert "free-space" in CHANNELS
+    assert Scenario(users, 1, 5.0, channel="free-space") == Scenario(users, 1, 5.0)

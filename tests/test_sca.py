@@ -65,7 +65,7 @@ def test_cvxpy_model_value_matches_numpy_bound():
     blk = uavcvx.SCATrajectoryBlock(sc, "min", model="cvxpy")
     q2, res = blk.solve(q, p, a, 100.0)
     assert res.found
-    assert blk._problem.value == pytest.approx(res.objective, rel=1e-5)
+    assert res.extras["model_value"] == pytest.approx(res.objective, rel=1e-5)
     assert res.objective >= channel.objective_value("min", channel.user_rates(sc, q, p, a)) - 1e-7
     assert channel.objective_value("min", channel.user_rates(sc, q2, p, a)) >= res.objective - 1e-7
 

@@ -6,12 +6,14 @@ their hybrid and the static / circular baselines.
 """
 from __future__ import annotations
 
-from . import channel, units
+from . import channel, channels, objectives, units
 from .bcd import BACKENDS, METHODS, solve
 from .blocks import (BlockResult, QPPowerBlock, QPTrajectoryBlock, SCAPowerBlock,
                      SCATrajectoryBlock, ScheduleBlock, binary_schedule, integer_schedule,
                      optimize_schedule)
-from .channel import OBJECTIVES, objective_value, rates, sinr, user_rates
+from .channel import objective_value, rates, sinr, user_rates
+from .channels import CHANNELS, Channel, FreeSpace
+from .objectives import OBJECTIVES, Objective
 from .check import CheckReport, check
 from .errors import OptionsError, ResultFileError, ScenarioError, UavcvxError
 from .init import INITS, initial_trajectory
@@ -27,5 +29,6 @@ __all__ = [
     "ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
     "SCATrajectoryBlock", "QPTrajectoryBlock", "SCAPowerBlock", "QPPowerBlock", "BlockResult",
     "rates", "sinr", "user_rates", "objective_value", "channel", "units",
+    "objectives", "Objective", "channels", "Channel", "FreeSpace", "CHANNELS",
     "UavcvxError", "ScenarioError", "OptionsError", "ResultFileError", "IterationRecord", "__version__",
 ]

@@ -19,9 +19,10 @@ from .blocks.scheduling import ScheduleBlock
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
-from .blocks.trajectory import check_model
+from .blocks.trajectory_model import check_model
 from . import interrupt
 from .records import IterationRecord
+from .status import Status
 from .init import INITS, START_CHOICES, initial_trajectory
 from .profiles import profile
 from .scenario import Scenario, as_rng
@@ -44,7 +45,8 @@ STOP_WINDOW = 5
 
 
 def _true_objective(sc, objective, q, p, a):
-    return channel.objective_value(objective, channel.user_rates(sc, q, p, a))
+    """The exact objective (an Objective) of a design, recomputed from the arrays."""
+    return objective.value(channel.user_rates(sc, q, p, a))
 
 
 def _not_worse(new, old):
@@ -61,7 +63,7 @@ class BCDDriver:
     Parameters
     ----------
     scenario : Scenario
-    objective : {"min", "mean", "pf"}
+    objective : str or Objective (:mod:`uavcvx.objectives`)
     trajectory_block, power_block : block objects or None (None: that block is held fixed)
     backend : str, the backend passed to the trajectory and power blocks
     fallback : callable(kind) -> (block, backend) or None, the alternative for a failing block
@@ -78,7 +80,7 @@ class BCDDriver:
                  fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
                  max_resets=2, schedule_block=None, callback=None, label=None):
         self.sc = scenario
-        self.objective = objective
+        self.objective = scenario.objective(objective)
         self.tblock = trajectory_block
         self.pblock = power_block
         self.backend = backend
@@ -90,7 +92,7 @@ class BCDDriver:
         self.max_resets = int(max_resets)
         self.callback = callback
         self.label = label
-        self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, objective)
+        self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, self.objective)
         sc = scenario
         self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
         self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.altitude)
@@ -120,7 +122,7 @@ class BCDDriver:
             if interrupt.requested():
                 break
             value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
-            if res.status == "interrupted":
+            if res.status is Status.INTERRUPTED:
                 interrupt.request()
             entry = res.to_dict()
             entry["radius"] = rad
@@ -128,7 +130,7 @@ class BCDDriver:
                 entry["options"] = dict(options)
             record["attempts"].append(entry)
             if value is None:
-                if res.status == "error" and blk is block:
+                if res.status is Status.ERROR and blk is block:
                     # the backend broke down at this radius: do not grow back to it in this run
                     if kind == "trajectory":
                         self.radius_q_max = min(self.radius_q_max, max(rad / 2, 1e-3))
@@ -150,14 +152,14 @@ class BCDDriver:
                     self.radius_q = min(2 * rad, self.radius_q_max) if good else max(rad, 1e-3)
                 else:
                     self.radius_p = min(2 * rad, self.radius_p_max) if good else max(rad, 1e-6)
-                if res.status != "optimal":
+                if res.status is not Status.OPTIMAL:
                     faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                    "error": "", "action": "accepted (objective checked)"})
                 state.update(q=q_new, p=p_new, objective=new)
                 record.update(accepted=True, surrogate=res.objective, radius=rad,
                               accepted_backend=res.backend, fallback_used=blk is not block)
                 return record, True
-            if rep.ok and res.status == "optimal" and np.isfinite(new) and \
+            if rep.ok and res.status is Status.OPTIMAL and np.isfinite(new) and \
                     cur - new <= STALL * max(abs(cur), 1e-12):
                 # the block is at its optimum for this point: the solve moved it only by solver
                 # noise, so smaller regions or another backend cannot gain either
@@ -165,7 +167,7 @@ class BCDDriver:
                 record.update(accepted=False, surrogate=float("nan"), converged=True)
                 return record, False
             reason = "infeasible by check: " + rep.message if not rep.ok else "objective decreased"
-            if res.status != "optimal" or not rep.ok:
+            if res.status is not Status.OPTIMAL or not rep.ok:
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
             entry["rejected"] = reason
@@ -183,7 +185,7 @@ class BCDDriver:
         if a_new is None:
             faults.append({"block": "schedule", "backend": res.backend, "status": res.status,
                            "error": res.extras.get("error", ""), "action": "kept previous"})
-            if res.backend != "clarabel" and self.objective != "mean":
+            if res.backend not in ("clarabel", "assignment"):  # the assignment cannot fail
                 alt = ScheduleBlock(self.sc, self.objective, "clarabel")
                 a_new, res = alt.solve(state["q"], state["p"])
                 rec["fallback"] = res.to_dict()
@@ -213,9 +215,10 @@ class BCDDriver:
             if not ok:  # no schedule at all: serve nobody (feasible, objective from that)
                 state["a"] = np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
         state["objective"] = _true_objective(self.sc, self.objective, state["q"], state["p"], state["a"])
-        self.history = [{"iteration": 0, "objective": state["objective"],
-                         "time": time.perf_counter() - self.t_start,
-                         "radius_q": self.radius_q, "radius_p": self.radius_p, "faults": faults0}]
+        self.history = [IterationRecord(iteration=0, objective=state["objective"],
+                                        time=time.perf_counter() - self.t_start, radius_q=self.radius_q,
+                                        radius_p=self.radius_p, faults=tuple(faults0),
+                                        start=self.label).to_dict()]
         self.stopped = None if self.max_iter > 0 else "max_iter"
         self._resets = 0
         self._since_reset = 0
@@ -227,13 +230,14 @@ class BCDDriver:
         """BCD iterations done in this run."""
         return len(self.history) - 1
 
-    def _window_gain_small(self):
-        """Mean relative gain per iteration over the last ``window`` iterations below ``tol``
-        (False while fewer than ``window`` iterations have run since the start or a reset)."""
+    def _window_gain_small(self, now):
+        """With ``now`` the objective of the iteration being closed (not yet in the history): is
+        the mean relative gain per iteration over the last ``window`` iterations below ``tol``?
+        (False while fewer than ``window`` iterations have run since the start or a reset.)"""
         w = self.window
-        if self.iteration < w or self._since_reset < w:
+        if self.iteration + 1 < w or self._since_reset < w:
             return False
-        now, before = self.history[-1]["objective"], self.history[-1 - w]["objective"]
+        before = self.history[-w]["objective"]
         if not (np.isfinite(now) and np.isfinite(before)):
             return False
         return (now - before) / max(abs(before), 1e-12) < self.tol * w
@@ -272,19 +276,14 @@ class BCDDriver:
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
             if self.pblock is not None and not interrupt.requested():
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
-            rec = {"iteration": it, "objective": state["objective"],
-                   "lower_bound": surrogate, "radius_q": self.radius_q,
-                   "radius_p": self.radius_p, "accepted": accepted, "blocks": blocks,
-                   "faults": faults, "iteration_time": time.perf_counter() - t_it,
-                   "time": time.perf_counter() - self.t_start}
-            self.history.append(rec)
             self._since_reset += 1
-            if self._window_gain_small():
+            reset = False
+            if self._window_gain_small(state["objective"]):
                 if self._collapsed() and self._resets < self.max_resets:
                     self.radius_q, self.radius_p = self._radius0
                     self._resets += 1
                     self._since_reset = 0
-                    rec["trust_region_reset"] = True
+                    reset = True
                 else:
                     self.stopped = "converged"
             if interrupt.requested():
@@ -294,13 +293,14 @@ class BCDDriver:
             if self.stopped is None and self.time_limit is not None and \
                     time.perf_counter() - self.t_start > self.time_limit:
                 self.stopped = "time_limit"
-            if self.stopped is not None:
-                rec["stopped"] = self.stopped
-            if self.callback is not None:
-                if self.label is not None:
-                    rec["start"] = self.label
-                if self.callback(IterationRecord.from_dict(rec)) is False and self.stopped is None:
-                    self.stopped = rec["stopped"] = "callback"
+            rec = IterationRecord(iteration=it, objective=state["objective"], lower_bound=surrogate,
+                                  radius_q=self.radius_q, radius_p=self.radius_p, accepted=accepted,
+                                  blocks=blocks, faults=tuple(faults), iteration_time=time.perf_counter() - t_it,
+                                  time=time.perf_counter() - self.t_start, start=self.label,
+                                  stopped=self.stopped, trust_region_reset=reset)
+            self.history.append(rec.to_dict())
+            if self.callback is not None and self.callback(rec) is False and self.stopped is None:
+                self.stopped = self.history[-1]["stopped"] = "callback"
         return self.stopped is not None
 
     def run(self, q0, p0, a0=None):
@@ -309,6 +309,52 @@ class BCDDriver:
         self.advance()
         return self.state["q"], self.state["p"], self.state["a"], self.history
 
+    # ------------------------------------------------------------------ hybrid polish
+    def polish(self, block, rounds=3):
+        """The hybrid polish of the run's point: ``block`` (a non-convex trajectory or joint
+        block) solved exactly from it, then the schedule, repeated while both gain.
+
+        Each round's block result is accepted only if feasible by :func:`uavcvx.check` and
+        strictly better; each round is recorded in the history with ``phase="polish"``. Stops
+        after ``rounds`` rounds, or at the first round whose block step is rejected or whose
+        schedule gains nothing. The polish step is recorded under the name "joint" (whether
+        ``block`` optimises the trajectory and power or the trajectory only). Updates
+        :attr:`state`.
+        """
+        state, sc = self.state, self.sc
+        t_start = time.perf_counter()
+        t_prev = self.history[-1].get("time", 0.0) if self.history else 0.0
+        for _ in range(rounds):
+            q, p, a = state["q"], state["p"], state["a"]
+            cur = _true_objective(sc, self.objective, q, p, a)
+            faults = []
+            value, res = block.solve(q, p, a)
+            accepted = False
+            if value is not None:
+                q_new, p_new = value if isinstance(value, tuple) else (value, p)
+                rep = check(sc, trajectory=q_new, power=p_new, schedule=a)
+                new = _true_objective(sc, self.objective, q_new, p_new, a)
+                if rep.ok and new > cur:
+                    q, p, cur, accepted = q_new, p_new, new, True
+                elif not rep.ok:
+                    faults.append({"block": "joint", "backend": res.backend, "status": res.status,
+                                   "error": "infeasible by check: " + rep.message, "action": "kept previous"})
+            else:
+                faults.append({"block": "joint", "backend": res.backend, "status": res.status,
+                               "error": res.extras.get("error", ""), "action": "kept previous"})
+            state.update(q=q, p=p, objective=cur)
+            sched_rec, sched_ok = self._schedule_step(state, faults)
+            gain_sched = state["objective"] - cur
+            rec = IterationRecord(iteration=len(self.history), objective=state["objective"], phase="polish",
+                                  accepted={"joint": accepted, "schedule": sched_ok},
+                                  blocks={"joint": res.to_dict(), "schedule": sched_rec},
+                                  faults=tuple(faults), time=t_prev + time.perf_counter() - t_start,
+                                  radius_q=self.radius_q, radius_p=self.radius_p, start=self.label)
+            self.history.append(rec.to_dict())
+            if not accepted or gain_sched <= 1e-12 * max(abs(state["objective"]), 1.0):
+                break
+        return state["q"], state["p"], state["a"], self.history
+
 
 # ---------------------------------------------------------------------- public entry point
 def _validate(scenario, method, objective, backend, init):
@@ -316,8 +362,7 @@ def _validate(scenario, method, objective, backend, init):
         raise ScenarioError(f"scenario: expected a uavcvx.Scenario, got {type(scenario).__name__}")
     if method not in METHODS:
         raise OptionsError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    if objective not in channel.OBJECTIVES:
-        raise OptionsError(f"objective: expected one of {', '.join(channel.OBJECTIVES)}, got {objective!r}")
+    scenario.objective(objective)  # OptionsError for an unknown name
     if backend not in BACKENDS:
         raise OptionsError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if isinstance(init, str) and init not in START_CHOICES:
@@ -354,6 +399,8 @@ def _fallback_factory(scenario, objective, method, backend, model="direct"):
     cache = {}
 
     def fallback(kind):
+        if kind == "trajectory" and scenario.channel.inverse_square is None:
+            return None  # [23]'s trajectory bound holds for free space only
         if kind not in cache:
             cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
             alt = "scs" if (method != "nonconvex" and backend == "clarabel") else "clarabel"
@@ -376,7 +423,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         both with schedule (and power, M > 1) optimised. "sca": BCD with SCA blocks ([23]).
         "nonconvex": BCD with the blocks solved in their non-convex form by trust-constr (seed).
         "hybrid": "sca", then a joint non-convex polish of trajectory and power.
-    objective : {"min", "mean", "pf"}
+    objective : str
+        A name of :data:`uavcvx.objectives.OBJECTIVES`: "min" (max-min, [23]), "mean", "pf"
+        (proportional fairness, sum of log rates), "weighted-min" (max min_k R_k / w_k) or
+        "weighted-sum" (sum_k w_k R_k), the weights being ``scenario.weights``.
     init : str or ndarray (M, N, 2) [m], optional
         "portfolio" (the default for sca and hybrid): several starts raced by successive
         halving, the survivor run to the end (:mod:`uavcvx.portfolio`; the race is recorded in
@@ -501,13 +551,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
     if method == "hybrid" and not interrupt.requested():
-        from .blocks.nonconvex import polish
+        from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
 
-        q, p, a, history = polish(scenario, objective, q, p, a, history, driver,
-                                  power_control=power_control, rounds=polish_rounds)
+        joint = power_control and scenario.n_uavs > 1
+        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective)
+        q, p, a, history = driver.polish(blk, rounds=polish_rounds)
     rates = channel.user_rates(scenario, q, p, a)
     return Solution(scenario=scenario, trajectory=q, power=p, schedule=a, user_rates=rates,
-                    objective=channel.objective_value(objective, rates), objective_name=objective,
+                    objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
 

@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .objectives import OBJECTIVES, get_objective
+
 __all__ = [
     "OBJECTIVES", "gains", "sinr", "rates", "user_rates", "objective_value", "evaluate",
 ]
 
-#: Names of the supported objectives.
-OBJECTIVES = ("min", "mean", "pf")
 
 
 def sq_distances(users, trajectory):
@@ -28,8 +28,9 @@ def sq_distances(users, trajectory):
 
 
 def gains(scenario, trajectory):
-    """Channel power gains ``h_km[n] = beta0 / (H^2 + ||q_m[n] - w_k||^2)``, shape (M, K, N)."""
-    return scenario.beta0 / (scenario.altitude**2 + sq_distances(scenario.users, trajectory))
+    """Channel power gains ``h_km[n] = g(H, ||q_m[n] - w_k||^2)`` of the scenario's channel
+    (free space: ``beta0 / (H^2 + d^2)``), shape (M, K, N)."""
+    return scenario.channel.gain(scenario.altitude, sq_distances(scenario.users, trajectory))
 
 
 def received_snr(scenario, trajectory, power):
@@ -62,26 +63,16 @@ def user_rates(scenario, trajectory, power, schedule):
     return np.einsum("mkn,mkn->k", a, rates(scenario, trajectory, power)) / scenario.n_slots
 
 
-def objective_value(name, user_rate):
-    """Value of objective ``name`` ("min", "mean" or "pf") for user rates of shape (K,).
+def objective_value(name, user_rate, weights=None):
+    """Value of objective ``name`` (see :mod:`uavcvx.objectives`) for user rates of shape (K,).
 
+    ``weights`` (K,) are the user weights of the weighted objectives (default all ones).
     ``pf`` is ``sum_k log R_k`` (natural log); it is ``-inf`` when some user gets rate zero.
     """
-    r = np.asarray(user_rate, dtype=float)
-    if name == "min":
-        return float(np.min(r))
-    if name == "mean":
-        return float(np.mean(r))
-    if name == "pf":
-        if np.any(r <= 0):
-            return float("-inf")
-        return float(np.sum(np.log(r)))
-    from .errors import OptionsError
-
-    raise OptionsError(f"objective: expected one of {', '.join(OBJECTIVES)}, got {name!r}")
+    return get_objective(name, weights).value(user_rate)
 
 
 def evaluate(scenario, trajectory, power, schedule, objective="min"):
     """``(user_rates, objective value)`` of a design, recomputed from the arrays."""
     r = user_rates(scenario, trajectory, power, schedule)
-    return r, objective_value(objective, r)
+    return r, scenario.objective(objective).value(r)

@@ -5,9 +5,9 @@ import argparse
 import sys
 
 from .bcd import BACKENDS, METHODS
-from .channel import OBJECTIVES
+from .objectives import objective_names
 from .errors import UavcvxError
-from .blocks.trajectory import MODELS
+from .blocks.trajectory_model import MODELS
 from .init import START_CHOICES
 
 
@@ -28,7 +28,7 @@ def _parser():
     s = sub.add_parser("solve", help="solve a scenario (the built-in default if none is given)")
     s.add_argument("scenario", nargs="?", help="scenario TOML file (default: 3 UAVs, 6 users, T = 90 s)")
     s.add_argument("--method", default="sca", choices=METHODS)
-    s.add_argument("--objective", default="min", choices=OBJECTIVES)
+    s.add_argument("--objective", default="min", choices=objective_names())
     s.add_argument("--init", default=None,
                    help=f"one of {', '.join(START_CHOICES)} (default: portfolio for sca and hybrid, "
                         "kmeans for nonconvex)")

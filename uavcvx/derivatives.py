@@ -3,7 +3,10 @@
 Internal units (the README's "Internal units"): positions in km relative to the users' centre, power
 normalised by p_max, noise normalised to one. With
 
-    s_jkn = p_jn G / (h2 + ||q_jn - w_k||^2),   D_kn = 1 + sum_j s_jkn,   D_mkn = D_kn - s_mkn,
+    s_jkn = p_jn g(u_jkn),  u_jkn = ||q_jn - w_k||^2,   D_kn = 1 + sum_j s_jkn,   D_mkn = D_kn - s_mkn,
+
+where ``g`` is the scenario's channel gain at full power over the noise (for free space
+``G / (h2 + u)``; :meth:`Internal.link_gain`),
 
 the link rate is ``r_mkn = log2 D_kn - log2 D_mkn`` and the user rate
 ``R_k = (1/N) sum_{m,n} alpha_mkn r_mkn``. Every rate depends on the positions and powers of
@@ -17,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .errors import OptionsError
 from .units import LENGTH_SCALE, LOG2E
 
 __all__ = ["Internal", "RateModel", "blocks_to_sparse_q", "blocks_to_sparse_p"]
@@ -24,10 +28,23 @@ __all__ = ["Internal", "RateModel", "blocks_to_sparse_q", "blocks_to_sparse_p"]
 
 @dataclass(frozen=True)
 class Internal:
-    """Scaled constants of a scenario: users (K, 2) [km, centred], G, h2, N, S_max, d_min."""
+    """Scaled constants of a scenario.
+
+    Attributes
+    ----------
+    users : ndarray (K, 2) [km, relative to ``origin``]; origin : ndarray (2,) [m]
+    channel : Channel, the scenario's channel (SI units); altitude : float [m]
+    snr_scale : float, p_max / noise [1/gain]: the received SNR per unit gain at full power
+    gain, h2 : float, for an inverse-square channel ``beta / (H^2 + d^2)`` only: the reference
+        SNR ``p_max beta / (noise L^2)`` and ``(H / L)^2`` in internal units (NaN otherwise)
+    n_slots : int; max_step, d_min : float [km]
+    """
 
     users: np.ndarray
     origin: np.ndarray
+    channel: object
+    altitude: float
+    snr_scale: float
     gain: float
     h2: float
     n_slots: int
@@ -37,9 +54,36 @@ class Internal:
     @classmethod
     def of(cls, scenario):
         origin = scenario.centre.copy()
-        return cls(users=(scenario.users - origin) / LENGTH_SCALE, origin=origin,
-                   gain=scenario.gain_ref, h2=scenario.h2, n_slots=scenario.n_slots,
-                   max_step=scenario.max_step / LENGTH_SCALE, d_min=scenario.d_min / LENGTH_SCALE)
+        ch = scenario.channel
+        snr_scale = scenario.p_max / scenario.noise
+        beta = ch.inverse_square
+        gain = np.nan if beta is None else snr_scale * beta / LENGTH_SCALE**2
+        h2 = np.nan if beta is None else (scenario.altitude / LENGTH_SCALE) ** 2
+        return cls(users=(scenario.users - origin) / LENGTH_SCALE, origin=origin, channel=ch,
+                   altitude=float(scenario.altitude), snr_scale=snr_scale, gain=gain, h2=h2,
+                   n_slots=scenario.n_slots, max_step=scenario.max_step / LENGTH_SCALE,
+                   d_min=scenario.d_min / LENGTH_SCALE)
+
+    def require_inverse_square(self, what):
+        """Raise OptionsError unless the channel is ``beta / (H^2 + d^2)`` (what ``what`` needs)."""
+        if self.channel.inverse_square is None:
+            raise OptionsError(f"{what} needs the free-space channel beta0 / (H^2 + d^2); "
+                               f"this scenario's channel is {self.channel.name!r}")
+
+    def link_gain(self, u):
+        """``(g, g_u, g_uu)`` at squared distances ``u`` [km^2] in internal units: the received
+        SNR at full power, and its derivatives in ``u`` (per km^2, per km^4)."""
+        if np.isfinite(self.gain):
+            den = self.h2 + np.asarray(u)
+            g = self.gain / den
+            return g, -g / den, 2.0 * g / den**2
+        return self._link_gain_si(u)
+
+    def _link_gain_si(self, u):
+        """:meth:`link_gain` through the channel's SI formula."""
+        c = self.snr_scale
+        g, g_u, g_uu = self.channel.derivatives_u(self.altitude, np.asarray(u) * LENGTH_SCALE**2)
+        return c * g, (c * LENGTH_SCALE**2) * g_u, (c * LENGTH_SCALE**4) * g_uu
 
     def q_in(self, trajectory_m):
         """Trajectory [m] (M, N, 2) -> internal units."""
@@ -69,9 +113,19 @@ class RateModel:
         w = internal.users
         self.d = self.q[:, None, :, :] - w[None, :, None, :]  # (M, K, N, 2)
         self.u = np.einsum("mknd,mknd->mkn", self.d, self.d)
-        self.den = internal.h2 + self.u
-        self.g = internal.gain / self.den                  # (M, K, N) gain per unit power
-        self.s = self.p[:, None, :] * self.g               # received SNR
+        # (M, K, N): SNR per unit (normalised) power and its u-derivatives, from the channel;
+        # an inverse-square channel G / (h2 + u) in its closed form
+        if np.isfinite(internal.gain):
+            den = internal.h2 + self.u
+            self.g = internal.gain / den
+            self.s = self.p[:, None, :] * self.g
+            self.ds_du = -self.s / den                      # ds/du
+            self.d2s_du2 = 2.0 * self.s / den**2
+        else:
+            self.g, g_u, g_uu = internal.link_gain(self.u)
+            self.s = self.p[:, None, :] * self.g
+            self.ds_du = self.p[:, None, :] * g_u
+            self.d2s_du2 = self.p[:, None, :] * g_uu
         self.D = 1.0 + self.s.sum(axis=0)                  # (K, N)
         self.Dm = self.D[None] - self.s                    # (M, K, N)
         self.a = self.alpha.sum(axis=0)                    # (K, N)
@@ -95,8 +149,7 @@ class RateModel:
     def grad_q(self):
         """dR_k/dq, shape (K, M, N, 2) [bps/Hz per km]."""
         c = self._coef()
-        ds_du = -self.s / self.den
-        fac = (LOG2E / self.n) * c * ds_du * 2.0  # (M, K, N)
+        fac = (LOG2E / self.n) * c * self.ds_du * 2.0  # (M, K, N)
         return np.einsum("mkn,mknd->kmnd", fac, self.d)
 
     def grad_p(self):
@@ -119,8 +172,8 @@ class RateModel:
         """Blocks of the Hessian of ``sum_k weights_k R_k`` in q: shape (N, M, 2, M, 2)."""
         wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
         hw = self._hw()
-        ds = -self.s / self.den                      # s'
-        dds = 2.0 * self.s / self.den**2             # s''
+        ds = self.ds_du                              # s'
+        dds = self.d2s_du2                           # s''
         x = ds[..., None] * 2.0 * self.d             # (M, K, N, 2)
         t1 = np.einsum("k,jlkn,jkna,lknb->njalb", wk, hw, x, x, optimize=True)
         c = self._coef()

@@ -49,7 +49,7 @@ def plot_trajectories(solution, title=None, hover_speed=0.2):
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
-    name = {"min": "max-min", "mean": "mean", "pf": "sum log"}[solution.objective_name]
+    name = solution.scenario.objective(solution.objective_name).label
     ax.set_title(title or f"{solution.method}: {name} = {solution.objective:.4f}"
                  f" (M={sc.n_uavs}, K={sc.n_users}, T={sc.period:g} s)")
     return fig

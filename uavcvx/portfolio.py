@@ -31,11 +31,11 @@ def portfolio_members(scenario, objective, seed=0):
     """The portfolio's members: a list of ``(name, trajectory (M, N, 2) [m])``.
 
     :data:`PORTFOLIO`, each built from its own generator seeded by ``seed`` (so a member is the
-    start that ``init=name, seed=seed`` gives); for the ``mean`` objective with one UAV, also
-    a hover above each user ("hover_user_k"), one of which is optimal.
+    start that ``init=name, seed=seed`` gives); for a linear objective (mean, weighted sum) with
+    one UAV, also a hover above each user ("hover_user_k"), one of which is optimal for ``mean``.
     """
     out = [(name, initial_trajectory(scenario, name, as_rng(seed))) for name in PORTFOLIO]
-    if objective == "mean" and scenario.n_uavs == 1:
+    if scenario.objective(objective).kind == "linear" and scenario.n_uavs == 1:
         out += [(f"hover_user_{k}", hover_above_user_trajectory(scenario, k, as_rng(seed)))
                 for k in range(scenario.n_users)]
     return out

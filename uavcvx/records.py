@@ -1,4 +1,6 @@
-"""Typed view of one BCD iteration, as passed to ``solve(callback=...)``."""
+"""The typed record of one BCD iteration: what the driver writes into ``Solution.history`` (as
+:meth:`IterationRecord.to_dict`), passes to ``solve(callback=...)``, and what sweeps and
+studies read back (:meth:`IterationRecord.from_dict`, ``Solution.records``)."""
 from __future__ import annotations
 
 import math
@@ -23,6 +25,9 @@ class IterationRecord:
     start : str or None, the portfolio member this run started from, while starts race
     stopped : str or None, set on the last iteration: "converged", "max_iter", "time_limit",
         "callback" or "interrupted"
+    phase : str, "bcd" (an iteration of the alternation) or "polish" (a hybrid polish round)
+    blocks : dict, block name -> that block's report (its attempts, each a BlockResult dict)
+    trust_region_reset : bool, the trust regions were reset to their starting radii after it
     """
 
     iteration: int
@@ -36,6 +41,9 @@ class IterationRecord:
     faults: tuple = ()
     start: str | None = None
     stopped: str | None = None
+    phase: str = "bcd"
+    blocks: dict = field(default_factory=dict)
+    trust_region_reset: bool = False
 
     @classmethod
     def from_dict(cls, d):
@@ -44,7 +52,21 @@ class IterationRecord:
                    lower_bound=float(d.get("lower_bound", math.nan)), radius_q=float(d.get("radius_q", math.nan)),
                    radius_p=float(d.get("radius_p", math.nan)), time=float(d.get("time", 0.0)),
                    iteration_time=float(d.get("iteration_time", 0.0)), accepted=dict(d.get("accepted") or {}),
-                   faults=tuple(d.get("faults") or ()), start=d.get("start"), stopped=d.get("stopped"))
+                   faults=tuple(d.get("faults") or ()), start=d.get("start"), stopped=d.get("stopped"),
+                   phase=str(d.get("phase") or "bcd"), blocks=dict(d.get("blocks") or {}),
+                   trust_region_reset=bool(d.get("trust_region_reset", False)))
+
+    def attempts(self):
+        """Every solver attempt of this iteration: ``(block name, attempt dict)`` pairs."""
+        out = []
+        for name, blk in self.blocks.items():
+            if isinstance(blk, dict):
+                out.extend((name, att) for att in (blk.get("attempts") or [blk]))
+        return out
+
+    def fallback_steps(self):
+        """How many of this iteration's accepted steps came from a fallback backend."""
+        return sum(1 for blk in self.blocks.values() if isinstance(blk, dict) and blk.get("fallback_used"))
 
     def to_dict(self):
         d = asdict(self)

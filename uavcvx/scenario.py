@@ -1,6 +1,7 @@
 """The problem instance: ground users, UAV fleet and physical limits, validated once."""
 from __future__ import annotations
 
+import json
 import math
 import numbers
 import sys
@@ -9,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ScenarioError
-from .units import LENGTH_SCALE, db_to_linear, dbm_to_watt
+from .fileio import atomic_write_text
+from .units import db_to_linear, dbm_to_watt
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -21,7 +23,7 @@ __all__ = ["Scenario", "as_rng"]
 #: Fields a scenario TOML file may hold (``users`` and ``n_uavs`` and ``period`` are required).
 TOML_FIELDS = (
     "users", "n_uavs", "period", "n_slots", "altitude", "v_max", "d_min", "p_max",
-    "noise_dbm", "beta0_db",
+    "noise_dbm", "beta0_db", "weights", "channel",
 )
 _REQUIRED = ("users", "n_uavs", "period")
 
@@ -68,6 +70,43 @@ def _count(name, value, minimum):
     return value
 
 
+def _channel(value, beta0):
+    from .channels import Channel, FreeSpace, get_channel
+
+    if value is None or value == FreeSpace.name:
+        return FreeSpace(beta0)
+    if isinstance(value, Channel):
+        return value
+    if isinstance(value, str):
+        return get_channel(value)
+    if isinstance(value, dict):
+        params = dict(value)
+        name = params.pop("name", None)
+        try:
+            return get_channel(name, **params)
+        except TypeError as exc:
+            raise ScenarioError(f"channel: bad parameters for {name!r}: {exc}") from None
+    raise ScenarioError(f"channel: expected a name, a table or a uavcvx Channel, got {value!r}")
+
+
+def _weights(value, k):
+    if value is None:
+        w = np.ones(k)
+    else:
+        try:
+            w = np.array(value, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"weights: expected {k} positive numbers, got {value!r}") from None
+        if w.shape != (k,):
+            raise ScenarioError(f"weights: expected one weight per user ({k}), got {w.size}")
+        bad = ~(np.isfinite(w) & (w > 0))
+        if np.any(bad):
+            raise ScenarioError(f"weights: every weight must be positive and finite, got {w[bad][0]!r} "
+                                f"for user {int(np.flatnonzero(bad)[0])}")
+    w.setflags(write=False)
+    return w
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A multi-UAV downlink instance in SI units.
@@ -94,6 +133,13 @@ class Scenario:
         Noise power sigma^2.
     beta0_db : float [dB]
         Channel power gain at 1 m (free-space, line of sight).
+    weights : array_like, shape (K,), optional
+        User priorities, positive and finite (default all ones); used by the weighted
+        objectives ``weighted-min`` (maximise min_k R_k / w_k) and ``weighted-sum``.
+    channel : str, dict or Channel, optional
+        The channel model (:mod:`uavcvx.channels`): "free-space" (the default, [23]'s
+        ``beta0 / (H^2 + d^2)`` with ``beta0`` from ``beta0_db``), a registered name, a table
+        ``{"name": ..., parameters...}`` (as in TOML), or a :class:`~uavcvx.channels.Channel`.
 
     Raises
     ------
@@ -111,6 +157,8 @@ class Scenario:
     p_max: float = 0.1
     noise_dbm: float = -110.0
     beta0_db: float = -60.0
+    weights: np.ndarray | None = None
+    channel: object = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -141,6 +189,8 @@ class Scenario:
         set_(self, "p_max", _positive_finite("p_max", self.p_max))
         set_(self, "noise_dbm", _finite("noise_dbm", self.noise_dbm))
         set_(self, "beta0_db", _finite("beta0_db", self.beta0_db))
+        set_(self, "weights", _weights(self.weights, users.shape[0]))
+        set_(self, "channel", _channel(self.channel, self.beta0))
         if self.snr_ref <= 0 or not math.isfinite(self.snr_ref):
             raise ScenarioError(
                 f"p_max, beta0_db, noise_dbm: reference SNR p_max*beta0/noise must be finite and "
@@ -210,24 +260,20 @@ class Scenario:
 
     @property
     def hover_rate(self) -> float:
-        """Rate of a UAV directly above its user, no interference: log2(1 + p_max beta0/(H^2 sigma^2))."""
-        return float(np.log2(1.0 + self.snr_ref / self.altitude**2))
+        """Rate of a UAV directly above its user, no interference: log2(1 + p_max g(H, 0) / sigma^2)
+        (free space: log2(1 + p_max beta0 / (H^2 sigma^2)))."""
+        return float(np.log2(1.0 + self.p_max * self.channel.gain(self.altitude, 0.0) / self.noise))
 
     @property
     def upper_bound(self) -> float:
         """Upper bound on the max-min (and mean) rate, ``min(M, K)/K * hover_rate`` ([23] eq. (41))."""
         return min(self.n_uavs, self.n_users) / self.n_users * self.hover_rate
 
-    # internal scaled quantities (the README's "Internal units")
-    @property
-    def gain_ref(self) -> float:
-        """Reference SNR in internal units: p_max beta0 / (sigma^2 L^2) with L = 1 km."""
-        return self.snr_ref / LENGTH_SCALE**2
+    def objective(self, name):
+        """The :class:`~uavcvx.objectives.Objective` ``name`` with this scenario's user weights."""
+        from .objectives import get_objective
 
-    @property
-    def h2(self) -> float:
-        """Altitude squared in internal units (km^2)."""
-        return (self.altitude / LENGTH_SCALE) ** 2
+        return get_objective(name, self.weights)
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -260,7 +306,14 @@ class Scenario:
             "p_max": self.p_max,
             "noise_dbm": self.noise_dbm,
             "beta0_db": self.beta0_db,
+            **({} if np.all(self.weights == 1.0) else {"weights": self.weights.tolist()}),
+            **({} if self._default_channel() else {"channel": self.channel.to_dict()}),
         }
+
+    def _default_channel(self):
+        from .channels import FreeSpace
+
+        return self.channel == FreeSpace(self.beta0)
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "scenario") -> "Scenario":
@@ -293,8 +346,6 @@ class Scenario:
 
     def to_toml(self, path) -> None:
         """Write the scenario as a TOML file that :meth:`from_toml` reads back exactly."""
-        from .solution import atomic_write_text  # local import: avoids a cycle
-
         atomic_write_text(path, self.to_toml_string())
 
     def to_toml_string(self) -> str:
@@ -303,7 +354,11 @@ class Scenario:
         for key, value in self.to_dict().items():
             if key == "users":
                 continue
-            lines.append(f"{key} = {value!r}")
+            if isinstance(value, dict):  # an inline table
+                items = ", ".join(f"{k} = {json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in value.items())
+                lines.append(f"{key} = {{ {items} }}")
+            else:
+                lines.append(f"{key} = {value!r}")
         lines.append("users = [")
         for x, y in self.users.tolist():
             lines.append(f"  [{x!r}, {y!r}],")
@@ -322,7 +377,8 @@ class Scenario:
 
     def __hash__(self):
         return hash((self.users.tobytes(), self.n_uavs, self.period, self.n_slots, self.altitude,
-                     self.v_max, self.d_min, self.p_max, self.noise_dbm, self.beta0_db))
+                     self.v_max, self.d_min, self.p_max, self.noise_dbm, self.beta0_db,
+                     self.weights.tobytes(), self.channel))
 
 
 def default_scenario() -> Scenario:

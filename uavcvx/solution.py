@@ -2,42 +2,19 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .errors import ResultFileError, ScenarioError
+from .fileio import atomic_write_text
 from .scenario import Scenario
 
 __all__ = ["Solution", "atomic_write_text"]
 
 FORMAT = "uavcvx-solution"
 FORMAT_VERSION = 1
-
-
-def atomic_write_text(path, text):
-    """Write ``text`` to ``path`` atomically: a crash leaves the old file or the new one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it normal permissions
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
 
 
 def _jsonable(x):
@@ -75,7 +52,7 @@ class Solution:
     schedule : ndarray (M, K, N), entries in [0, 1]
     user_rates : ndarray (K,) [bps/Hz]
     objective : float, the value of ``objective_name`` at the design
-    objective_name : {"min", "mean", "pf"}
+    objective_name : str, a name of :data:`uavcvx.objectives.OBJECTIVES`
     method : str
     history : list of dict, record 0 being the initial point; each has ``objective``
     options : dict, every option the solve used (including ``seed`` and ``init``)
@@ -109,6 +86,13 @@ class Solution:
         return "none"
 
     @property
+    def records(self):
+        """The history as typed :class:`~uavcvx.records.IterationRecord` s (record 0: the start)."""
+        from .records import IterationRecord
+
+        return [IterationRecord.from_dict(rec) for rec in self.history]
+
+    @property
     def initial_objective(self) -> float:
         return float(self.history[0]["objective"]) if self.history else float("nan")
 
@@ -132,7 +116,7 @@ class Solution:
         return "\n".join([
             f"method     {self.method} (init {init}, objective {self.objective_name})",
             f"scenario   {self.scenario!r}",
-            f"objective  {self.objective:.6f} bps/Hz" + (" (sum of log rates)" if self.objective_name == "pf" else ""),
+            f"objective  {self.objective:.6f} bps/Hz" + (" (sum of log rates)" if self.scenario.objective(self.objective_name).kind == "log" else ""),
             f"user rates {rates}",
             f"min / mean {float(np.min(self.user_rates)):.4f} / {float(np.mean(self.user_rates)):.4f} bps/Hz"
             f" (upper bound {self.scenario.upper_bound:.4f})",

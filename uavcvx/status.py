@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from enum import Enum
 
-__all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS", "map_status"]
+__all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS",
+           "BACKEND_TABLES", "map_status"]
 
 
 class Status(str, Enum):
@@ -88,6 +89,20 @@ TRUST_CONSTR_STATUS = {
     0: Status.INACCURATE,
     3: Status.ERROR,
     -1: Status.ERROR,
+}
+
+
+#: Which table maps each backend's statuses: ``(backend, how it is called) -> table``. HiGHS
+#: (the schedule LP), SCS and Clarabel inside CVXPY report CVXPY's statuses, which CVXPY has
+#: already mapped from the solver's own; Clarabel's directly assembled programs, OSQP's
+#: workspace and trust-constr report their own.
+BACKEND_TABLES = {
+    ("clarabel", "cvxpy"): CVXPY_STATUS,
+    ("clarabel", "direct"): CLARABEL_STATUS,
+    ("scs", "cvxpy"): CVXPY_STATUS,
+    ("highs", "cvxpy"): CVXPY_STATUS,
+    ("osqp", "direct"): OSQP_STATUS,
+    ("trust-constr", "direct"): TRUST_CONSTR_STATUS,
 }
 
 

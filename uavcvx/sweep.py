@@ -79,29 +79,16 @@ class Case:
         return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
-def _statuses(history):
-    """Compact ``block:status=count`` summary of every solver attempt in a history."""
+def _statuses(records):
+    """Compact ``block:backend:status=count`` summary of every solver attempt in typed records."""
     counts = {}
-    for rec in history:
-        for name, blk in (rec.get("blocks") or {}).items():
-            if not isinstance(blk, dict):
-                continue
-            attempts = blk.get("attempts") or [blk]
-            for att in attempts:
-                st = att.get("status")
-                if st:
-                    key = f"{name}:{att.get('backend', '')}:{st}"
-                    counts[key] = counts.get(key, 0) + 1
+    for rec in records:
+        for name, att in rec.attempts():
+            st = att.get("status")
+            if st:
+                key = f"{name}:{att.get('backend', '')}:{st}"
+                counts[key] = counts.get(key, 0) + 1
     return ";".join(f"{k}={v}" for k, v in sorted(counts.items()))
-
-
-def _fallback_steps(history):
-    n = 0
-    for rec in history:
-        for blk in (rec.get("blocks") or {}).values():
-            if isinstance(blk, dict) and blk.get("fallback_used"):
-                n += 1
-    return n
 
 
 def run_case(case: Case, solutions_dir=None) -> dict:
@@ -130,14 +117,15 @@ def run_case(case: Case, solutions_dir=None) -> dict:
         return row
     elapsed = time.perf_counter() - t0
     rep = check(sc, sol)
+    records = sol.records
     r = np.asarray(sol.user_rates, dtype=float)
     jain = float(r.sum() ** 2 / (len(r) * np.sum(r ** 2))) if np.any(r > 0) else 0.0
     row.update(objective=sol.objective, initial_objective=sol.initial_objective,
                rate_min=float(r.min()), rate_mean=float(r.mean()), rate_max=float(r.max()),
                jain_index=jain, iterations=sol.iterations, time_s=elapsed, feasible=rep.ok,
                check_message=rep.message, n_faults=len(sol.faults()),
-               fallback_steps=_fallback_steps(sol.history), statuses=_statuses(sol.history),
-               error="", history=";".join(f"{h['objective']:.6g}" for h in sol.history))
+               fallback_steps=sum(rec.fallback_steps() for rec in records), statuses=_statuses(records),
+               error="", history=";".join(f"{rec.objective:.6g}" for rec in records))
     race = sol.options.get("portfolio")
     if isinstance(race, dict):
         row["start_winner"] = race.get("winner", "")

@@ -7,7 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..profiles import check_settings, profile
-from ..status import OSQP_STATUS, map_status
+from ..status import OSQP_STATUS, Status, map_status
 
 
 @dataclass
@@ -45,6 +45,10 @@ class BlockResult:
     solve_time: float = 0.0
     iterations: int = -1
     extras: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.status, Status):  # one vocabulary: a plain string is mapped
+            self.status = Status(self.status) if self.status in Status._value2member_map_ else Status.ERROR
 
     def to_dict(self):
         d = asdict(self)

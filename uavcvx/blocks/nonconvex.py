@@ -7,7 +7,8 @@ For a fixed schedule the exact user rates are optimised over the trajectory, the
     \\|q_m[n+1] - q_m[n]\\|^2 \\le S_{max}^2,\\ \\|q_m[n] - q_j[n]\\|^2 \\ge d_{min}^2,\\
     q_m[1] = q_m[N],\\ 0 \\le p \\le P_{max}
 
-``min`` through an epigraph variable (``R_k - eta >= 0``), ``mean`` and ``pf`` directly.
+The epigraph objectives through an epigraph variable (``R_k - c_k eta >= 0``), the smooth ones
+(linear, log) directly, with their gradient and curvature from :mod:`uavcvx.objectives`.
 Periodicity is a ``LinearConstraint``, speed and collision are ``NonlinearConstraint`` s with
 sparse analytic Jacobians, and every Hessian is exact and sparse: rates depend on one slot's
 positions and powers only, so their Hessians are block diagonal over slots; for ``pf`` the
@@ -27,14 +28,14 @@ from scipy.sparse.linalg import LinearOperator
 
 from .. import channel
 from ..check import check
-from ..status import TRUST_CONSTR_STATUS, map_status
+from ..status import TRUST_CONSTR_STATUS, Status, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
 from ..profiles import profile
 from .base import BlockResult
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
-           "NonconvexJointBlock", "polish"]
+           "NonconvexJointBlock"]
 
 #: Relative margin inside the speed and collision limits for the NLP (its constraints are met
 #: only to the solver's tolerance).
@@ -80,7 +81,7 @@ class NonconvexProblem:
     Parameters
     ----------
     scenario : Scenario
-    objective : {"min", "mean", "pf"}
+    objective : str or Objective (:mod:`uavcvx.objectives`)
     schedule : ndarray (M, K, N)
     trajectory : ndarray (M, N, 2) [m], the current trajectory (fixed if not optimised)
     power : ndarray (M, N) [W], the current power (fixed if not optimised)
@@ -89,7 +90,7 @@ class NonconvexProblem:
 
     def __init__(self, scenario, objective, schedule, trajectory, power, variables=("q",)):
         self.sc = scenario
-        self.objective = objective
+        self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
         self.a = np.asarray(schedule, dtype=float)
         self.q0 = self.iu.q_in(trajectory)
@@ -99,10 +100,10 @@ class NonconvexProblem:
         m, n = scenario.n_uavs, scenario.n_slots
         self.nq = 2 * m * n if self.use_q else 0
         self.np_ = m * n if self.use_p else 0
-        self.epi = objective == "min"
+        self.epi = self.objective.epigraph
         self.size = self.nq + self.np_ + (1 if self.epi else 0)
         self._cache_x = None
-        r0 = float(np.min(self.rates(self.pack(eta=0.0)))) if self.epi else 1.0
+        r0 = self.objective.value(self.rates(self.pack(eta=0.0))) if self.epi else 1.0
         #: the epigraph start, just below the current minimum rate, and the rate constraints'
         #: scale (one unit of slack = SLACK_UNIT of that rate)
         self.eta0 = r0 * (1.0 - SLACK_UNIT)
@@ -169,30 +170,27 @@ class NonconvexProblem:
         if self.epi:
             return -x[-1]
         r = self.rates(x)
-        if self.objective == "mean":
-            return -float(np.mean(r))
-        return -float(np.sum(np.log(np.maximum(r, 1e-300))))
+        if self.objective.kind == "log":  # the log of a tiny rate, not -inf, inside the solver
+            r = np.maximum(r, 1e-300)
+        return -self.objective.value(r)
 
     def grad(self, x):
         if self.epi:
             g = np.zeros(self.size)
             g[-1] = -1.0
             return g
-        j = self.rate_jac(x)
-        if self.objective == "mean":
-            return self._pad(-j.mean(axis=0))
-        r = np.maximum(self.rates(x), 1e-300)
-        return self._pad(-(j / r[:, None]).sum(axis=0))
+        return self._pad(-self.objective.linearise(self.rate_jac(x), self.rates(x)))
 
     def hess(self, x):
-        k = self.sc.n_users
+        """Hessian of ``-f(R(x))``: ``-sum_k f'_k H_k - J' diag(f'') J``; the second term (the
+        objective's curvature, zero for the linear kinds) is applied as a low-rank operator."""
         if self.epi:
             return sp.csr_matrix((self.size, self.size))
-        if self.objective == "mean":
-            return -self.rate_hess(x, np.full(k, 1.0 / k))
-        r = np.maximum(self.rates(x), 1e-300)
-        hb = self.rate_hess(x, 1.0 / r)
-        jr = self.rate_jac(x) / r[:, None]
+        r = self.rates(x)
+        hb = self.rate_hess(x, self.objective.gradient(r))
+        jr = self.objective.curvature_root(self.rate_jac(x), r)
+        if jr is None:
+            return -hb
         nv = self.nq + self.np_
 
         def mv(v):
@@ -211,11 +209,13 @@ class NonconvexProblem:
         if self.epi:
             f = self.rate_scale
 
+            c_k = self.objective.scales(k)
+
             def c_rate(x):
-                return f * (self.rates(x) - x[-1])
+                return f * (self.rates(x) - c_k * x[-1])
 
             def j_rate(x):
-                return sp.csr_matrix(f * np.hstack([self.rate_jac(x), -np.ones((k, 1))]))
+                return sp.csr_matrix(f * np.hstack([self.rate_jac(x), -c_k[:, None]]))
 
             def h_rate(x, v):
                 return self.rate_hess(x, f * np.asarray(v))
@@ -338,7 +338,7 @@ class _NonconvexBlock:
 
     def __init__(self, scenario, objective="min"):
         self.scenario = scenario
-        self.objective = objective
+        self.objective = scenario.objective(objective)
 
     def solve(self, trajectory, power, schedule, radius=None, backend="trust-constr", options=None):
         """Solve the block's NLP from the current point.
@@ -370,8 +370,8 @@ class _NonconvexBlock:
         q, p, frac = _back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
         info["feasible_fraction"] = frac
         if frac < 1.0:  # trust-constr stopped outside the feasible set: step shortened
-            att.status = "inaccurate"
-        obj = channel.objective_value(self.objective, channel.user_rates(self.scenario, q, p, schedule))
+            att.status = Status.INACCURATE
+        obj = self.objective.value(channel.user_rates(self.scenario, q, p, schedule))
         extras = {k: v for k, v in info.items() if k != "x"}
         value = {("q",): q, ("p",): p}.get(self.variables, (q, p))
         return value, BlockResult(self.block, "trust-constr", att.status, True, objective=obj,
@@ -420,44 +420,8 @@ class NonconvexPowerBlock(_NonconvexBlock):
 
 
 class NonconvexJointBlock(_NonconvexBlock):
-    """Trajectory and power together in one NLP (used by the hybrid polish)."""
+    """Trajectory and power together in one NLP (used by the hybrid polish,
+    :meth:`uavcvx.bcd.BCDDriver.polish`)."""
 
     variables = ("q", "p")
     block = "joint"
-
-
-def polish(scenario, objective, q, p, a, history, driver, power_control=True, rounds=3):
-    """Hybrid polish: joint non-convex trajectory (+ power) solve, then the schedule LP, repeated
-    while it gains; each result accepted only if feasible by :func:`uavcvx.check` and better."""
-    blk = NonconvexJointBlock(scenario, objective) if (power_control and scenario.n_uavs > 1) \
-        else NonconvexTrajectoryBlock(scenario, objective)
-    cur = channel.objective_value(objective, channel.user_rates(scenario, q, p, a))
-    t_start = time.perf_counter()
-    t_prev = history[-1].get("time", 0.0) if history else 0.0
-    for r in range(rounds):
-        faults = []
-        value, res = blk.solve(q, p, a)
-        accepted = False
-        if value is not None:
-            q_new, p_new = value if isinstance(value, tuple) else (value, p)
-            rep = check(scenario, trajectory=q_new, power=p_new, schedule=a)
-            new = channel.objective_value(objective, channel.user_rates(scenario, q_new, p_new, a))
-            if rep.ok and new > cur:
-                q, p, cur, accepted = q_new, p_new, new, True
-            elif not rep.ok:
-                faults.append({"block": "joint", "backend": "trust-constr", "status": res.status,
-                               "error": "infeasible by check: " + rep.message, "action": "kept previous"})
-        else:
-            faults.append({"block": "joint", "backend": "trust-constr", "status": res.status,
-                           "error": res.extras.get("error", ""), "action": "kept previous"})
-        state = {"q": q, "p": p, "a": a, "objective": cur}
-        sched_rec, sched_ok = driver._schedule_step(state, faults)
-        gain_sched = state["objective"] - cur
-        a, cur = state["a"], state["objective"]
-        history.append({"iteration": len(history), "objective": cur, "phase": "polish",
-                        "accepted": {"joint": accepted, "schedule": sched_ok},
-                        "blocks": {"joint": res.to_dict(), "schedule": sched_rec},
-                        "faults": faults, "time": t_prev + time.perf_counter() - t_start})
-        if not accepted or gain_sched <= 1e-12 * max(abs(cur), 1.0):
-            break
-    return q, p, a, history

@@ -31,7 +31,7 @@ from ..gateway import call_backend, solve_cvxpy
 from ..units import LOG2E
 from .base import BlockResult, OSQPWorkspace
 from .cone import ConeProgram, Variables, solve_clarabel
-from .trajectory import _objective_expr, _objective_np, check_model
+from .trajectory_model import check_model
 
 __all__ = ["SCAPowerBlock", "QPPowerBlock", "power_lower_bound"]
 
@@ -64,11 +64,12 @@ def power_program(objective, gsel, wsig, cp_mat, ck, lo, hi):
     """The SCA power subproblem as a :class:`~uavcvx.blocks.cone.ConeProgram`.
 
     Variables: ``p`` (M N, normalised power), ``y`` (one per served user-slot,
-    ``y <= log(1 + gsel p)`` as exponential cones), then ``eta`` (``min``) or ``v`` (K, ``pf``:
-    ``v_k <= log R^lb_k``). ``R^lb = wsig y - cp_mat p - ck``.
+    ``y <= log(1 + gsel p)`` as exponential cones), then the objective's own
+    (:meth:`uavcvx.objectives.Objective.cone_variables`). ``R^lb = wsig y - cp_mat p - ck``.
 
     Parameters
     ----------
+    objective : Objective
     gsel : sparse (S, M N), channel gains of each served user-slot (normalised by the noise)
     wsig : sparse (K, S), weight of each user-slot's signal log in each user rate [bps/Hz]
     cp_mat : ndarray (K, M N), ck : ndarray (K,), the tangent of the interference logs
@@ -79,27 +80,21 @@ def power_program(objective, gsel, wsig, cp_mat, ck, lo, hi):
     x = Variables()
     x.add("p", mn)
     x.add("y", ns)
-    if objective == "min":
-        x.add("eta", 1)
-    elif objective == "pf":
-        x.add("v", k)
+    objective.cone_variables(x, k)
     prog = ConeProgram(x)
     lb = x.put("y", sp.csr_matrix(wsig)) - x.put("p", sp.csr_matrix(cp_mat))
+    obj_rows, obj_exp, cost = objective.cone_rows(x, lb, -ck)
     rows = [x.eye("p"), -x.eye("p")]
     consts = [-lo, hi]
-    if objective == "min":
-        rows.append(lb - x.put("eta", np.ones((k, 1))))
-        consts.append(-ck)
+    if obj_rows is not None:
+        rows.append(obj_rows[0])
+        consts.append(obj_rows[1])
     prog.linear("nonneg", sp.vstack(rows), np.concatenate(consts))
     # y <= log(1 + g p):  (y, 1, 1 + g p) in the exponential cone
     prog.cones("exp", [(x.eye("y"), 0.0), (x.zeros(ns), 1.0), (x.put("p", gsel), 1.0)])
-    if objective == "min":
-        prog.c[x.offset["eta"]] = -1.0
-    elif objective == "mean":
-        prog.c[:] = -np.asarray(lb.sum(axis=0)).ravel() / k
-    else:
-        prog.cones("exp", [(x.eye("v"), 0.0), (x.zeros(k), 1.0), (lb, -ck)])
-        prog.c[x.offset["v"]:x.offset["v"] + k] = -1.0
+    if obj_exp is not None:
+        prog.cones("exp", obj_exp)
+    prog.c[:] = cost
     return prog
 
 
@@ -112,7 +107,7 @@ class SCAPowerBlock:
     Parameters
     ----------
     scenario : Scenario
-    objective : {"min", "mean", "pf"}
+    objective : str or Objective (:mod:`uavcvx.objectives`)
     model : {"direct", "cvxpy"}
         "direct" (default): :func:`power_program` passed to Clarabel without CVXPY (a call where
         that fails is solved through the CVXPY model, and ``extras["direct_status"]`` says so);
@@ -124,7 +119,7 @@ class SCAPowerBlock:
 
     def __init__(self, scenario, objective="min", model="direct"):
         self.scenario = scenario
-        self.objective = objective
+        self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
         self.model = check_model(model)
 
@@ -180,7 +175,7 @@ class SCAPowerBlock:
         p = cp.Variable(m * n, name="power")
         lb = wsig @ cp.log(1 + gsel @ p) - cp_mat @ p - ck
         cons = [p >= lo, p <= hi]
-        obj, extra = _objective_expr(self.objective, lb, k)
+        obj, extra = self.objective.cvxpy(lb)
         problem = cp.Problem(obj, cons + extra)
         build = time.perf_counter() - t0
         att = solve_cvxpy(problem, backend, **(options or {}))
@@ -199,7 +194,7 @@ class SCAPowerBlock:
         p_new = np.clip(np.asarray(pv, dtype=float).reshape(sc.n_uavs, sc.n_slots), 0.0, 1.0) * sc.p_max
         lbv = power_lower_bound(sc, trajectory, p_new, power, a)
         return p_new, BlockResult(self.block, backend, att.status, True,
-                                  objective=_objective_np(self.objective, lbv), build_time=build,
+                                  objective=self.objective.value(lbv), build_time=build,
                                   solve_time=solve_time, iterations=att.iterations, extras=extras)
 
 
@@ -210,7 +205,7 @@ class QPPowerBlock:
 
     def __init__(self, scenario, objective="min"):
         self.scenario = scenario
-        self.objective = objective
+        self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
         self._workspace = OSQPWorkspace()
 
@@ -226,13 +221,13 @@ class QPPowerBlock:
         rates = rm.user_rates()
         g = rm.grad_p().reshape(k, m * n)
         nq = m * n
-        epi = self.objective == "min"
+        epi = self.objective.epigraph
         nv = nq + (1 if epi else 0)
         r = float(radius)
         lo_box = np.maximum(0.0, pr.ravel() - r) - pr.ravel()
         hi_box = np.minimum(1.0, pr.ravel() + r) - pr.ravel()
         if epi:
-            gg = np.hstack([-g, np.ones((k, 1))])
+            gg = np.hstack([-g, self.objective.scales(k)[:, None]])
             kk, cc = np.meshgrid(np.arange(k), np.arange(nv), indexing="ij")
             A = sp.vstack([sp.csr_matrix((gg.ravel(), (kk.ravel(), cc.ravel())), shape=(k, nv)),
                            sp.hstack([sp.eye(nq), sp.csr_matrix((nq, 1))])], format="csc")
@@ -242,9 +237,7 @@ class QPPowerBlock:
         else:
             A = sp.eye(nq, format="csc")
             lo, hi = lo_box, hi_box
-            lin = g.mean(axis=0) if self.objective == "mean" else (
-                g / np.maximum(rates, 1e-300)[:, None]).sum(axis=0)
-            qv = -lin
+            qv = -self.objective.linearise(g, rates)
         rho = max(float(np.max(np.abs(g))), 1e-8) / max(r, 1e-12)
         Pm = sp.diags(np.r_[np.full(nq, rho), np.zeros(nv - nq)], format="csc")
         build = time.perf_counter() - t0
@@ -259,6 +252,6 @@ class QPPowerBlock:
         p_new = np.clip(pr + x[:nq].reshape(m, n), 0.0, 1.0)
         pred = rates + g @ (p_new - pr).ravel()
         return p_new * sc.p_max, BlockResult(self.block, "osqp", att.status, True,
-                                             objective=_objective_np(self.objective, pred),
+                                             objective=self.objective.value(pred),
                                              build_time=build, solve_time=att.solve_time,
                                              iterations=att.iterations)

@@ -5,8 +5,9 @@
     R_k = \\tfrac1N \\textstyle\\sum_n \\sum_m \\alpha_{km}[n] r_{km}[n], \\quad
     \\sum_k \\alpha_{km}[n] \\le 1,\\ \\sum_m \\alpha_{km}[n] \\le 1,\\ 0 \\le \\alpha \\le 1
 
-with ``f`` the min (an LP in epigraph form), the mean (an LP that splits into one assignment
-problem per slot, whose optimum is integral) or ``sum log`` (proportional fairness, convex).
+with ``f`` the scenario's objective (:mod:`uavcvx.objectives`): an epigraph kind (min, weighted
+min) is an LP, a linear kind (mean, weighted sum) splits into one assignment problem per slot,
+whose optimum is integral, and ``sum log`` (proportional fairness) is convex.
 """
 from __future__ import annotations
 
@@ -48,10 +49,11 @@ class ScheduleBlock:
     Parameters
     ----------
     scenario : Scenario
-    objective : {"min", "mean", "pf"}
+    objective : str or Objective (:mod:`uavcvx.objectives`)
     solver : {"auto", "highs", "clarabel", "assignment"}
-        "auto": the per-slot assignment for "mean" (exact and integral), HiGHS for "min",
-        Clarabel for "pf" (exponential cones).
+        "auto": the objective's choice (:meth:`~uavcvx.objectives.Objective.schedule_solver`):
+        the per-slot assignment for the linear kinds (exact and integral), HiGHS for the
+        epigraph kinds, Clarabel for "pf" (exponential cones).
 
     Notes
     -----
@@ -64,18 +66,18 @@ class ScheduleBlock:
     """
 
     def __init__(self, scenario, objective="min", solver="auto"):
-        if objective not in channel.OBJECTIVES:
-            raise OptionsError(f"objective: expected one of {', '.join(channel.OBJECTIVES)}, got {objective!r}")
+        obj = scenario.objective(objective)
         if solver not in ("auto", "assignment") + _LP_SOLVERS:
             raise OptionsError(f"schedule solver: expected auto, assignment, highs or clarabel, got {solver!r}")
-        if solver == "assignment" and objective != "mean":
-            raise OptionsError("schedule solver: 'assignment' is exact only for objective 'mean'")
-        if objective == "pf" and solver == "highs":
-            raise OptionsError("schedule solver: 'highs' solves LPs only; objective 'pf' needs clarabel")
+        if solver == "assignment" and obj.assignment_weights(scenario.n_users) is None:
+            raise OptionsError(f"schedule solver: 'assignment' is exact only for linear objectives "
+                               f"(mean, weighted-sum), not {obj.name!r}")
+        if obj.kind == "log" and solver == "highs":
+            raise OptionsError(f"schedule solver: 'highs' solves LPs only; objective {obj.name!r} needs clarabel")
         if solver == "auto":
-            solver = {"mean": "assignment", "min": "highs", "pf": "clarabel"}[objective]
+            solver = obj.schedule_solver()
         self.scenario = scenario
-        self.objective = objective
+        self.objective = obj
         self.solver = solver
         self._problem = None
         self.build_time = 0.0
@@ -99,15 +101,8 @@ class ScheduleBlock:
         # Clarabel is far more reliable on the log objective in this scaling
         user_rate = cp.sum(cp.multiply(self._rates, self._alpha), axis=1)
         cons = [cp.sum(self._alpha, axis=0) <= 1, self._alpha @ per_slot <= 1]
-        if self.objective == "min":
-            eta = cp.Variable(name="eta")
-            obj = cp.Maximize(eta)
-            cons.append(user_rate >= eta)
-        elif self.objective == "mean":
-            obj = cp.Maximize(cp.sum(user_rate) / k)
-        else:
-            obj = cp.Maximize(cp.sum(cp.log(user_rate)))
-        self._problem = cp.Problem(obj, cons)
+        obj, extra = self.objective.cvxpy(user_rate)
+        self._problem = cp.Problem(obj, cons + extra)
         assert self._problem.is_dcp(dpp=rates is None)
         self.build_time = time.perf_counter() - t0
 
@@ -126,14 +121,16 @@ class ScheduleBlock:
     def _solve_assignment(self, r):
         t0 = time.perf_counter()
         m, k, n = r.shape
+        c = self.objective.assignment_weights(k)
+        wr = r * c[None, :, None]
         a = np.zeros_like(r)
         for t in range(n):
-            rows, cols = linear_sum_assignment(r[:, :, t], maximize=True)
+            rows, cols = linear_sum_assignment(wr[:, :, t], maximize=True)
             a[rows, cols, t] = 1.0
         a[r <= 0] = 0.0
         dt = time.perf_counter() - t0
         ur = np.einsum("mkn,mkn->k", a, r) / n
-        return a, BlockResult("schedule", "assignment", objective=float(np.mean(ur)),
+        return a, BlockResult("schedule", "assignment", objective=self.objective.value(ur),
                               build_time=0.0, solve_time=dt)
 
     def _solve_cvxpy(self, r):
@@ -158,7 +155,7 @@ class ScheduleBlock:
         a[r <= 0] = 0.0
         ur = np.einsum("mkn,mkn->k", a, r) / n
         return a, BlockResult("schedule", self.solver, status=att.status, found=True,
-                              objective=channel.objective_value(self.objective, ur),
+                              objective=self.objective.value(ur),
                               build_time=build, solve_time=att.solve_time,
                               iterations=att.iterations, extras=extras)
 
@@ -182,10 +179,12 @@ def optimize_schedule(scenario, trajectory, power=None, objective="min", solver=
 def integer_schedule(scenario, trajectory, power=None, objective="min"):
     """The exact 0/1 schedule (MILP with boolean alpha, HiGHS), for measuring the integrality gap.
 
-    Supports ``objective`` "min" and "mean" (proportional fairness with binaries is an MINLP).
+    Supports the epigraph and linear objectives (proportional fairness with binaries is an MINLP).
     """
-    if objective not in ("min", "mean"):
-        raise OptionsError(f"integer_schedule: objective must be 'min' or 'mean', got {objective!r}")
+    obj = scenario.objective(objective)
+    if obj.kind == "log":
+        raise OptionsError(f"integer_schedule: objective {obj.name!r} with binaries is an MINLP; "
+                           "use an epigraph or linear objective")
     q = np.asarray(trajectory, dtype=float)
     if power is None:
         power = np.full(q.shape[:2], scenario.p_max)
@@ -197,18 +196,15 @@ def integer_schedule(scenario, trajectory, power=None, objective="min"):
     per_slot = sp.kron(np.ones((m, 1)), sp.eye(n), format="csc")
     ur = cp.sum(cp.multiply(rr, a), axis=1) / n
     cons = [cp.sum(a, axis=0) <= 1, a @ per_slot <= 1]
-    if objective == "min":
-        eta = cp.Variable()
-        prob = cp.Problem(cp.Maximize(eta), cons + [ur >= eta])
-    else:
-        prob = cp.Problem(cp.Maximize(cp.sum(ur) / k), cons)
+    form, extra = obj.cvxpy(ur)
+    prob = cp.Problem(form, cons + extra)
     t1 = time.perf_counter()
     att = solve_cvxpy(prob, "highs")
     if not att.found:
         return None, BlockResult("schedule", "highs-milp", status=att.status, found=False,
                                  build_time=t1 - t0, solve_time=att.solve_time)
     sched = np.round(np.asarray(a.value)).reshape(k, m, n).transpose(1, 0, 2)
-    val = channel.objective_value(objective, np.einsum("mkn,mkn->k", sched, r) / n)
+    val = obj.value(np.einsum("mkn,mkn->k", sched, r) / n)
     return sched, BlockResult("schedule", "highs-milp", status=att.status, objective=val,
                               build_time=t1 - t0, solve_time=att.solve_time)
 

@@ -1,0 +1,81 @@
+"""The SCA trajectory subproblem ([23] eq. (28)) as a CVXPY model: the readable reference.
+
+The same program as :mod:`.trajectory_direct` (same variables, same cones), built from a
+:class:`~.trajectory_model.TrajectoryModelData` with constant data at every call, and solved by
+Clarabel or SCS through CVXPY (``model="cvxpy"``; SCS always uses it).
+"""
+from __future__ import annotations
+
+import time
+
+import cvxpy as cp
+import numpy as np
+import scipy.sparse as sp
+
+from ..gateway import solve_cvxpy
+from .trajectory_model import FEAS_MARGIN
+
+__all__ = ["formulate", "CvxpyAssembler"]
+
+
+def formulate(V):
+    """``(problem, qx, qy)``: the CVXPY problem of the step and its position variables (M N each)."""
+    m, n = V.m, V.n
+    mn = m * n
+    tile = V.tile
+    qx = cp.Variable(mn, name="qx")
+    qy = cp.Variable(mn, name="qy")
+    s = cp.Variable(mn, name="sq_norm")
+    cons = [cp.square(qx) + cp.square(qy) <= s]
+    lb = V.c0 - V.fs @ s + V.fx @ qx + V.fy @ qy
+    if m > 1:
+        w = V.users
+        zi = V.zidx
+        tz = tile[zi]
+        wx = w[V.k_idx[zi], 0]
+        wy = w[V.k_idx[zi], 1]
+        ww = wx**2 + wy**2
+        slack = cp.Variable(len(zi), name="slack")
+        z = cp.Variable(len(zi), name="z")
+        # linearised ||q_j - w_k||^2 = ||w_k||^2 - ||q^r_j||^2 + 2 q^r_j.q_j - 2 w_k.q_j
+        own = 2 * cp.multiply(V.qrx, qx) + 2 * cp.multiply(V.qry, qy) - V.r2
+        lin = ww + tz @ own - 2 * cp.multiply(wx, tz @ qx) - 2 * cp.multiply(wy, tz @ qy)
+        cons.append(slack <= lin)
+        cons.append(cp.log(V.h2 + slack) >= tz @ V.cz - z)
+        if len(V.terms):
+            rows_t = [sel @ z for sel in V.sels] + [np.zeros(len(V.terms))]
+            t_all = cp.log_sum_exp(cp.vstack(rows_t), axis=0)  # one per kept link
+            lb = lb - V.wt @ t_all
+        dn = V.dn
+        cons.append(V.gc + cp.multiply(V.gx, dn @ qx) + cp.multiply(V.gy, dn @ qy)
+                    >= (V.d_min * (1 + FEAS_MARGIN)) ** 2)
+    diff = sp.kron(sp.eye(m), sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1],
+                                       shape=(n - 1, n)), format="csr")
+    cons.append(cp.norm(cp.vstack([diff @ qx, diff @ qy]), 2, axis=0) <= V.max_step * (1 - FEAS_MARGIN))
+    first = np.arange(m) * n
+    cons += [qx[first] == qx[first + n - 1], qy[first] == qy[first + n - 1]]
+    cons.append(cp.norm(cp.vstack([qx - V.qrx, qy - V.qry]), 2, axis=0) <= V.radius)
+    obj, extra = V.objective.cvxpy(lb)
+    return cp.Problem(obj, cons + extra), qx, qy
+
+
+class CvxpyAssembler:
+    """The step as a CVXPY problem (``model="cvxpy"``), solved by Clarabel or SCS."""
+
+    name = "cvxpy"
+    backends = ("clarabel", "scs")
+
+    def solve(self, data, backend="clarabel", options=None):
+        """Build and solve; ``(x (2 M N,) = (qx, qy) or None, Attempt, extras, build time [s])``.
+
+        ``extras["model_value"]`` is the CVXPY optimum (the surrogate objective)."""
+        tb = time.perf_counter()
+        problem, qx, qy = formulate(data)
+        build = time.perf_counter() - tb
+        att = solve_cvxpy(problem, backend, **(options or {}))
+        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
+                  "direct": False}
+        if not att.found:
+            return None, att, extras, build
+        extras["model_value"] = float(problem.value)
+        return np.concatenate([np.asarray(qx.value), np.asarray(qy.value)]), att, extras, build

@@ -1,0 +1,183 @@
+"""The data of one SCA trajectory step ([23] eq. (28)), shared by its two assemblers.
+
+:func:`model_data` computes everything the convex subproblem about the expansion point
+``Q^r`` needs (the [23] bound's coefficients, the kept interference terms and their index
+maps, the linearised collision rows) into a :class:`TrajectoryModelData`. The assemblers in
+:data:`ASSEMBLERS` turn it into a program and solve it: ``"direct"`` (a Clarabel cone program,
+:mod:`.trajectory_direct`) and ``"cvxpy"`` (the readable CVXPY reference,
+:mod:`.trajectory_cvxpy`). Both pose the same program and return the new ``(qx, qy)``.
+
+Internal units throughout (km relative to the users' centre, power over p_max, noise one).
+Vectors are laid out as ``(j, k, n) -> (j K + k) N + n`` (MKN) and ``(j, n) -> j N + n`` (MN).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..derivatives import RateModel
+from ..errors import OptionsError
+from ..units import LOG2E
+
+__all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "check_model", "TrajectoryModelData",
+           "model_data", "pairs"]
+
+#: Normalised power below which a UAV is treated as silent inside the exponential-cone model
+#: (log 0 is avoided); its interference is then below 1e-13 of the noise power.
+POWER_FLOOR = 1e-15
+#: Relative margin by which the blocks stay inside the speed and collision limits.
+FEAS_MARGIN = 1e-6
+#: How the SCA blocks pose their convex subproblem: "direct" (assembled as a Clarabel cone
+#: program, :mod:`uavcvx.blocks.cone`) or "cvxpy" (the readable CVXPY reference model).
+MODELS = ("direct", "cvxpy")
+
+
+def check_model(model):
+    """Validate a ``model=`` / ``trajectory_model=`` option."""
+    if model not in MODELS:
+        raise OptionsError(f"trajectory_model: expected one of {', '.join(MODELS)}, got {model!r}")
+    return model
+
+
+def pairs(m):
+    """The UAV pairs ``(i, j)``, ``i < j``, in the order of the collision rows."""
+    return [(i, j) for i in range(m) for j in range(i + 1, m)]
+
+
+@dataclass(frozen=True)
+class TrajectoryModelData:
+    """One SCA trajectory step's program data (internal units; see the module docstring).
+
+    Sizes and constants
+        m, k, n : int; users (K, 2); h2 = (H/L)^2; max_step, d_min [km]; radius [km], the
+        trust radius; objective : Objective
+    Rate lower bounds ``R^lb = c0 - fs s + fx qx + fy qy - wt t`` (K rows)
+        c0 (K,); fs, fx, fy (K, M N); wt (K, T), T the kept interference terms
+    Expansion point
+        qrx, qry (M N,); r2 (M N,) = ||q^r||^2 (M > 1)
+    Interference (M > 1)
+        zidx (Z,): the needed (j, k, n) links (flat MKN indices), each with ``slack`` and ``z``;
+        k_idx (MKN,): the user of every flat link; jn (Z,): the (j, n) of each needed link;
+        cz (M N,) = log(p g); terms (T,): the kept links (flat MKN), tk (T,): their users;
+        sels : list of M - 1 sparse (T, Z), the r-th interferer's ``z`` of each term;
+        tile : sparse (MKN, M N), the (j, n) of each link
+    Collision (M > 1), linearised: ``gc + gx (dn qx) + gy (dn qy) >= (d_min (1 + margin))^2``
+        dn : sparse (P N, M N), differences of the pairs; gx, gy, gc (P N,)
+    """
+
+    m: int
+    k: int
+    n: int
+    users: np.ndarray
+    h2: float
+    max_step: float
+    d_min: float
+    radius: float
+    objective: object
+    c0: np.ndarray
+    fs: np.ndarray
+    fx: np.ndarray
+    fy: np.ndarray
+    qrx: np.ndarray
+    qry: np.ndarray
+    tile: sp.csr_matrix
+    k_idx: np.ndarray
+    dn: sp.csr_matrix
+    zidx: np.ndarray = None
+    jn: np.ndarray = None
+    terms: np.ndarray = None
+    tk: np.ndarray = None
+    sels: list = None
+    r2: np.ndarray = None
+    cz: np.ndarray = None
+    wt: np.ndarray = None
+    gx: np.ndarray = None
+    gy: np.ndarray = None
+    gc: np.ndarray = None
+
+
+class Layout:
+    """The index maps of one scenario size (M, K, N), computed once per block."""
+
+    def __init__(self, m, k, n):
+        self.m, self.k, self.n = m, k, n
+        mkn = m * k * n
+        rows = np.arange(mkn)
+        j_idx, k_idx, n_idx = np.unravel_index(rows, (m, k, n))
+        self.tile = sp.csr_matrix((np.ones(mkn), (rows, j_idx * n + n_idx)), shape=(mkn, m * n))
+        self.k_idx = k_idx
+        self.pairs = pairs(m)
+        dmat = np.zeros((len(self.pairs), m))
+        for r_, (i, j) in enumerate(self.pairs):
+            dmat[r_, i], dmat[r_, j] = 1.0, -1.0
+        self.dn = sp.kron(sp.csr_matrix(dmat), sp.eye(n), format="csr")
+
+    def terms(self, active):
+        """Interference terms kept in the model: links (m, k, n) with ``active`` True.
+
+        A link with zero schedule weight contributes exactly nothing to any user rate, so
+        dropping it is exact. Returns ``(terms, tk, zidx, sels)`` (see :class:`TrajectoryModelData`).
+        """
+        m, k, n = self.m, self.k, self.n
+        terms = np.flatnonzero(np.asarray(active).ravel())          # (m, k, n) flat indices
+        tm, tk, tn = np.unravel_index(terms, (m, k, n))
+        need = np.zeros((m, k, n), dtype=bool)
+        for j in range(m):
+            others = tm != j
+            need[j, tk[others], tn[others]] = True
+        zidx = np.flatnonzero(need.ravel())                           # needed (j, k, n)
+        pos = -np.ones(m * k * n, dtype=int)
+        pos[zidx] = np.arange(len(zidx))
+        sels = []
+        for r in range(m - 1):
+            # r-th interferer of term (m, k, n): j = r if r < m else r + 1
+            jr = np.where(r < tm, r, r + 1)
+            cols = pos[np.ravel_multi_index((jr, tk, tn), (m, k, n))]
+            sels.append(sp.csr_matrix((np.ones(len(terms)), (np.arange(len(terms)), cols)),
+                                      shape=(len(terms), len(zidx))))
+        return terms, tk, zidx, sels
+
+
+def model_data(iu, layout, objective, qr, p, a, radius):
+    """The :class:`TrajectoryModelData` of the step about ``qr``.
+
+    Parameters
+    ----------
+    iu : Internal (an inverse-square channel); layout : Layout of the scenario's size
+    objective : Objective
+    qr : ndarray (M, N, 2) [km, internal], the expansion point
+    p : ndarray (M, N) [normalised power]; a : ndarray (M, K, N), the schedule
+    radius : float [km], the trust radius
+    """
+    m, n = qr.shape[0], qr.shape[1]
+    k = iu.users.shape[0]
+    ref = RateModel(iu, qr, np.maximum(p, POWER_FLOOR), a)
+    w = iu.users
+    big = ref.s.sum(axis=0)
+    den = iu.h2 + ref.u                                   # H^2 + d^2 (inverse-square channel)
+    dterm = LOG2E * ref.s / den / (1.0 + big)[None]       # A_kj (M, K, N)
+    f = dterm * ref.a[None] / n                           # weight of u_jkn, (M, K, N)
+    fk = np.transpose(f, (1, 0, 2)).reshape(k, m * n)
+    ww = np.sum(w**2, axis=1)
+    c0 = (np.sum(ref.a * LOG2E * np.log1p(big), axis=1) / n
+          - np.einsum("mkn,mkn->k", f, ww[None, :, None] - ref.u))
+    data = dict(m=m, k=k, n=n, users=w, h2=iu.h2, max_step=iu.max_step, d_min=iu.d_min,
+                radius=float(radius), objective=objective, c0=c0, fs=fk, fx=2.0 * fk * w[:, :1],
+                fy=2.0 * fk * w[:, 1:], qrx=qr[:, :, 0].ravel(), qry=qr[:, :, 1].ravel(),
+                tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn)
+    if m > 1:
+        terms, tk, zidx, sels = layout.terms(a > 0)
+        wt = np.zeros((k, len(terms)))
+        wt[tk, np.arange(len(terms))] = a.ravel()[terms] * (LOG2E / n)
+        gx, gy, gc = [], [], []
+        for (i, j) in layout.pairs:
+            dd = qr[i] - qr[j]
+            gx.append(2 * dd[:, 0])
+            gy.append(2 * dd[:, 1])
+            gc.append(-np.sum(dd**2, axis=1))
+        data.update(zidx=zidx, jn=(zidx // (k * n)) * n + zidx % n, terms=terms, tk=tk, sels=sels,
+                    r2=np.sum(qr**2, axis=-1).ravel(), cz=np.log(np.maximum(p, POWER_FLOOR) * iu.gain).ravel(),
+                    wt=wt, gx=np.concatenate(gx), gy=np.concatenate(gy), gc=np.concatenate(gc))
+    return TrajectoryModelData(**data)
