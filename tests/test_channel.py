@@ -102,7 +102,12 @@ def test_blocks_use_the_channel_and_sca_bound_needs_inverse_square():
     sc = Scenario.random(3, 2, 5.0, side=800.0, rng=4)
     other = sc.replace(channel=_FreeSpaceByFormula(sc.beta0))
     with pytest.raises(uavcvx.OptionsError, match="free-space"):
-        uavcvx.solve(other, "sca", "min", init="circle", max_iter=1)
+        uavcvx.SCATrajectoryBlock(other, "min")
+    # sca then takes the linearised trust-region block (OSQP) for the trajectory
+    sol = uavcvx.solve(other, "sca", "min", init="circle", max_iter=2)
+    steps = [r.blocks["trajectory"] for r in sol.records[1:]]
+    assert all(att["backend"] == "osqp" for st in steps for att in st["attempts"])
+    assert uavcvx.check(other, sol).ok
     # the linearised (OSQP) and non-convex blocks take any channel: same answers as free space
     for method, backend in (("sca", "osqp"), ("nonconvex", "clarabel")):
         a = uavcvx.solve(sc, method, "min", init="circle", backend=backend, max_iter=2)

@@ -23,7 +23,8 @@ from .blocks.trajectory_model import check_model
 from . import interrupt
 from .records import IterationRecord
 from .status import Status
-from .init import INITS, START_CHOICES, initial_trajectory
+from .channel import with_altitude
+from .init import INITS, START_CHOICES, initial_altitude, initial_trajectory
 from .profiles import profile
 from .scenario import Scenario, as_rng
 from .solution import Solution
@@ -94,8 +95,8 @@ class BCDDriver:
         self.label = label
         self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, self.objective)
         sc = scenario
-        self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.altitude)
-        self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.altitude)
+        self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.h_max)
+        self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.h_max)
         self.radius_p = 0.5
         self.radius_p_max = 1.0
 
@@ -107,10 +108,11 @@ class BCDDriver:
         # the fixed retry order: the region as it is, a quarter of it, a sixteenth with the
         # backend's relaxed tolerances, then the alternative backend; then keep the previous
         retries = getattr(block, "shrink_retries", 2)
-        ladder = [(block, self.backend, radius, None)]
-        ladder += [(block, self.backend, radius / 4 ** i, None) for i in range(1, retries + 1)]
-        if retries >= 2 and profile(f"{self.backend}_relaxed"):
-            ladder[-1] = (block, self.backend, radius / 4 ** retries, profile(f"{self.backend}_relaxed"))
+        backend = getattr(block, "own_backend", None) or self.backend
+        ladder = [(block, backend, radius, None)]
+        ladder += [(block, backend, radius / 4 ** i, None) for i in range(1, retries + 1)]
+        if retries >= 2 and profile(f"{backend}_relaxed"):
+            ladder[-1] = (block, backend, radius / 4 ** retries, profile(f"{backend}_relaxed"))
         if self.fallback is not None:
             alt = self.fallback(kind)
             if alt is not None:
@@ -378,7 +380,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
         from .blocks.nonconvex import NonconvexTrajectoryBlock
 
         tb = NonconvexTrajectoryBlock(scenario, objective)
-    elif backend == "osqp":
+    elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
     else:
         tb = SCATrajectoryBlock(scenario, objective, model=trajectory_model)
@@ -395,12 +397,20 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     return tb, pb
 
 
+def sca_bound_applies(scenario):
+    """Does the convex [23] trajectory bound (:class:`SCATrajectoryBlock`) hold? For a free-space
+    (inverse-square) channel at a fixed altitude. Otherwise the sca method's trajectory block
+    is the linearised trust-region model of the exact rates (:class:`QPTrajectoryBlock`),
+    whose steps are kept only where the exact objective does not decrease."""
+    return scenario.channel.inverse_square is not None and not scenario.variable_altitude
+
+
 def _fallback_factory(scenario, objective, method, backend, model="direct"):
     cache = {}
 
     def fallback(kind):
-        if kind == "trajectory" and scenario.channel.inverse_square is None:
-            return None  # [23]'s trajectory bound holds for free space only
+        if kind == "trajectory" and not sca_bound_applies(scenario):
+            return None  # [23]'s trajectory bound holds for free space at a fixed altitude only
         if kind not in cache:
             cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
             alt = "scs" if (method != "nonconvex" and backend == "clarabel") else "clarabel"
@@ -521,6 +531,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         starts = portfolio_members(scenario, objective, seed)
     else:
         starts = [(options["init"], initial_trajectory(scenario, init, as_rng(seed)))]
+    if scenario.variable_altitude:  # 3-D positions: the horizontal start at its best altitude
+        starts = [(n, q if q.shape[-1] == 3 else with_altitude(scenario, q, initial_altitude(scenario, q)))
+                  for n, q in starts]
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
     starts = [(n, q) for n, q in starts if check(scenario, trajectory=q, power=p0, schedule=zero).ok]
     if not starts:

@@ -2,7 +2,8 @@
 
 Array conventions (SI units):
 
-* ``trajectory`` q : shape (M, N, 2) [m]
+* ``trajectory`` q : shape (M, N, 2) [m]; with a variable altitude, positions (M, N, 3) [m]
+  whose last column is the altitude h_m[n]
 * ``power`` p : shape (M, N) [W]
 * ``schedule`` alpha : shape (M, K, N), entries in [0, 1]
 * per-link arrays (gains, SINR, rates): shape (M, K, N)
@@ -19,9 +20,33 @@ __all__ = [
 
 
 
+def split_positions(scenario, trajectory):
+    """``(q (M, N, 2) [m], h)``: the horizontal trajectory and the altitude, ``h`` being the
+    third column (M, N) of 3-D positions or the scenario's fixed altitude (a float).
+
+    Raises ScenarioError for 2-D positions when the scenario's altitude is variable."""
+    q = np.asarray(trajectory, dtype=float)
+    if q.shape[-1] == 3:
+        return q[..., :2], q[..., 2]
+    if scenario.variable_altitude:
+        from .errors import ScenarioError
+
+        raise ScenarioError("altitude: this scenario's altitude is variable; give positions of shape "
+                            "(M, N, 3) whose last column is the altitude [m]")
+    return q, scenario.altitude
+
+
+def with_altitude(scenario, trajectory, altitude):
+    """Positions (M, N, 3) from a horizontal trajectory (M, N, 2) [m] and an altitude [m]
+    (a number or an (M, N) array)."""
+    q = np.asarray(trajectory, dtype=float)[..., :2]
+    h = np.broadcast_to(np.asarray(altitude, dtype=float), q.shape[:-1])
+    return np.concatenate([q, h[..., None]], axis=-1)
+
+
 def sq_distances(users, trajectory):
     """Squared horizontal distances ``||q_m[n] - w_k||^2``, shape (M, K, N) [m^2]."""
-    q = np.asarray(trajectory, dtype=float)
+    q = np.asarray(trajectory, dtype=float)[..., :2]
     w = np.asarray(users, dtype=float)
     diff = q[:, None, :, :] - w[None, :, None, :]  # (M, K, N, 2)
     return np.einsum("mknd,mknd->mkn", diff, diff)
@@ -29,8 +54,12 @@ def sq_distances(users, trajectory):
 
 def gains(scenario, trajectory):
     """Channel power gains ``h_km[n] = g(H, ||q_m[n] - w_k||^2)`` of the scenario's channel
-    (free space: ``beta0 / (H^2 + d^2)``), shape (M, K, N)."""
-    return scenario.channel.gain(scenario.altitude, sq_distances(scenario.users, trajectory))
+    (free space: ``beta0 / (H^2 + d^2)``), shape (M, K, N). ``trajectory`` may hold 3-D
+    positions (M, N, 3), the altitude being their last column."""
+    q, h = split_positions(scenario, trajectory)
+    if np.ndim(h):
+        h = h[:, None, :]
+    return scenario.channel.gain(h, sq_distances(scenario.users, q))
 
 
 def received_snr(scenario, trajectory, power):

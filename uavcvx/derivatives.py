@@ -33,10 +33,14 @@ class Internal:
     Attributes
     ----------
     users : ndarray (K, 2) [km, relative to ``origin``]; origin : ndarray (2,) [m]
-    channel : Channel, the scenario's channel (SI units); altitude : float [m]
+    channel : Channel, the scenario's channel (SI units)
+    altitude : float [m], the fixed altitude (NaN when it is variable)
+    variable : bool, whether the altitude is a variable; positions are then (M, N, 3)
+    h_min, h_max, max_climb : float [km], the altitude range and the largest climb per slot
     snr_scale : float, p_max / noise [1/gain]: the received SNR per unit gain at full power
     gain, h2 : float, for an inverse-square channel ``beta / (H^2 + d^2)`` only: the reference
-        SNR ``p_max beta / (noise L^2)`` and ``(H / L)^2`` in internal units (NaN otherwise)
+        SNR ``p_max beta / (noise L^2)`` and ``(H / L)^2`` in internal units (NaN otherwise;
+        ``h2`` also NaN with a variable altitude)
     n_slots : int; max_step, d_min : float [km]
     """
 
@@ -50,6 +54,10 @@ class Internal:
     n_slots: int
     max_step: float
     d_min: float
+    variable: bool = False
+    h_min: float = np.nan
+    h_max: float = np.nan
+    max_climb: float = np.nan
 
     @classmethod
     def of(cls, scenario):
@@ -57,12 +65,19 @@ class Internal:
         ch = scenario.channel
         snr_scale = scenario.p_max / scenario.noise
         beta = ch.inverse_square
+        var = scenario.variable_altitude
         gain = np.nan if beta is None else snr_scale * beta / LENGTH_SCALE**2
-        h2 = np.nan if beta is None else (scenario.altitude / LENGTH_SCALE) ** 2
+        h2 = np.nan if (beta is None or var) else (scenario.altitude / LENGTH_SCALE) ** 2
         return cls(users=(scenario.users - origin) / LENGTH_SCALE, origin=origin, channel=ch,
-                   altitude=float(scenario.altitude), snr_scale=snr_scale, gain=gain, h2=h2,
-                   n_slots=scenario.n_slots, max_step=scenario.max_step / LENGTH_SCALE,
-                   d_min=scenario.d_min / LENGTH_SCALE)
+                   altitude=np.nan if var else float(scenario.altitude), snr_scale=snr_scale, gain=gain,
+                   h2=h2, n_slots=scenario.n_slots, max_step=scenario.max_step / LENGTH_SCALE,
+                   d_min=scenario.d_min / LENGTH_SCALE, variable=var, h_min=scenario.h_min / LENGTH_SCALE,
+                   h_max=scenario.h_max / LENGTH_SCALE, max_climb=scenario.max_climb / LENGTH_SCALE)
+
+    @property
+    def dim(self):
+        """Coordinates per position: 2 (fixed altitude) or 3 (x, y, h)."""
+        return 3 if self.variable else 2
 
     def require_inverse_square(self, what):
         """Raise OptionsError unless the channel is ``beta / (H^2 + d^2)`` (what ``what`` needs)."""
@@ -71,27 +86,43 @@ class Internal:
                                f"this scenario's channel is {self.channel.name!r}")
 
     def link_gain(self, u):
-        """``(g, g_u, g_uu)`` at squared distances ``u`` [km^2] in internal units: the received
-        SNR at full power, and its derivatives in ``u`` (per km^2, per km^4)."""
+        """``(g, g_u, g_uu)`` at squared distances ``u`` [km^2] in internal units, at the fixed
+        altitude: the received SNR at full power, and its derivatives in ``u`` (per km^2, km^4)."""
         if np.isfinite(self.gain):
             den = self.h2 + np.asarray(u)
             g = self.gain / den
             return g, -g / den, 2.0 * g / den**2
-        return self._link_gain_si(u)
-
-    def _link_gain_si(self, u):
-        """:meth:`link_gain` through the channel's SI formula."""
         c = self.snr_scale
         g, g_u, g_uu = self.channel.derivatives_u(self.altitude, np.asarray(u) * LENGTH_SCALE**2)
         return c * g, (c * LENGTH_SCALE**2) * g_u, (c * LENGTH_SCALE**4) * g_uu
 
+    def link_gain_3d(self, u, h):
+        """``(g, g_u, g_uu, g_h, g_hh, g_hu)`` in internal units at squared distances ``u``
+        [km^2] and altitudes ``h`` [km] (broadcast)."""
+        h = np.asarray(h, dtype=float)
+        if np.isfinite(self.gain):
+            den = h**2 + u
+            g = self.gain / den
+            return (g, -g / den, 2.0 * g / den**2, -2.0 * h * g / den, (8.0 * h**2 / den - 2.0) * g / den,
+                    4.0 * h * g / den**2)
+        c, L = self.snr_scale, LENGTH_SCALE
+        d = self.channel.derivatives(h * L, np.asarray(u) * L**2)
+        return (c * d.g, c * L**2 * d.g_u, c * L**4 * d.g_uu, c * L * d.g_h, c * L**2 * d.g_hh,
+                c * L**3 * d.g_hu)
+
     def q_in(self, trajectory_m):
-        """Trajectory [m] (M, N, 2) -> internal units."""
-        return (np.asarray(trajectory_m, dtype=float) - self.origin) / LENGTH_SCALE
+        """Trajectory [m] (M, N, 2), or positions (M, N, 3) with the altitude last -> internal units."""
+        q = np.array(trajectory_m, dtype=float)
+        q[..., :2] = (q[..., :2] - self.origin) / LENGTH_SCALE
+        if q.shape[-1] == 3:
+            q[..., 2] /= LENGTH_SCALE
+        return q
 
     def q_out(self, q):
-        """Internal trajectory -> metres."""
-        return np.asarray(q, dtype=float) * LENGTH_SCALE + self.origin
+        """Internal trajectory (or positions) -> metres."""
+        out = np.array(q, dtype=float) * LENGTH_SCALE
+        out[..., :2] += self.origin
+        return out
 
 
 class RateModel:
@@ -100,7 +131,8 @@ class RateModel:
     Parameters
     ----------
     internal : Internal
-    q : ndarray, shape (M, N, 2) [km, internal]
+    q : ndarray, shape (M, N, 2) [km, internal], or (M, N, 3) with the altitude [km] last
+        (variable altitude; derivatives are then in (x, y, h))
     p : ndarray, shape (M, N) [normalised by p_max]
     alpha : ndarray, shape (M, K, N)
     """
@@ -110,22 +142,31 @@ class RateModel:
         self.q = np.asarray(q, dtype=float)
         self.p = np.asarray(p, dtype=float)
         self.alpha = np.asarray(alpha, dtype=float)
+        self.dim = self.q.shape[-1]
         w = internal.users
-        self.d = self.q[:, None, :, :] - w[None, :, None, :]  # (M, K, N, 2)
+        self.d = self.q[:, None, :, :2] - w[None, :, None, :]  # (M, K, N, 2)
         self.u = np.einsum("mknd,mknd->mkn", self.d, self.d)
-        # (M, K, N): SNR per unit (normalised) power and its u-derivatives, from the channel;
-        # an inverse-square channel G / (h2 + u) in its closed form
-        if np.isfinite(internal.gain):
+        pp = self.p[:, None, :]
+        # (M, K, N): SNR per unit (normalised) power and its derivatives, from the channel;
+        # an inverse-square channel G / (h2 + u) at a fixed altitude in its closed form
+        if self.dim == 3:
+            self.h = self.q[:, None, :, 2]                       # (M, 1, N)
+            g, g_u, g_uu, g_h, g_hh, g_hu = internal.link_gain_3d(self.u, self.h)
+            self.g = g
+            self.s = pp * g
+            self.ds_du, self.d2s_du2 = pp * g_u, pp * g_uu
+            self.ds_dh, self.d2s_dh2, self.d2s_dhdu = pp * g_h, pp * g_hh, pp * g_hu
+        elif np.isfinite(internal.gain):
             den = internal.h2 + self.u
             self.g = internal.gain / den
-            self.s = self.p[:, None, :] * self.g
+            self.s = pp * self.g
             self.ds_du = -self.s / den                      # ds/du
             self.d2s_du2 = 2.0 * self.s / den**2
         else:
             self.g, g_u, g_uu = internal.link_gain(self.u)
-            self.s = self.p[:, None, :] * self.g
-            self.ds_du = self.p[:, None, :] * g_u
-            self.d2s_du2 = self.p[:, None, :] * g_uu
+            self.s = pp * self.g
+            self.ds_du = pp * g_u
+            self.d2s_du2 = pp * g_uu
         self.D = 1.0 + self.s.sum(axis=0)                  # (K, N)
         self.Dm = self.D[None] - self.s                    # (M, K, N)
         self.a = self.alpha.sum(axis=0)                    # (K, N)
@@ -147,10 +188,14 @@ class RateModel:
         return (self.a / self.D)[None] - beta[None] + self.alpha / self.Dm
 
     def grad_q(self):
-        """dR_k/dq, shape (K, M, N, 2) [bps/Hz per km]."""
+        """dR_k/dq, shape (K, M, N, D) [bps/Hz per km], D = 2, or 3 with dR/dh last."""
         c = self._coef()
         fac = (LOG2E / self.n) * c * self.ds_du * 2.0  # (M, K, N)
-        return np.einsum("mkn,mknd->kmnd", fac, self.d)
+        gq = np.einsum("mkn,mknd->kmnd", fac, self.d)
+        if self.dim == 2:
+            return gq
+        gh = np.transpose((LOG2E / self.n) * c * self.ds_dh, (1, 0, 2))  # (K, M, N)
+        return np.concatenate([gq, gh[..., None]], axis=-1)
 
     def grad_p(self):
         """dR_k/dp, shape (K, M, N) [bps/Hz per unit normalised power]."""
@@ -169,7 +214,9 @@ class RateModel:
         return hw
 
     def hess_q_blocks(self, weights):
-        """Blocks of the Hessian of ``sum_k weights_k R_k`` in q: shape (N, M, 2, M, 2)."""
+        """Blocks of the Hessian of ``sum_k weights_k R_k`` in q: shape (N, M, D, M, D)."""
+        if self.dim == 3:
+            return self._hess_3d_blocks(weights)
         wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
         hw = self._hw()
         ds = self.ds_du                              # s'
@@ -184,6 +231,25 @@ class RateModel:
         t1[:, idx, :, idx, :] += np.transpose(dd, (1, 0, 2, 3))
         return t1
 
+    def _hess_3d_blocks(self, weights):
+        """:meth:`hess_q_blocks` for positions (x, y, h): shape (N, M, 3, M, 3)."""
+        wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
+        hw = self._hw()
+        x = np.concatenate([self.ds_du[..., None] * 2.0 * self.d, self.ds_dh[..., None]], axis=-1)  # (M,K,N,3)
+        t1 = np.einsum("k,jlkn,jkna,lknb->njalb", wk, hw, x, x, optimize=True)
+        c = self._coef()
+        m, k, n = self.s.shape
+        s2 = np.zeros((m, k, n, 3, 3))                 # second derivatives of s in its own (x, y, h)
+        s2[..., :2, :2] = 4.0 * self.d2s_du2[..., None, None] * self.d[..., :, None] * self.d[..., None, :]
+        s2[..., [0, 1], [0, 1]] += 2.0 * self.ds_du[..., None]
+        s2[..., :2, 2] = 2.0 * self.d2s_dhdu[..., None] * self.d
+        s2[..., 2, :2] = s2[..., :2, 2]
+        s2[..., 2, 2] = self.d2s_dh2
+        dd = np.einsum("k,jkn,jknab->njab", wk, c, s2, optimize=True)
+        idx = np.arange(m)
+        t1[:, idx, :, idx, :] += np.transpose(dd, (1, 0, 2, 3))
+        return t1
+
     def hess_p_blocks(self, weights):
         """Blocks of the Hessian of ``sum_k weights_k R_k`` in p: shape (N, M, M)."""
         wk = np.asarray(weights, dtype=float) * (LOG2E / self.n)
@@ -191,13 +257,13 @@ class RateModel:
 
 
 def blocks_to_sparse_q(blocks):
-    """(N, M, 2, M, 2) slot blocks -> sparse (2MN x 2MN) matrix in ``q.ravel()`` order (M, N, 2)."""
-    n, m = blocks.shape[0], blocks.shape[1]
-    nn, j, a, l, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(2), np.arange(m),
-                                 np.arange(2), indexing="ij")
-    rows = (j * n + nn) * 2 + a
-    cols = (l * n + nn) * 2 + b
-    size = 2 * m * n
+    """(N, M, D, M, D) slot blocks -> sparse (DMN x DMN) matrix in ``q.ravel()`` order (M, N, D)."""
+    n, m, dim = blocks.shape[0], blocks.shape[1], blocks.shape[2]
+    nn, j, a, l, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(dim), np.arange(m),
+                                 np.arange(dim), indexing="ij")
+    rows = (j * n + nn) * dim + a
+    cols = (l * n + nn) * dim + b
+    size = dim * m * n
     return sp.csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(size, size))
 
 

@@ -23,7 +23,7 @@ __all__ = ["Scenario", "as_rng"]
 #: Fields a scenario TOML file may hold (``users`` and ``n_uavs`` and ``period`` are required).
 TOML_FIELDS = (
     "users", "n_uavs", "period", "n_slots", "altitude", "v_max", "d_min", "p_max",
-    "noise_dbm", "beta0_db", "weights", "channel",
+    "noise_dbm", "beta0_db", "weights", "channel", "v_climb",
 )
 _REQUIRED = ("users", "n_uavs", "period")
 
@@ -73,20 +73,32 @@ def _count(name, value, minimum):
 def _channel(value, beta0):
     from .channels import Channel, FreeSpace, get_channel
 
-    if value is None or value == FreeSpace.name:
+    if value is None or (isinstance(value, str) and value == FreeSpace.name):
         return FreeSpace(beta0)
-    if isinstance(value, Channel):
-        return value
     if isinstance(value, str):
-        return get_channel(value)
+        value = {"name": value}
     if isinstance(value, dict):
         params = dict(value)
         name = params.pop("name", None)
-        try:
-            return get_channel(name, **params)
-        except TypeError as exc:
-            raise ScenarioError(f"channel: bad parameters for {name!r}: {exc}") from None
+        params.setdefault("beta0", beta0)
+        value = get_channel(name, **params)
+    if isinstance(value, Channel):
+        with_beta0 = getattr(value, "with_beta0", None)
+        return with_beta0(beta0) if with_beta0 is not None else value
     raise ScenarioError(f"channel: expected a name, a table or a uavcvx Channel, got {value!r}")
+
+
+def _altitude(value):
+    if isinstance(value, (list, tuple, np.ndarray)):
+        vals = list(np.asarray(value, dtype=object).ravel()) if not isinstance(value, (list, tuple)) else list(value)
+        if len(vals) != 2:
+            raise ScenarioError(f"altitude: expected a number or a range (h_min, h_max), got {value!r}")
+        lo = _positive_finite("altitude", vals[0])
+        hi = _positive_finite("altitude", vals[1])
+        if not lo < hi:
+            raise ScenarioError(f"altitude: the range needs h_min < h_max, got ({lo:g}, {hi:g})")
+        return (lo, hi)
+    return _positive_finite("altitude", value)
 
 
 def _weights(value, k):
@@ -121,8 +133,9 @@ class Scenario:
         Flight period T; each UAV flies a closed path, ``q_m[1] = q_m[N]``.
     n_slots : int, optional
         Number of slots N; defaults to ``round(2 * period)`` (slot length 0.5 s).
-    altitude : float [m]
-        Common flight altitude H.
+    altitude : float or (float, float) [m]
+        A common fixed flight altitude H; or a range ``(h_min, h_max)``, which makes the
+        altitude a variable of every UAV and slot (3-D flight).
     v_max : float [m/s]
         Speed limit; a UAV moves at most ``v_max * period / n_slots`` metres per slot.
     d_min : float [m]
@@ -136,10 +149,14 @@ class Scenario:
     weights : array_like, shape (K,), optional
         User priorities, positive and finite (default all ones); used by the weighted
         objectives ``weighted-min`` (maximise min_k R_k / w_k) and ``weighted-sum``.
+    v_climb : float [m/s]
+        Vertical speed limit (variable altitude only): ``|h_m[n+1] - h_m[n]| <= v_climb delta``.
     channel : str, dict or Channel, optional
         The channel model (:mod:`uavcvx.channels`): "free-space" (the default, [23]'s
-        ``beta0 / (H^2 + d^2)`` with ``beta0`` from ``beta0_db``), a registered name, a table
-        ``{"name": ..., parameters...}`` (as in TOML), or a :class:`~uavcvx.channels.Channel`.
+        ``beta0 / (H^2 + d^2)`` with ``beta0`` from ``beta0_db``), "suburban", "urban",
+        "dense-urban", "high-rise" (probabilistic line of sight), a table ``{"name": ...,
+        parameters...}`` (as in TOML), or a :class:`~uavcvx.channels.Channel`. A channel
+        without its own ``beta0`` takes the scenario's.
 
     Raises
     ------
@@ -159,6 +176,7 @@ class Scenario:
     beta0_db: float = -60.0
     weights: np.ndarray | None = None
     channel: object = None
+    v_climb: float = 5.0
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -183,7 +201,8 @@ class Scenario:
         if n_slots is None:
             n_slots = max(int(round(2.0 * self.period)), 1)
         set_(self, "n_slots", _count("n_slots", n_slots, 3))
-        set_(self, "altitude", _positive_finite("altitude", self.altitude))
+        set_(self, "altitude", _altitude(self.altitude))
+        set_(self, "v_climb", _positive_finite("v_climb", self.v_climb))
         set_(self, "v_max", _positive_finite("v_max", self.v_max))
         set_(self, "d_min", _positive_finite("d_min", self.d_min, allow_zero=True))
         set_(self, "p_max", _positive_finite("p_max", self.p_max))
@@ -210,6 +229,26 @@ class Scenario:
     def slot_length(self) -> float:
         """Slot length delta = T / N [s]."""
         return self.period / self.n_slots
+
+    @property
+    def variable_altitude(self) -> bool:
+        """Is the altitude a variable (``altitude=(h_min, h_max)``)?"""
+        return isinstance(self.altitude, tuple)
+
+    @property
+    def h_min(self) -> float:
+        """Lowest altitude [m] (the fixed altitude H when it is fixed)."""
+        return self.altitude[0] if self.variable_altitude else self.altitude
+
+    @property
+    def h_max(self) -> float:
+        """Highest altitude [m] (the fixed altitude H when it is fixed)."""
+        return self.altitude[1] if self.variable_altitude else self.altitude
+
+    @property
+    def max_climb(self) -> float:
+        """Largest altitude change in one slot, v_climb * delta [m]."""
+        return self.v_climb * self.slot_length
 
     @property
     def max_step(self) -> float:
@@ -261,8 +300,10 @@ class Scenario:
     @property
     def hover_rate(self) -> float:
         """Rate of a UAV directly above its user, no interference: log2(1 + p_max g(H, 0) / sigma^2)
-        (free space: log2(1 + p_max beta0 / (H^2 sigma^2)))."""
-        return float(np.log2(1.0 + self.p_max * self.channel.gain(self.altitude, 0.0) / self.noise))
+        (free space: log2(1 + p_max beta0 / (H^2 sigma^2))); for a variable altitude, at the best
+        altitude of the range (found on a grid of 4001 altitudes)."""
+        h = np.linspace(self.h_min, self.h_max, 4001) if self.variable_altitude else self.altitude
+        return float(np.log2(1.0 + self.p_max * np.max(self.channel.gain(h, 0.0)) / self.noise))
 
     @property
     def upper_bound(self) -> float:
@@ -300,7 +341,7 @@ class Scenario:
             "n_uavs": self.n_uavs,
             "period": self.period,
             "n_slots": self.n_slots,
-            "altitude": self.altitude,
+            "altitude": list(self.altitude) if self.variable_altitude else self.altitude,
             "v_max": self.v_max,
             "d_min": self.d_min,
             "p_max": self.p_max,
@@ -308,6 +349,7 @@ class Scenario:
             "beta0_db": self.beta0_db,
             **({} if np.all(self.weights == 1.0) else {"weights": self.weights.tolist()}),
             **({} if self._default_channel() else {"channel": self.channel.to_dict()}),
+            **({} if self.v_climb == 5.0 else {"v_climb": self.v_climb}),
         }
 
     def _default_channel(self):
@@ -367,8 +409,11 @@ class Scenario:
 
     def __repr__(self):
         return (f"Scenario(K={self.n_users}, M={self.n_uavs}, T={self.period:g} s, N={self.n_slots}, "
-                f"H={self.altitude:g} m, v_max={self.v_max:g} m/s, d_min={self.d_min:g} m, "
+                f"H={self._altitude_text()} m, v_max={self.v_max:g} m/s, d_min={self.d_min:g} m, "
                 f"p_max={self.p_max:g} W)")
+
+    def _altitude_text(self):
+        return f"{self.h_min:g}-{self.h_max:g}" if self.variable_altitude else f"{self.altitude:g}"
 
     def __eq__(self, other):
         if not isinstance(other, Scenario):
@@ -376,7 +421,7 @@ class Scenario:
         return self.to_dict() == other.to_dict()
 
     def __hash__(self):
-        return hash((self.users.tobytes(), self.n_uavs, self.period, self.n_slots, self.altitude,
+        return hash((self.users.tobytes(), self.n_uavs, self.period, self.n_slots, self.altitude, self.v_climb,
                      self.v_max, self.d_min, self.p_max, self.noise_dbm, self.beta0_db,
                      self.weights.tobytes(), self.channel))
 

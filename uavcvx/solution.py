@@ -47,7 +47,7 @@ class Solution:
     Attributes
     ----------
     scenario : Scenario
-    trajectory : ndarray (M, N, 2) [m]
+    trajectory : ndarray (M, N, 2) [m], horizontal positions
     power : ndarray (M, N) [W]
     schedule : ndarray (M, K, N), entries in [0, 1]
     user_rates : ndarray (K,) [bps/Hz]
@@ -57,6 +57,8 @@ class Solution:
     history : list of dict, record 0 being the initial point; each has ``objective``
     options : dict, every option the solve used (including ``seed`` and ``init``)
     solve_time : float [s], wall time of the whole solve
+    altitude : ndarray (M, N) [m], always present: constant H when the altitude is fixed (it
+        is filled in when not given); a 3-D position array given as ``trajectory`` is split
     """
 
     scenario: Scenario
@@ -70,6 +72,25 @@ class Solution:
     history: list = field(default_factory=list)
     options: dict = field(default_factory=dict)
     solve_time: float = 0.0
+    altitude: np.ndarray = None
+
+    def __post_init__(self):
+        q = np.asarray(self.trajectory, dtype=float)
+        if q.ndim == 3 and q.shape[-1] == 3:
+            self.trajectory, self.altitude = q[..., :2].copy(), q[..., 2].copy()
+        if self.altitude is None:
+            if self.scenario.variable_altitude:
+                raise ScenarioError("altitude: a solution of a variable-altitude scenario needs its altitude (M, N)")
+            self.altitude = np.full(q.shape[:2], float(self.scenario.altitude))
+        self.altitude = np.asarray(self.altitude, dtype=float)
+
+    @property
+    def positions(self):
+        """What the solvers and :func:`uavcvx.check` work with: the trajectory (M, N, 2) at a
+        fixed altitude, the 3-D positions (M, N, 3) [m] (altitude last) at a variable one."""
+        if self.scenario.variable_altitude:
+            return np.concatenate([self.trajectory, self.altitude[..., None]], axis=-1)
+        return self.trajectory
 
     @property
     def iterations(self) -> int:
@@ -135,6 +156,7 @@ class Solution:
             "objective": self.objective,
             "user_rates": self.user_rates,
             "trajectory": self.trajectory,
+            "altitude": self.altitude,
             "power": self.power,
             "schedule": self.schedule,
             "history": self.history,
@@ -177,13 +199,14 @@ class Solution:
                 history=list(data.get("history", [])),
                 options=dict(data.get("options", {})),
                 solve_time=float(data.get("solve_time", 0.0)),
+                altitude=None if data.get("altitude") is None else np.array(data["altitude"], dtype=float),
             )
         except ScenarioError as exc:
             raise ResultFileError(f"result file: {exc}") from None
         except (KeyError, TypeError, ValueError) as exc:
             raise ResultFileError(f"result file: {path} is missing or has a malformed field ({exc})") from None
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
-        if (sol.trajectory.shape != (m, n, 2) or sol.power.shape != (m, n)
+        if (sol.trajectory.shape != (m, n, 2) or sol.altitude.shape != (m, n) or sol.power.shape != (m, n)
                 or sol.schedule.shape != (m, k, n) or sol.user_rates.shape != (k,)):
             raise ResultFileError(f"result file: {path} has arrays whose shapes do not match its scenario")
         return sol

@@ -49,9 +49,9 @@ NLP_MARGIN = 1e-4
 SLACK_UNIT = 1e-3
 
 
-def _squared_norms(dmat, lo, hi):
-    """``lo <= ||(dmat x)_i||^2 <= hi`` for each consecutive pair of rows of ``dmat``, with its
-    sparse Jacobian and exact (constant-structure) Hessian.
+def _squared_norms(dmat, lo, hi, comps=2):
+    """``lo <= ||(dmat x)_i||^2 <= hi`` for each run of ``comps`` consecutive rows of ``dmat``,
+    with its sparse Jacobian and exact (constant-structure) Hessian.
 
     The constraint is posed as ``||(dmat x)_i||^2 / scale`` within ``[lo, hi] / scale``, with
     ``scale`` a small fraction (:data:`SLACK_UNIT`) of the finite bound.
@@ -59,18 +59,18 @@ def _squared_norms(dmat, lo, hi):
     scale = SLACK_UNIT * float(hi if np.isfinite(hi) else lo)
     dmat = dmat / np.sqrt(scale)
     lo, hi = lo / scale, hi / scale
-    count = dmat.shape[0] // 2
-    rows = np.repeat(np.arange(count), 2)
-    cols = np.arange(2 * count)
+    count = dmat.shape[0] // comps
+    rows = np.repeat(np.arange(count), comps)
+    cols = np.arange(comps * count)
 
     def fun(x):
-        return np.sum((dmat @ x).reshape(count, 2) ** 2, axis=1)
+        return np.sum((dmat @ x).reshape(count, comps) ** 2, axis=1)
 
     def jac(x):
-        return sp.csr_matrix((2 * (dmat @ x), (rows, cols)), shape=(count, 2 * count)) @ dmat
+        return sp.csr_matrix((2 * (dmat @ x), (rows, cols)), shape=(count, comps * count)) @ dmat
 
     def hess(x, v):
-        return dmat.T @ sp.diags(np.repeat(2.0 * np.asarray(v), 2)) @ dmat
+        return dmat.T @ sp.diags(np.repeat(2.0 * np.asarray(v), comps)) @ dmat
 
     return NonlinearConstraint(fun, lo, hi, jac=jac, hess=hess)
 
@@ -98,7 +98,8 @@ class NonconvexProblem:
         self.use_q = "q" in variables
         self.use_p = "p" in variables
         m, n = scenario.n_uavs, scenario.n_slots
-        self.nq = 2 * m * n if self.use_q else 0
+        self.dim = self.q0.shape[-1]  # 2, or 3 with the altitude
+        self.nq = self.dim * m * n if self.use_q else 0
         self.np_ = m * n if self.use_p else 0
         self.epi = self.objective.epigraph
         self.size = self.nq + self.np_ + (1 if self.epi else 0)
@@ -122,7 +123,7 @@ class NonconvexProblem:
 
     def unpack(self, x):
         m, n = self.sc.n_uavs, self.sc.n_slots
-        q = x[:self.nq].reshape(m, n, 2) if self.use_q else self.q0
+        q = x[:self.nq].reshape(m, n, self.dim) if self.use_q else self.q0
         p = x[self.nq:self.nq + self.np_].reshape(m, n) if self.use_p else self.p0
         eta = x[-1] if self.epi else None
         return q, p, eta
@@ -223,8 +224,9 @@ class NonconvexProblem:
             cons.append(NonlinearConstraint(c_rate, 0.0, np.inf, jac=j_rate, hess=h_rate))
         if self.use_q:
             nv = self.size
-            idx = lambda j, t, d: (j * n + t) * 2 + d  # noqa: E731
-            # speed: ||q_{n+1} - q_n||^2 <= S^2
+            dim = self.dim
+            idx = lambda j, t, d: (j * n + t) * dim + d  # noqa: E731
+            # speed: ||q_{n+1} - q_n||^2 <= S^2 (horizontal)
             rows, cols, vals = [], [], []
             r = 0
             for j in range(m):
@@ -240,11 +242,27 @@ class NonconvexProblem:
             # periodicity
             rows, cols, vals = [], [], []
             for j in range(m):
-                for d in range(2):
-                    rows += [2 * j + d] * 2
+                for d in range(dim):
+                    rows += [dim * j + d] * 2
                     cols += [idx(j, 0, d), idx(j, n - 1, d)]
                     vals += [1.0, -1.0]
-            cons.append(LinearConstraint(sp.csr_matrix((vals, (rows, cols)), shape=(2 * m, nv)), 0.0, 0.0))
+            cons.append(LinearConstraint(sp.csr_matrix((vals, (rows, cols)), shape=(dim * m, nv)), 0.0, 0.0))
+            if dim == 3:
+                # climb |h_{n+1} - h_n| <= max_climb and the altitude range, in units of SLACK_UNIT
+                # of their own size (as the other constraints)
+                jj, tt = np.meshgrid(np.arange(m), np.arange(n - 1), indexing="ij")
+                r_ = np.arange(m * (n - 1))
+                climb = iu.max_climb * (1 - NLP_MARGIN)
+                f = 1.0 / (SLACK_UNIT * climb)
+                cm = sp.csr_matrix((np.r_[np.full(len(r_), f), np.full(len(r_), -f)],
+                                    (np.r_[r_, r_], np.r_[idx(jj, tt + 1, 2).ravel(), idx(jj, tt, 2).ravel()])),
+                                   shape=(len(r_), nv))
+                cons.append(LinearConstraint(cm, -climb * f, climb * f))
+                span = iu.h_max - iu.h_min
+                f = 1.0 / (SLACK_UNIT * span)
+                hc = idx(*np.meshgrid(np.arange(m), np.arange(n), indexing="ij"), 2).ravel()
+                hm = sp.csr_matrix((np.full(m * n, f), (np.arange(m * n), hc)), shape=(m * n, nv))
+                cons.append(LinearConstraint(hm, (iu.h_min + NLP_MARGIN * span) * f, (iu.h_max - NLP_MARGIN * span) * f))
             # collision
             pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
             if pairs and iu.d_min > 0:
@@ -252,14 +270,14 @@ class NonconvexProblem:
                 r = 0
                 for (i, j) in pairs:
                     for t in range(n):
-                        for d in range(2):
-                            rows += [2 * r + d, 2 * r + d]
+                        for d in range(dim):  # 3-D separation with a variable altitude
+                            rows += [dim * r + d, dim * r + d]
                             cols += [idx(i, t, d), idx(j, t, d)]
                             vals += [1.0, -1.0]
                         r += 1
-                cmat = sp.csr_matrix((vals, (rows, cols)), shape=(2 * r, nv))
+                cmat = sp.csr_matrix((vals, (rows, cols)), shape=(dim * r, nv))
                 d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
-                cons.append(_squared_norms(cmat, d2, np.inf))
+                cons.append(_squared_norms(cmat, d2, np.inf, comps=dim))
         return cons
 
     def bounds(self):

@@ -202,6 +202,8 @@ class QPPowerBlock:
     """Linearised power step as a QP for OSQP (box bounds, trust region, proximal term)."""
 
     block = "power"
+    #: the backend this block always uses, whatever the driver's backend
+    own_backend = "osqp"
 
     def __init__(self, scenario, objective="min"):
         self.scenario = scenario

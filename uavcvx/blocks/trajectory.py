@@ -192,6 +192,8 @@ class QPTrajectoryBlock:
     """
 
     block = "trajectory"
+    #: the backend this block always uses, whatever the driver's backend
+    own_backend = "osqp"
     sides = 16
 
     def __init__(self, scenario, objective="min"):
@@ -204,7 +206,8 @@ class QPTrajectoryBlock:
     def _matrices(self, qr, grads, rates):
         sc, iu = self.scenario, self.iu
         m, n, k = sc.n_uavs, sc.n_slots, sc.n_users
-        nq = 2 * m * n
+        dim = qr.shape[-1]
+        nq = dim * m * n
         epi = self.objective.epigraph
         nv = nq + (1 if epi else 0)
         blocks, lo, hi = [], [], []
@@ -216,7 +219,7 @@ class QPTrajectoryBlock:
             lo.append(np.full(k, -np.inf))
             hi.append(rates.copy())
         # speed polygon: for each (m, n) step and side: c^T (dq_{n+1} - dq_n) <= a - c^T step
-        step = qr[:, 1:] - qr[:, :-1]  # (M, N-1, 2)
+        step = qr[:, 1:, :2] - qr[:, :-1, :2]  # (M, N-1, 2), horizontal
         nrm = np.linalg.norm(step, axis=-1, keepdims=True)
         dirs = np.where(nrm > 1e-12, step, np.array([1.0, 0.0]))
         cx, cy = _speed_polygon_rows(dirs, self.sides)  # (M, N-1, S)
@@ -224,7 +227,7 @@ class QPTrajectoryBlock:
         apothem = rad * np.cos(np.pi / self.sides)
         mm, nn, ss = np.meshgrid(np.arange(m), np.arange(n - 1), np.arange(self.sides), indexing="ij")
         rid = ((mm * (n - 1) + nn) * self.sides + ss).ravel()
-        base = lambda jj, tt, d: (jj * n + tt) * 2 + d  # noqa: E731
+        base = lambda jj, tt, d: (jj * n + tt) * dim + d  # noqa: E731
         r_ = np.concatenate([rid] * 4)
         c_ = np.concatenate([base(mm, nn + 1, 0).ravel(), base(mm, nn + 1, 1).ravel(),
                              base(mm, nn, 0).ravel(), base(mm, nn, 1).ravel()])
@@ -237,13 +240,24 @@ class QPTrajectoryBlock:
         # periodicity: delta_{m,0} - delta_{m,N-1} = 0
         rr, cc, vv = [], [], []
         for j in range(m):
-            for d in range(2):
-                rr += [2 * j + d] * 2
+            for d in range(dim):
+                rr += [dim * j + d] * 2
                 cc += [base(j, 0, d), base(j, n - 1, d)]
                 vv += [1.0, -1.0]
-        blocks.append(sp.csr_matrix((vv, (rr, cc)), shape=(2 * m, nv)))
-        lo.append(np.zeros(2 * m))
-        hi.append(np.zeros(2 * m))
+        blocks.append(sp.csr_matrix((vv, (rr, cc)), shape=(dim * m, nv)))
+        lo.append(np.zeros(dim * m))
+        hi.append(np.zeros(dim * m))
+        if dim == 3:  # climb: |h_{n+1} - h_n| <= max_climb
+            mm2, nn2 = np.meshgrid(np.arange(m), np.arange(n - 1), indexing="ij")
+            rid2 = (mm2 * (n - 1) + nn2).ravel()
+            nrow2 = m * (n - 1)
+            blocks.append(sp.csr_matrix((np.r_[np.ones(nrow2), -np.ones(nrow2)],
+                                         (np.r_[rid2, rid2], np.r_[base(mm2, nn2 + 1, 2).ravel(), base(mm2, nn2, 2).ravel()])),
+                                        shape=(nrow2, nv)))
+            dh = (qr[:, 1:, 2] - qr[:, :-1, 2]).ravel()
+            climb = iu.max_climb * (1 - FEAS_MARGIN)
+            lo.append(-climb - dh)
+            hi.append(climb - dh)
         # collision, linearised: 2 d^T (dq_i - dq_j) >= dmin^2 - ||d||^2
         uav_pairs = pairs(m)
         if uav_pairs:
@@ -252,7 +266,7 @@ class QPTrajectoryBlock:
             for (i, j) in uav_pairs:
                 dd = qr[i] - qr[j]  # (N, 2)
                 for t in range(n):
-                    for d in range(2):
+                    for d in range(dim):
                         rr += [row, row]
                         cc += [base(i, t, d), base(j, t, d)]
                         vv += [2 * dd[t, d], -2 * dd[t, d]]
@@ -281,8 +295,12 @@ class QPTrajectoryBlock:
         k = sc.n_users
         lin = None if self.objective.epigraph else self.objective.linearise(grads.reshape(k, -1), rates)
         A, lo, hi, nq, nv = self._matrices(qr, grads, rates)
-        box = float(radius) / LENGTH_SCALE / np.sqrt(2.0)
+        box = float(radius) / LENGTH_SCALE / np.sqrt(qr.shape[-1])
         lo[-nq:], hi[-nq:] = -box, box
+        if qr.shape[-1] == 3:  # the altitude range, inside the trust box
+            h = qr[..., 2].ravel()
+            lo[-nq:][2::3] = np.maximum(-box, np.minimum(iu.h_min - h, 0.0))
+            hi[-nq:][2::3] = np.minimum(box, np.maximum(iu.h_max - h, 0.0))
         gscale = float(np.max(np.abs(grads))) if grads.size else 1.0
         rho = max(gscale, 1e-8) / max(box, 1e-12)
         Pm = sp.diags(np.r_[np.full(nq, rho), np.zeros(nv - nq)], format="csc")
@@ -301,7 +319,9 @@ class QPTrajectoryBlock:
             return None, BlockResult(self.block, "osqp", att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
         m, n = sc.n_uavs, sc.n_slots
-        q = qr + x[:nq].reshape(m, n, 2)
+        q = qr + x[:nq].reshape(qr.shape)
+        if q.shape[-1] == 3:  # OSQP meets bounds to its tolerance; the box is met exactly
+            q[..., 2] = np.clip(q[..., 2], iu.h_min, iu.h_max)
         q[:, -1] = q[:, 0]
         pred = rates + grads.reshape(k, -1) @ x[:nq]
         return iu.q_out(q), BlockResult(self.block, "osqp", att.status, True,
