@@ -399,10 +399,12 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
 
 def sca_bound_applies(scenario):
     """Does the convex [23] trajectory bound (:class:`SCATrajectoryBlock`) hold? For a free-space
-    (inverse-square) channel at a fixed altitude. Otherwise the sca method's trajectory block
-    is the linearised trust-region model of the exact rates (:class:`QPTrajectoryBlock`),
-    whose steps are kept only where the exact objective does not decrease."""
-    return scenario.channel.inverse_square is not None and not scenario.variable_altitude
+    (inverse-square) channel, at a fixed or a variable altitude (the rate depends on (q, h)
+    only through d^2 = h^2 + ||q - w||^2, so the bound extends exactly). Otherwise the sca
+    method's trajectory block is the linearised trust-region model of the exact rates
+    (:class:`QPTrajectoryBlock`), whose steps are kept only where the exact objective does not
+    decrease."""
+    return scenario.channel.inverse_square is not None
 
 
 def _fallback_factory(scenario, objective, method, backend, model="direct"):
@@ -410,7 +412,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct"):
 
     def fallback(kind):
         if kind == "trajectory" and not sca_bound_applies(scenario):
-            return None  # [23]'s trajectory bound holds for free space at a fixed altitude only
+            return None  # [23]'s trajectory bound holds for free space only
         if kind not in cache:
             cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
             alt = "scs" if (method != "nonconvex" and backend == "clarabel") else "clarabel"

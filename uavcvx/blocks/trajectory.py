@@ -52,7 +52,8 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
 
     Parameters
     ----------
-    trajectory, ref_trajectory : ndarray (M, N, 2) [m]
+    trajectory, ref_trajectory : ndarray (M, N, 2) [m], or positions (M, N, 3) with the altitude
+        last (variable altitude: the bound in d^2 = h^2 + ||q - w||^2)
     power : ndarray (M, N) [W]
     schedule : ndarray (M, K, N)
     """
@@ -67,13 +68,21 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
     # all-UAV term: tangent in u
     big = ref.s.sum(axis=0)                          # (K, N)
     dterm = -ref.ds_du / (1.0 + big)[None]           # = A_kj / log2(e), (M, K, N)
-    d = q[:, None] - w[None, :, None]
+    d = q[:, None, :, :2] - w[None, :, None]
     u = np.einsum("mknd,mknd->mkn", d, d)
-    rhat = LOG2E * (np.log1p(big) - np.sum(dterm * (u - ref.u), axis=0))  # (K, N)
+    lin = ref.u + 2.0 * np.einsum("mknd,mknd->mkn", ref.d, q[:, None, :, :2] - qr[:, None, :, :2])
+    h2 = iu.h2
+    if q.shape[-1] == 3:  # U = h^2 + u, linearised in h as well; no constant H^2
+        hr, h = qr[:, None, :, 2], q[:, None, :, 2]
+        u, ref_u = u + h**2, ref.u + hr**2
+        lin = lin + hr**2 + 2.0 * hr * (h - hr)
+        h2 = 0.0
+    else:
+        ref_u = ref.u
+    rhat = LOG2E * (np.log1p(big) - np.sum(dterm * (u - ref_u), axis=0))  # (K, N)
     # interference term with S = linearised distance
-    lin = ref.u + 2.0 * np.einsum("mknd,mknd->mkn", ref.d, q[:, None] - qr[:, None])
-    valid = iu.h2 + lin > 0
-    sj = np.where(valid, p[:, None] * iu.gain / np.where(valid, iu.h2 + lin, 1.0), 0.0)
+    valid = h2 + lin > 0
+    sj = np.where(valid, p[:, None] * iu.gain / np.where(valid, h2 + lin, 1.0), 0.0)
     tot = sj.sum(axis=0)
     interf = LOG2E * np.log1p(tot[None] - sj)         # (M, K, N)
     invalid = (~valid).sum(axis=0)[None] - (~valid)   # invalid interferers of each link
@@ -159,8 +168,11 @@ class SCATrajectoryBlock:
         """The new trajectory (M, N, 2) [m] from the solver's (qx, qy) (2 M N,), and its BlockResult."""
         sc = self.scenario
         m, n = sc.n_uavs, sc.n_slots
-        q = np.stack([x[:m * n].reshape(m, n), x[m * n:].reshape(m, n)], axis=-1)
+        dim = len(x) // (m * n)
+        q = np.stack([x[i * m * n:(i + 1) * m * n].reshape(m, n) for i in range(dim)], axis=-1)
         q[:, -1] = q[:, 0]
+        if dim == 3:  # Clarabel meets bounds to its tolerance; the box is met exactly
+            q[..., 2] = np.clip(q[..., 2], self.iu.h_min, self.iu.h_max)
         q_m = self.iu.q_out(q)
         lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
         return q_m, BlockResult(self.block, backend, att.status, True,
@@ -318,7 +330,6 @@ class QPTrajectoryBlock:
         if x is None:
             return None, BlockResult(self.block, "osqp", att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
-        m, n = sc.n_uavs, sc.n_slots
         q = qr + x[:nq].reshape(qr.shape)
         if q.shape[-1] == 3:  # OSQP meets bounds to its tolerance; the box is met exactly
             q[..., 2] = np.clip(q[..., 2], iu.h_min, iu.h_max)

@@ -19,14 +19,19 @@ __all__ = ["formulate", "CvxpyAssembler"]
 
 
 def formulate(V):
-    """``(problem, qx, qy)``: the CVXPY problem of the step and its position variables (M N each)."""
+    """``(problem, coords)``: the CVXPY problem of the step and its position variables
+    ``[qx, qy]`` (M N each), with ``h`` appended for a variable altitude."""
     m, n = V.m, V.n
     mn = m * n
     tile = V.tile
     qx = cp.Variable(mn, name="qx")
     qy = cp.Variable(mn, name="qy")
     s = cp.Variable(mn, name="sq_norm")
-    cons = [cp.square(qx) + cp.square(qy) <= s]
+    coords = [qx, qy]
+    if V.variable:
+        h = cp.Variable(mn, name="h")
+        coords.append(h)
+    cons = [sum(cp.square(c) for c in coords) <= s]
     lb = V.c0 - V.fs @ s + V.fx @ qx + V.fy @ qy
     if m > 1:
         w = V.users
@@ -39,6 +44,8 @@ def formulate(V):
         z = cp.Variable(len(zi), name="z")
         # linearised ||q_j - w_k||^2 = ||w_k||^2 - ||q^r_j||^2 + 2 q^r_j.q_j - 2 w_k.q_j
         own = 2 * cp.multiply(V.qrx, qx) + 2 * cp.multiply(V.qry, qy) - V.r2
+        if V.variable:  # the altitude's part of the linearised h^2 + ||q - w||^2
+            own = own + 2 * cp.multiply(V.hr, h)
         lin = ww + tz @ own - 2 * cp.multiply(wx, tz @ qx) - 2 * cp.multiply(wy, tz @ qy)
         cons.append(slack <= lin)
         cons.append(cp.log(V.h2 + slack) >= tz @ V.cz - z)
@@ -47,16 +54,22 @@ def formulate(V):
             t_all = cp.log_sum_exp(cp.vstack(rows_t), axis=0)  # one per kept link
             lb = lb - V.wt @ t_all
         dn = V.dn
-        cons.append(V.gc + cp.multiply(V.gx, dn @ qx) + cp.multiply(V.gy, dn @ qy)
-                    >= (V.d_min * (1 + FEAS_MARGIN)) ** 2)
+        sep = V.gc + cp.multiply(V.gx, dn @ qx) + cp.multiply(V.gy, dn @ qy)
+        if V.variable:
+            sep = sep + cp.multiply(V.gh, dn @ h)
+        cons.append(sep >= (V.d_min * (1 + FEAS_MARGIN)) ** 2)
     diff = sp.kron(sp.eye(m), sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1],
                                        shape=(n - 1, n)), format="csr")
     cons.append(cp.norm(cp.vstack([diff @ qx, diff @ qy]), 2, axis=0) <= V.max_step * (1 - FEAS_MARGIN))
     first = np.arange(m) * n
-    cons += [qx[first] == qx[first + n - 1], qy[first] == qy[first + n - 1]]
-    cons.append(cp.norm(cp.vstack([qx - V.qrx, qy - V.qry]), 2, axis=0) <= V.radius)
+    cons += [c[first] == c[first + n - 1] for c in coords]
+    ref = [V.qrx, V.qry] + ([V.hr] if V.variable else [])
+    cons.append(cp.norm(cp.vstack([c - r for c, r in zip(coords, ref)]), 2, axis=0) <= V.radius)
+    if V.variable:
+        cons += [h >= V.h_min, h <= V.h_max,
+                 cp.abs(diff @ h) <= V.max_climb * (1 - FEAS_MARGIN)]
     obj, extra = V.objective.cvxpy(lb)
-    return cp.Problem(obj, cons + extra), qx, qy
+    return cp.Problem(obj, cons + extra), coords
 
 
 class CvxpyAssembler:
@@ -70,7 +83,7 @@ class CvxpyAssembler:
 
         ``extras["model_value"]`` is the CVXPY optimum (the surrogate objective)."""
         tb = time.perf_counter()
-        problem, qx, qy = formulate(data)
+        problem, coords = formulate(data)
         build = time.perf_counter() - tb
         att = solve_cvxpy(problem, backend, **(options or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
@@ -78,4 +91,4 @@ class CvxpyAssembler:
         if not att.found:
             return None, att, extras, build
         extras["model_value"] = float(problem.value)
-        return np.concatenate([np.asarray(qx.value), np.asarray(qy.value)]), att, extras, build
+        return np.concatenate([np.asarray(c.value) for c in coords]), att, extras, build

@@ -33,6 +33,8 @@ def build(V):
     x = Variables()
     for name in ("qx", "qy", "s"):
         x.add(name, mn)
+    if V.variable:
+        x.add("h", mn)
     if m > 1:
         zi = V.zidx
         x.add("slack", len(zi))
@@ -49,8 +51,10 @@ def build(V):
     obj_rows, obj_exp, cost = V.objective.cone_rows(x, lb, lb_const)
     # equalities: periodicity
     first = np.arange(m) * n
-    prog.linear("zero", sp.vstack([x.eye("qx", first) - x.eye("qx", first + n - 1),
-                                   x.eye("qy", first) - x.eye("qy", first + n - 1)]), 0.0)
+    periodic = [x.eye("qx", first) - x.eye("qx", first + n - 1), x.eye("qy", first) - x.eye("qy", first + n - 1)]
+    if V.variable:
+        periodic.append(x.eye("h", first) - x.eye("h", first + n - 1))
+    prog.linear("zero", sp.vstack(periodic), 0.0)
     # linear inequalities (expr >= 0)
     lin_rows, lin_const = [], []
     if m > 1:
@@ -59,8 +63,10 @@ def build(V):
         jn = V.jn  # the (j, n) of each needed link
         wx, wy = w[kz, 0], w[kz, 1]
         # linearised ||q_j - w_k||^2 - slack >= 0
-        lin_rows.append(x.eye("qx", jn, 2.0 * (V.qrx[jn] - wx)) + x.eye("qy", jn, 2.0 * (V.qry[jn] - wy))
-                        - x.eye("slack"))
+        row = x.eye("qx", jn, 2.0 * (V.qrx[jn] - wx)) + x.eye("qy", jn, 2.0 * (V.qry[jn] - wy)) - x.eye("slack")
+        if V.variable:  # the altitude's part of the linearised h^2 + ||q - w||^2
+            row = row + x.eye("h", jn, 2.0 * V.hr[jn])
+        lin_rows.append(row)
         lin_const.append(wx**2 + wy**2 - V.r2[jn])
         nt = len(V.terms)
         if nt:  # sum of the log-sum-exp's exponentials <= 1
@@ -69,8 +75,18 @@ def build(V):
             lin_rows.append(-x.put("u", summ))
             lin_const.append(np.ones(nt))
         dn = V.dn
-        lin_rows.append(x.put("qx", sp.diags(V.gx) @ dn) + x.put("qy", sp.diags(V.gy) @ dn))
+        row = x.put("qx", sp.diags(V.gx) @ dn) + x.put("qy", sp.diags(V.gy) @ dn)
+        if V.variable:  # 3-D separation
+            row = row + x.put("h", sp.diags(V.gh) @ dn)
+        lin_rows.append(row)
         lin_const.append(V.gc - (V.d_min * (1 + FEAS_MARGIN)) ** 2)
+    if V.variable:  # altitude range and climb limit
+        steps_h = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+        climb = V.max_climb * (1 - FEAS_MARGIN)
+        dh = x.eye("h", steps_h + 1) - x.eye("h", steps_h)
+        lin_rows += [x.eye("h"), -x.eye("h"), dh, -dh]
+        lin_const += [np.full(mn, -V.h_min), np.full(mn, V.h_max), np.full(len(steps_h), climb),
+                      np.full(len(steps_h), climb)]
     if obj_rows is not None:
         lin_rows.append(obj_rows[0])
         lin_const.append(obj_rows[1])
@@ -78,15 +94,18 @@ def build(V):
         prog.linear("nonneg", sp.vstack(lin_rows), np.concatenate(lin_const))
     # second-order cones
     ones = np.ones(mn)
-    prog.cones("soc", [(x.eye("s"), 1.0), (x.eye("qx", None, 2.0), 0.0), (x.eye("qy", None, 2.0), 0.0),
-                       (x.eye("s"), -1.0)])  # qx^2 + qy^2 <= s
+    own = [(x.eye("qx", None, 2.0), 0.0), (x.eye("qy", None, 2.0), 0.0)]
+    if V.variable:
+        own.append((x.eye("h", None, 2.0), 0.0))
+    prog.cones("soc", [(x.eye("s"), 1.0)] + own + [(x.eye("s"), -1.0)])  # qx^2 + qy^2 (+ h^2) <= s
     steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
     zero = sp.csr_matrix((len(steps), x.n))
     prog.cones("soc", [(zero, V.max_step * (1 - FEAS_MARGIN)),
                        (x.eye("qx", steps + 1) - x.eye("qx", steps), 0.0),
                        (x.eye("qy", steps + 1) - x.eye("qy", steps), 0.0)])  # speed
     prog.cones("soc", [(sp.csr_matrix((mn, x.n)), float(V.radius) * ones),
-                       (x.eye("qx"), -V.qrx), (x.eye("qy"), -V.qry)])  # trust region
+                       (x.eye("qx"), -V.qrx), (x.eye("qy"), -V.qry)]
+               + ([(x.eye("h"), -V.hr)] if V.variable else []))  # trust region
     # exponential cones (x, y, z): y exp(x / y) <= z
     if m > 1:
         nz = len(zi)
@@ -115,7 +134,8 @@ def solve_program(prog, options=None, info=None):
     if xs is None:
         return None, status, iters
     x = prog.x
-    return np.concatenate([x.get("qx", xs), x.get("qy", xs)]), status, iters
+    parts = [x.get("qx", xs), x.get("qy", xs)] + ([x.get("h", xs)] if "h" in x.offset else [])
+    return np.concatenate(parts), status, iters
 
 
 class DirectAssembler:

@@ -63,8 +63,12 @@ class TrajectoryModelData:
         cz (M N,) = log(p g); terms (T,): the kept links (flat MKN), tk (T,): their users;
         sels : list of M - 1 sparse (T, Z), the r-th interferer's ``z`` of each term;
         tile : sparse (MKN, M N), the (j, n) of each link
-    Collision (M > 1), linearised: ``gc + gx (dn qx) + gy (dn qy) >= (d_min (1 + margin))^2``
+    Collision (M > 1), linearised: ``gc + gx (dn qx) + gy (dn qy) [+ gh (dn h)] >= (d_min (1 + margin))^2``
         dn : sparse (P N, M N), differences of the pairs; gx, gy, gc (P N,)
+    Variable altitude (3-D; [23]'s bound with d^2 = h^2 + ||q - w||^2, exact for free space)
+        hr (M N,): the expansion point's altitudes [km] (None at a fixed altitude); the
+        epigraph ``s >= qx^2 + qy^2 + h^2``, h2 = 0, and ``r2`` includes ``hr^2``; gh (P N,);
+        h_min, h_max, max_climb [km]
     """
 
     m: int
@@ -96,6 +100,16 @@ class TrajectoryModelData:
     gx: np.ndarray = None
     gy: np.ndarray = None
     gc: np.ndarray = None
+    hr: np.ndarray = None
+    gh: np.ndarray = None
+    h_min: float = np.nan
+    h_max: float = np.nan
+    max_climb: float = np.nan
+
+    @property
+    def variable(self):
+        """3-D positions (the altitude a variable)?"""
+        return self.hr is not None
 
 
 class Layout:
@@ -147,7 +161,7 @@ def model_data(iu, layout, objective, qr, p, a, radius):
     ----------
     iu : Internal (an inverse-square channel); layout : Layout of the scenario's size
     objective : Objective
-    qr : ndarray (M, N, 2) [km, internal], the expansion point
+    qr : ndarray (M, N, 2) [km, internal], the expansion point, or (M, N, 3) with the altitude
     p : ndarray (M, N) [normalised power]; a : ndarray (M, K, N), the schedule
     radius : float [km], the trust radius
     """
@@ -156,27 +170,34 @@ def model_data(iu, layout, objective, qr, p, a, radius):
     ref = RateModel(iu, qr, np.maximum(p, POWER_FLOOR), a)
     w = iu.users
     big = ref.s.sum(axis=0)
-    den = iu.h2 + ref.u                                   # H^2 + d^2 (inverse-square channel)
+    var = qr.shape[-1] == 3
+    # H^2 + d^2 (inverse-square channel); with a variable altitude h_j^2 + d^2
+    den = (qr[:, None, :, 2] ** 2 + ref.u) if var else iu.h2 + ref.u
     dterm = LOG2E * ref.s / den / (1.0 + big)[None]       # A_kj (M, K, N)
     f = dterm * ref.a[None] / n                           # weight of u_jkn, (M, K, N)
     fk = np.transpose(f, (1, 0, 2)).reshape(k, m * n)
     ww = np.sum(w**2, axis=1)
     c0 = (np.sum(ref.a * LOG2E * np.log1p(big), axis=1) / n
-          - np.einsum("mkn,mkn->k", f, ww[None, :, None] - ref.u))
-    data = dict(m=m, k=k, n=n, users=w, h2=iu.h2, max_step=iu.max_step, d_min=iu.d_min,
+          - np.einsum("mkn,mkn->k", f, ww[None, :, None] - (den if var else ref.u)))
+    data = dict(m=m, k=k, n=n, users=w, h2=0.0 if var else iu.h2, max_step=iu.max_step, d_min=iu.d_min,
                 radius=float(radius), objective=objective, c0=c0, fs=fk, fx=2.0 * fk * w[:, :1],
                 fy=2.0 * fk * w[:, 1:], qrx=qr[:, :, 0].ravel(), qry=qr[:, :, 1].ravel(),
                 tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn)
+    if var:
+        data.update(hr=qr[:, :, 2].ravel(), h_min=iu.h_min, h_max=iu.h_max, max_climb=iu.max_climb)
     if m > 1:
         terms, tk, zidx, sels = layout.terms(a > 0)
         wt = np.zeros((k, len(terms)))
         wt[tk, np.arange(len(terms))] = a.ravel()[terms] * (LOG2E / n)
-        gx, gy, gc = [], [], []
+        gx, gy, gh, gc = [], [], [], []
         for (i, j) in layout.pairs:
             dd = qr[i] - qr[j]
             gx.append(2 * dd[:, 0])
             gy.append(2 * dd[:, 1])
+            gh.append(2 * dd[:, -1])
             gc.append(-np.sum(dd**2, axis=1))
+        if var:
+            data["gh"] = np.concatenate(gh)
         data.update(zidx=zidx, jn=(zidx // (k * n)) * n + zidx % n, terms=terms, tk=tk, sels=sels,
                     r2=np.sum(qr**2, axis=-1).ravel(), cz=np.log(np.maximum(p, POWER_FLOOR) * iu.gain).ravel(),
                     wt=wt, gx=np.concatenate(gx), gy=np.concatenate(gy), gc=np.concatenate(gc))
