@@ -127,9 +127,11 @@ class FreeSpace(Channel):
 #: Horizontal distance floor [m] in the elevation angle of :class:`ProbabilisticLoS`:
 #: ``theta = atan(h / sqrt(u + ELEVATION_FLOOR^2))``. Without it the gain has a cusp right above
 #: the user (theta's derivative in u is infinite at u = 0); with it the gain is twice
-#: differentiable everywhere, and differs from the unfloored model by less than 1e-4 relative
-#: (tested) at altitudes of 20 m and more.
-ELEVATION_FLOOR = 1.0
+#: differentiable everywhere. It changes the gain by at most 6e-7, 4e-6 and 7e-5 (relative) in
+#: the suburban, urban and dense-urban environments and 3.5e-3 in the high-rise one, where the
+#: LoS probability still rises steeply near 90 degrees (worst case directly above the user at
+#: 20 m; measured over h in [20, 1000] m and every distance, tested).
+ELEVATION_FLOOR = 0.1
 
 
 def _finite_param(name, value, positive=False):

@@ -7,6 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..profiles import check_settings, profile
+from ..check import check
 from ..status import OSQP_STATUS, Status, map_status
 
 
@@ -91,3 +92,30 @@ class OSQPWorkspace:
         status = map_status(OSQP_STATUS, str(res.info.status))
         x = None if res.x is None else np.asarray(res.x)
         return x, status, int(res.info.iter)
+
+
+def back_to_feasible(scenario, q0, p0, q1, p1, a, steps=30):
+    """Largest t in [0, 1] with ``(q0, p0) + t ((q1, p1) - (q0, p0))`` feasible by ``check``.
+
+    A solver may stop (trust-constr at its iteration limit) or meet its constraints only to its
+    tolerance (OSQP) at a point that violates the speed or collision limits by a hair; the start
+    is feasible and the speed set is convex, so the step is shortened by bisection until the
+    point passes the independent check. Returns ``(q, p, t)``.
+    """
+    def point(t):
+        q = q0 + t * (q1 - q0)
+        q[:, -1] = q[:, 0]
+        return q, np.clip(p0 + t * (p1 - p0), 0.0, scenario.p_max)
+
+    if check(scenario, trajectory=q1, power=p1, schedule=a).ok:
+        return q1, p1, 1.0
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        q, p = point(mid)
+        if check(scenario, trajectory=q, power=p, schedule=a).ok:
+            lo = mid
+        else:
+            hi = mid
+    q, p = point(lo)
+    return q, p, lo

@@ -27,12 +27,11 @@ from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 from scipy.sparse.linalg import LinearOperator
 
 from .. import channel
-from ..check import check
 from ..status import TRUST_CONSTR_STATUS, Status, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
 from ..profiles import profile
-from .base import BlockResult
+from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
            "NonconvexJointBlock"]
@@ -295,9 +294,11 @@ class NonconvexProblem:
     def variable_scale(self):
         """Per-variable scale ``d`` of the solver's variables ``z = x / d``: positions in units of
         the largest step per slot (so trust-constr's spherical trust region measures motion in
-        steps), powers in units of P_max, the epigraph variable in rate units."""
+        steps), altitudes in units of the largest climb per slot, powers in units of P_max, the epigraph variable in rate units."""
         d = np.ones(self.size)
         d[:self.nq] = self.iu.max_step
+        if self.dim == 3:  # altitudes in units of the largest climb per slot
+            d[2:self.nq:3] = self.iu.max_climb
         return d
 
     def solve(self, initial_radius=None, **overrides):
@@ -385,7 +386,7 @@ class _NonconvexBlock:
             return None, BlockResult(self.block, "trust-constr", att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
         q, p, info = holder["q"], holder["p"], holder["info"]
-        q, p, frac = _back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
+        q, p, frac = back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
         info["feasible_fraction"] = frac
         if frac < 1.0:  # trust-constr stopped outside the feasible set: step shortened
             att.status = Status.INACCURATE
@@ -395,32 +396,6 @@ class _NonconvexBlock:
         return value, BlockResult(self.block, "trust-constr", att.status, True, objective=obj,
                                   build_time=build, solve_time=att.solve_time,
                                   iterations=att.iterations, extras=extras)
-
-
-def _back_to_feasible(scenario, q0, p0, q1, p1, a, steps=30):
-    """Largest t in [0, 1] with ``(q0, p0) + t ((q1, p1) - (q0, p0))`` feasible by ``check``.
-
-    trust-constr may stop (iteration limit) at a point that violates the speed or collision
-    limits; the start is feasible and the speed set is convex, so the step is shortened by
-    bisection until the point passes the independent check.
-    """
-    def point(t):
-        q = q0 + t * (q1 - q0)
-        q[:, -1] = q[:, 0]
-        return q, np.clip(p0 + t * (p1 - p0), 0.0, scenario.p_max)
-
-    if check(scenario, trajectory=q1, power=p1, schedule=a).ok:
-        return q1, p1, 1.0
-    lo, hi = 0.0, 1.0
-    for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        q, p = point(mid)
-        if check(scenario, trajectory=q, power=p, schedule=a).ok:
-            lo = mid
-        else:
-            hi = mid
-    q, p = point(lo)
-    return q, p, lo
 
 
 class NonconvexTrajectoryBlock(_NonconvexBlock):

@@ -30,7 +30,7 @@ from ..derivatives import Internal, RateModel
 from ..errors import OptionsError
 from ..gateway import call_backend
 from ..units import LENGTH_SCALE, LOG2E
-from .base import BlockResult, OSQPWorkspace
+from .base import BlockResult, OSQPWorkspace, back_to_feasible
 from .trajectory_cvxpy import CvxpyAssembler
 from .trajectory_direct import DirectAssembler
 from .trajectory_model import FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, check_model, model_data, pairs
@@ -334,8 +334,10 @@ class QPTrajectoryBlock:
         if q.shape[-1] == 3:  # OSQP meets bounds to its tolerance; the box is met exactly
             q[..., 2] = np.clip(q[..., 2], iu.h_min, iu.h_max)
         q[:, -1] = q[:, 0]
-        pred = rates + grads.reshape(k, -1) @ x[:nq]
-        return iu.q_out(q), BlockResult(self.block, "osqp", att.status, True,
-                                        objective=self.objective.value(pred),
-                                        build_time=build, solve_time=att.solve_time,
-                                        iterations=att.iterations)
+        # OSQP meets the speed polygon to its tolerance: shorten the step until it passes check
+        q_m, _, frac = back_to_feasible(sc, np.asarray(trajectory, dtype=float), power, iu.q_out(q), power, a)
+        pred = rates + grads.reshape(k, -1) @ (iu.q_in(q_m) - qr).ravel()
+        return q_m, BlockResult(self.block, "osqp", att.status, True,
+                                objective=self.objective.value(pred),
+                                build_time=build, solve_time=att.solve_time,
+                                iterations=att.iterations, extras={"feasible_fraction": frac})
