@@ -129,6 +129,8 @@ def run_case(case: Case, solutions_dir=None) -> dict:
     race = sol.options.get("portfolio")
     if isinstance(race, dict):
         row["start_winner"] = race.get("winner", "")
+    if sc.variable_altitude:
+        row.update(_altitude_columns(sc, sol))
     if solutions_dir is not None:
         Path(solutions_dir).mkdir(parents=True, exist_ok=True)
         sol.save(Path(solutions_dir) / f"{case.case_id}.json")
@@ -143,7 +145,22 @@ def _races(case):
 
 
 #: Columns a row may have or not; a CSV written without them is resumed with its own columns.
-OPTIONAL_FIELDS = ("start_winner",)
+ALTITUDE_FIELDS = ("altitude_mean", "altitude_min", "altitude_max", "elevation_mean", "altitude_profile")
+OPTIONAL_FIELDS = ("start_winner",) + ALTITUDE_FIELDS
+
+
+def _altitude_columns(sc, sol):
+    """Altitude statistics of a variable-altitude design [m]; ``elevation_mean`` is the mean
+    elevation angle [deg] of the served links weighted by the schedule; ``altitude_profile`` UAV
+    1's altitude at 30 evenly spaced slots ("h;h;...")."""
+    h = np.asarray(sol.altitude, dtype=float)
+    d = np.sqrt(np.sum((sol.trajectory[:, None, :, :] - sc.users[None, :, None, :]) ** 2, axis=-1))  # (M, K, N)
+    theta = np.degrees(np.arctan2(h[:, None, :], d))
+    a = np.asarray(sol.schedule, dtype=float)
+    elev = float(np.sum(a * theta) / np.sum(a)) if np.sum(a) > 0 else float("nan")
+    idx = np.linspace(0, sc.n_slots - 1, 30).round().astype(int)
+    return {"altitude_mean": float(h.mean()), "altitude_min": float(h.min()), "altitude_max": float(h.max()),
+            "elevation_mean": elev, "altitude_profile": ";".join(f"{v:.1f}" for v in h[0, idx])}
 
 
 def _same_but_optional(header, fields):
@@ -160,6 +177,8 @@ def _fields(cases):
                 tags.append(k)
     # the portfolio's winning start, only in sweeps that race (older CSVs keep their columns)
     extra = ["start_winner"] if any(_races(c) for c in cases) else []
+    if any(isinstance(c.scenario.get("altitude"), (list, tuple)) for c in cases):
+        extra += list(ALTITUDE_FIELDS)
     return CORE_FIELDS + extra + tags + ["history"]
 
 
