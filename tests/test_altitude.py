@@ -226,3 +226,18 @@ def test_variable_altitude_sca_monotone_and_feasible(channel, m):
     objs = [rec.objective for rec in sol.records]
     assert all(b >= a - 1e-12 for a, b in zip(objs, objs[1:]))
     assert sol.objective >= objs[0]
+
+
+def test_figure_has_the_altitude_profile_beside_the_map(tmp_path):
+    from uavcvx.plotting import plot_altitude, plot_trajectories
+
+    sc = uavcvx.Scenario.random(3, 2, 8.0, side=800.0, rng=2, altitude=(60.0, 300.0), channel="urban")
+    sol = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=2)
+    fig = plot_trajectories(sol)
+    assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "altitude [m]"
+    assert len(fig.axes[1].lines) == sc.n_uavs + 2  # one per UAV and the two limits
+    fig.savefig(tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 5000
+    assert len(plot_altitude(sol).axes) == 1
+    fixed = uavcvx.solve(sc.replace(altitude=100.0), "circular", "min")
+    assert len(plot_trajectories(fixed).axes) == 1

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_trajectories", "plot_power", "plot_convergence", "animate_solution", "save_animation",
+__all__ = ["plot_trajectories", "plot_altitude", "plot_power", "plot_convergence", "animate_solution", "save_animation",
            "animation_writer"]
 
 
@@ -20,13 +20,19 @@ def plot_trajectories(solution, title=None, hover_speed=0.2):
     """Users, one closed coloured path per UAV with direction marks and hover points.
 
     A slot counts as hovering when the UAV moves less than ``hover_speed`` x S_max in it; those
-    points are drawn as filled dots. Per-user rates appear in the user labels.
+    points are drawn as filled dots. Per-user rates appear in the user labels. With a variable
+    altitude each UAV's altitude over the period is drawn beside the map.
     """
     sc = solution.scenario
     q = solution.trajectory / 1000.0
     w = sc.users / 1000.0
-    fig = _figure((6.4, 6.0))
-    ax = fig.add_subplot()
+    if sc.variable_altitude:
+        fig = _figure((10.4, 6.0))
+        ax, side = fig.subplots(1, 2, width_ratios=[1.6, 1.0])
+        _altitude_axis(side, solution)
+    else:
+        fig = _figure((6.4, 6.0))
+        ax = fig.add_subplot()
     colours = [f"C{i}" for i in range(10)]
     for m in range(sc.n_uavs):
         c = colours[m % 10]
@@ -52,6 +58,26 @@ def plot_trajectories(solution, title=None, hover_speed=0.2):
     name = solution.scenario.objective(solution.objective_name).label
     ax.set_title(title or f"{solution.method}: {name} = {solution.objective:.4f}"
                  f" (M={sc.n_uavs}, K={sc.n_users}, T={sc.period:g} s)")
+    return fig
+
+
+def _altitude_axis(ax, solution):
+    sc = solution.scenario
+    t = np.arange(sc.n_slots) * sc.slot_length
+    for m in range(sc.n_uavs):
+        ax.plot(t, solution.altitude[m], color=f"C{m % 10}", lw=1.4, label=f"UAV {m + 1}")
+    ax.axhline(sc.h_min, color="k", lw=0.8, ls=":")
+    ax.axhline(sc.h_max, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("altitude [m]")
+    ax.set_title(f"altitude ({sc.channel.name}; range {sc.h_min:g}-{sc.h_max:g} m)")
+    ax.grid(alpha=0.3)
+
+
+def plot_altitude(solution):
+    """Each UAV's altitude over the period, with the allowed range."""
+    fig = _figure((6.4, 3.6))
+    _altitude_axis(fig.add_subplot(), solution)
     return fig
 
 

@@ -137,6 +137,9 @@ class Solution:
         return "\n".join([
             f"method     {self.method} (init {init}, objective {self.objective_name})",
             f"scenario   {self.scenario!r}",
+            *([f"altitude   {float(self.altitude.min()):.1f}-{float(self.altitude.max()):.1f} m "
+               f"(mean {float(self.altitude.mean()):.1f}; channel {self.scenario.channel.name})"]
+              if self.scenario.variable_altitude else []),
             f"objective  {self.objective:.6f} bps/Hz" + (" (sum of log rates)" if self.scenario.objective(self.objective_name).kind == "log" else ""),
             f"user rates {rates}",
             f"min / mean {float(np.min(self.user_rates)):.4f} / {float(np.mean(self.user_rates)):.4f} bps/Hz"
