@@ -65,5 +65,5 @@ def test_pinned_objective(method, objective, m):
     if method == "hybrid":
         kw["polish_rounds"] = 1
     sol = uavcvx.solve(sc, method, objective, **kw)
-    assert sol.objective == pytest.approx(PINNED[(method, objective, m)], rel=1e-6)
+    assert sol.objective == pytest.approx(PINNED[(method, objective, m)], rel=1e-9)
     assert uavcvx.check(sc, sol).ok
