@@ -534,7 +534,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     else:
         starts = [(options["init"], initial_trajectory(scenario, init, as_rng(seed)))]
     if scenario.variable_altitude:  # 3-D positions: the horizontal start at its best altitude
-        starts = [(n, q if q.shape[-1] == 3 else with_altitude(scenario, q, initial_altitude(scenario, q)))
+        starts = [(n, q if q.shape[-1] == 3 else with_altitude(scenario, q, initial_altitude(scenario, q, objective)))
                   for n, q in starts]
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
     starts = [(n, q) for n, q in starts if check(scenario, trajectory=q, power=p0, schedule=zero).ok]

@@ -15,7 +15,7 @@ __all__ = [
     "kmeans_trajectory", "kmeans_clusters", "ga_tour", "tour_length", "static_trajectory",
     "static_positions", "hover_trajectory_users", "separate", "kmeans_circle_trajectory",
     "hover_tour_trajectory", "hover_above_user_trajectory", "START_CHOICES", "initial_altitude",
-    "initial_positions",
+    "initial_positions", "ALTITUDE_LEVELS",
 ]
 
 #: Named single initial trajectories accepted by ``init=``.
@@ -25,20 +25,35 @@ INITS = ("circle", "kmeans", "kmeans_noga", "kmeans_circles", "hover_tour", "sta
 START_CHOICES = INITS + ("portfolio", "best")
 
 
-def initial_altitude(scenario, trajectory, levels=200):
-    """The start altitude [m] of a variable-altitude scenario: the constant altitude that
-    maximises ``sum_k log g(h, d_k^2)`` over ``levels`` altitudes in [h_min, h_max], d_k being
-    user k's horizontal distance to the nearest point of ``trajectory`` (M, N, 2) [m]. Free space
-    gives h_min; the probabilistic-LoS channels an interior altitude."""
-    q = np.asarray(trajectory, dtype=float)[..., :2].reshape(-1, 2)
-    w = scenario.users
-    d2 = np.min(np.sum((w[:, None, :] - q[None, :, :]) ** 2, axis=-1), axis=1)  # (K,)
-    h = np.linspace(scenario.h_min, scenario.h_max, levels)
-    score = np.sum(np.log(scenario.channel.gain(h[:, None], d2[None, :])), axis=1)
-    return float(h[int(np.argmax(score))])
+#: Constant altitudes tried for a start: evenly spaced from h_min to h_max.
+ALTITUDE_LEVELS = 8
 
 
-def initial_positions(scenario, init="kmeans", rng=None):
+def initial_altitude(scenario, trajectory, objective="min", levels=ALTITUDE_LEVELS):
+    """The start altitude [m] of a variable-altitude scenario for a horizontal start
+    ``trajectory`` (M, N, 2) [m]: of ``levels`` constant altitudes evenly spaced in
+    [h_min, h_max], the one whose exact objective is best, with the schedule optimised for it
+    at full power (the lowest of equals). For one UAV under free space that is h_min."""
+    from ..blocks.scheduling import ScheduleBlock
+    from ..channel import user_rates, with_altitude
+
+    q = np.asarray(trajectory, dtype=float)[..., :2]
+    block = ScheduleBlock(scenario, objective)
+    p = np.full(q.shape[:2], scenario.p_max)
+    obj = scenario.objective(objective)
+    best, best_h = -np.inf, scenario.h_min
+    for h in np.linspace(scenario.h_min, scenario.h_max, int(levels)):
+        pos = with_altitude(scenario, q, h)
+        a, res = block.solve(pos, p)
+        if a is None:
+            continue
+        v = obj.value(user_rates(scenario, pos, p, a))
+        if v > best:
+            best, best_h = v, float(h)
+    return best_h
+
+
+def initial_positions(scenario, init="kmeans", rng=None, objective="min"):
     """:func:`initial_trajectory`, with a variable altitude as 3-D positions (M, N, 3) [m]
     (the altitude of an (M, N, 3) ``init`` array, else :func:`initial_altitude`)."""
     q = initial_trajectory(scenario, init, rng)
@@ -46,7 +61,7 @@ def initial_positions(scenario, init="kmeans", rng=None):
         return q
     from ..channel import with_altitude
 
-    return with_altitude(scenario, q, initial_altitude(scenario, q))
+    return with_altitude(scenario, q, initial_altitude(scenario, q, objective))
 
 
 def initial_trajectory(scenario, init="kmeans", rng=None):
