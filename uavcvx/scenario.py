@@ -90,7 +90,7 @@ def _channel(value, beta0):
 
 def _altitude(value):
     if isinstance(value, (list, tuple, np.ndarray)):
-        vals = list(np.asarray(value, dtype=object).ravel()) if not isinstance(value, (list, tuple)) else list(value)
+        vals = list(np.ravel(np.asarray(value, dtype=object)))
         if len(vals) != 2:
             raise ScenarioError(f"altitude: expected a number or a range (h_min, h_max), got {value!r}")
         lo = _positive_finite("altitude", vals[0])

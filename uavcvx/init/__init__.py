@@ -15,7 +15,7 @@ __all__ = [
     "kmeans_trajectory", "kmeans_clusters", "ga_tour", "tour_length", "static_trajectory",
     "static_positions", "hover_trajectory_users", "separate", "kmeans_circle_trajectory",
     "hover_tour_trajectory", "hover_above_user_trajectory", "START_CHOICES", "initial_altitude",
-    "initial_positions", "ALTITUDE_LEVELS",
+    "ALTITUDE_LEVELS",
 ]
 
 #: Named single initial trajectories accepted by ``init=``.
@@ -51,17 +51,6 @@ def initial_altitude(scenario, trajectory, objective="min", levels=ALTITUDE_LEVE
         if v > best:
             best, best_h = v, float(h)
     return best_h
-
-
-def initial_positions(scenario, init="kmeans", rng=None, objective="min"):
-    """:func:`initial_trajectory`, with a variable altitude as 3-D positions (M, N, 3) [m]
-    (the altitude of an (M, N, 3) ``init`` array, else :func:`initial_altitude`)."""
-    q = initial_trajectory(scenario, init, rng)
-    if not scenario.variable_altitude or q.shape[-1] == 3:
-        return q
-    from ..channel import with_altitude
-
-    return with_altitude(scenario, q, initial_altitude(scenario, q, objective))
 
 
 def initial_trajectory(scenario, init="kmeans", rng=None):
