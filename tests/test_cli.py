@@ -27,7 +27,21 @@ def test_cli_solves_a_toml_and_writes_outputs(tmp_path, capsys):
     assert again.read_text().lstrip().startswith("<?xml")
 
 
+@pytest.mark.parametrize("nlp", ["ipopt", "trust-constr"])
+def test_cli_nonconvex_with_each_nlp_solver(nlp, tmp_path, capsys):
+    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    out = tmp_path / "r.json"
+    assert main(["solve", str(path), "--method", "nonconvex", "--nlp-solver", nlp, "--max-iter", "2",
+                 "--out", str(out)]) == 0
+    assert f"NLP solver {nlp}" in capsys.readouterr().out
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["nlp_solver"] == nlp and uavcvx.check(sol.scenario, sol).ok
+
+
 @pytest.mark.parametrize("args,needle", [
+    (["solve", "--nlp-solver", "fmincon"], "invalid choice"),
     (["solve", "missing.toml"], "does not exist"),
     (["solve", "--method", "nope"], "invalid choice"),
     (["solve", "--objective", "max"], "invalid choice"),

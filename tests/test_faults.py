@@ -142,11 +142,11 @@ def test_trust_constr_faults(monkeypatch, mode):
 
     monkeypatch.setattr(nonconvex, "minimize", fake)
     sc = _scenario()
-    sol = uavcvx.solve(sc, "nonconvex", max_iter=2)
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=2, nlp_solver="trust-constr")
     _assert_safe(sc, sol, "injected" if mode == "raise" else "non-finite")
     # the hybrid polish fails the same way and keeps the SCA result
     ref = uavcvx.solve(sc, "sca", max_iter=2)
-    hyb = uavcvx.solve(sc, "hybrid", max_iter=2)
+    hyb = uavcvx.solve(sc, "hybrid", max_iter=2, nlp_solver="trust-constr")
     assert uavcvx.check(sc, hyb).ok and hyb.objective >= ref.objective - 1e-12
     assert any(f["block"] == "joint" for f in hyb.faults())
 

@@ -53,7 +53,7 @@ def test_gradients_and_jacobians_match_finite_differences(objective, m, rng):
 def test_hybrid_never_below_sca_and_feasible(objective):
     sc = small(n_users=4, n_uavs=2, period=6.0, seed=11)
     sca = uavcvx.solve(sc, "sca", objective, max_iter=6)
-    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=6, polish_rounds=1)
+    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=6, polish_rounds=1, nlp_solver="trust-constr")
     assert hyb.objective >= sca.objective - 1e-12
     assert uavcvx.check(sc, hyb).ok
     polish = [r for r in hyb.history if r.get("phase") == "polish"]
@@ -73,7 +73,7 @@ KKT_TOL = 1e-2
 @pytest.mark.parametrize("objective,m", [("min", 1), ("min", 2), ("pf", 2), ("mean", 2), ("min", 3)])
 def test_kkt_residual_small_at_hybrid_result(objective, m):
     sc = uavcvx.Scenario.random(5, m, 12.0, side=1000.0, rng=1)
-    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=15)
+    hyb = uavcvx.solve(sc, "hybrid", objective, max_iter=15, nlp_solver="trust-constr")
     polish = [r for r in hyb.history if r.get("phase") == "polish"]
     ex = polish[-1]["blocks"]["joint"]["extras"]
     assert ex["optimality"] <= KKT_TOL, ex
@@ -91,12 +91,10 @@ def test_nonconvex_never_below_initial_and_feasible():
 
 @pytest.mark.parametrize("objective", ["min", "pf"])
 def test_nonconvex_steps_come_from_trust_constr(objective):
-    """The direct method's steps are trust-constr's own (not all from the SCA fallback).
-
-    Six iterations: for "min" the power block's first trust-constr step accepted here is the
-    fourth (the first three are rejected as worse and the SCA fallback takes them)."""
+    """With nlp_solver="trust-constr" the direct method's steps are trust-constr's own (not all
+    from the IPOPT fallback)."""
     sc = uavcvx.Scenario.random(6, 2, 20.0, rng=1)
-    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=6)
+    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=6, nlp_solver="trust-constr")
     for block in ("trajectory", "power"):
         own = [h for h in sol.history[1:] if h["blocks"][block].get("accepted")
                and h["blocks"][block]["accepted_backend"] == "trust-constr"]

@@ -4,6 +4,10 @@ The values were produced by the package as of the commit that added this file (a
 portfolio, the direct cone programs and the status table), twice, with identical results. The
 planned redesign of objectives, channels and model data as objects must reproduce them to 1e-6
 relative; a deliberate change of behaviour updates them and says so in its commit.
+
+The nonconvex and hybrid pins were updated when IPOPT became their default NLP solver and the
+nonconvex fallback became NLP-only (8 of 9 nonconvex pins rose, by up to 26 %; the hybrid pins
+rose or moved by under 1e-7 relative); each new value reproduced exactly on two runs.
 """
 import pytest
 
@@ -37,24 +41,24 @@ PINNED = {
     ('sca', 'pf', 1): 2.3126139908557803,
     ('sca', 'pf', 2): 3.3017001183711687,
     ('sca', 'pf', 3): 4.471061213295553,
-    ('nonconvex', 'min', 1): 1.7334858751034137,
-    ('nonconvex', 'min', 2): 1.6033305655667043,
-    ('nonconvex', 'min', 3): 2.297693091476769,
-    ('nonconvex', 'mean', 1): 2.486067619784896,
-    ('nonconvex', 'mean', 2): 2.5497331444784512,
-    ('nonconvex', 'mean', 3): 3.59262495191547,
-    ('nonconvex', 'pf', 1): 2.3136868290699413,
-    ('nonconvex', 'pf', 2): 3.293377932164966,
-    ('nonconvex', 'pf', 3): 4.499151633653291,
+    ('nonconvex', 'min', 1): 1.7335796092494304,
+    ('nonconvex', 'min', 2): 2.018849640894127,
+    ('nonconvex', 'min', 3): 2.546462868981053,
+    ('nonconvex', 'mean', 1): 2.491806564708998,
+    ('nonconvex', 'mean', 2): 2.5684442857297247,
+    ('nonconvex', 'mean', 3): 3.5975820097747704,
+    ('nonconvex', 'pf', 1): 2.3136799367534016,
+    ('nonconvex', 'pf', 2): 3.389133881605359,
+    ('nonconvex', 'pf', 3): 4.513023276497907,
     ('hybrid', 'min', 1): 1.7356466199712761,
-    ('hybrid', 'min', 2): 2.182666205295448,
-    ('hybrid', 'min', 3): 2.516492764168467,
+    ('hybrid', 'min', 2): 2.23866531208778,
+    ('hybrid', 'min', 3): 2.628406674366516,
     ('hybrid', 'mean', 1): 2.491806564708998,
-    ('hybrid', 'mean', 2): 2.568378907776926,
-    ('hybrid', 'mean', 3): 3.5976273123890046,
-    ('hybrid', 'pf', 1): 2.3135775790457864,
-    ('hybrid', 'pf', 2): 3.408338149208075,
-    ('hybrid', 'pf', 3): 4.526317140583295,
+    ('hybrid', 'mean', 2): 2.568446907528192,
+    ('hybrid', 'mean', 3): 3.59763336754855,
+    ('hybrid', 'pf', 1): 2.313679726627096,
+    ('hybrid', 'pf', 2): 3.409899035060961,
+    ('hybrid', 'pf', 3): 4.526316686253103,
 }
 
 

@@ -371,7 +371,8 @@ def _validate(scenario, method, objective, backend, init):
         raise OptionsError(f"init: expected one of {', '.join(START_CHOICES)} or an array, got {init!r}")
 
 
-def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct"):
+def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct",
+            nlp_solver=None):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -379,7 +380,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif method == "nonconvex":
         from .blocks.nonconvex import NonconvexTrajectoryBlock
 
-        tb = NonconvexTrajectoryBlock(scenario, objective)
+        tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver)
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
     else:
@@ -389,7 +390,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif method == "nonconvex":
         from .blocks.nonconvex import NonconvexPowerBlock
 
-        pb = NonconvexPowerBlock(scenario, objective)
+        pb = NonconvexPowerBlock(scenario, objective, nlp_solver)
     elif backend == "osqp":
         pb = QPPowerBlock(scenario, objective)
     else:
@@ -407,16 +408,27 @@ def sca_bound_applies(scenario):
     return scenario.channel.inverse_square is not None
 
 
-def _fallback_factory(scenario, objective, method, backend, model="direct"):
+def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None):
+    """The alternative for a failing block. sca and hybrid: the SCA block on another backend.
+    nonconvex: the same non-convex block on the other NLP solver, never an SCA step (the
+    method stays the seed's direct approach)."""
     cache = {}
 
     def fallback(kind):
-        if kind == "trajectory" and not sca_bound_applies(scenario):
-            return None  # [23]'s trajectory bound holds for free space only
         if kind not in cache:
-            cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
-            alt = "scs" if (method != "nonconvex" and backend == "clarabel") else "clarabel"
-            cache[kind] = (cls(scenario, objective, model=model), alt)
+            if method == "nonconvex":
+                from .blocks.nonconvex import (NonconvexPowerBlock, NonconvexTrajectoryBlock,
+                                               other_nlp_solver)
+
+                alt = other_nlp_solver(nlp_solver)
+                cls = NonconvexTrajectoryBlock if kind == "trajectory" else NonconvexPowerBlock
+                cache[kind] = None if alt is None else (cls(scenario, objective, alt), alt)
+            elif kind == "trajectory" and not sca_bound_applies(scenario):
+                cache[kind] = None  # [23]'s trajectory bound holds for free space only
+            else:
+                cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
+                alt = "scs" if backend == "clarabel" else "clarabel"
+                cache[kind] = (cls(scenario, objective, model=model), alt)
         return cache[kind]
 
     return fallback
@@ -424,7 +436,8 @@ def _fallback_factory(scenario, objective, method, backend, model="direct"):
 
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
-          polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None) -> Solution:
+          polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
+          nlp_solver=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -433,7 +446,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     method : {"static", "circular", "sca", "nonconvex", "hybrid"}
         "static": hover at K-means centres; "circular": the circle-packing circles of [23];
         both with schedule (and power, M > 1) optimised. "sca": BCD with SCA blocks ([23]).
-        "nonconvex": BCD with the blocks solved in their non-convex form by trust-constr (seed).
+        "nonconvex": BCD with the blocks solved in their non-convex form by an NLP solver
+        (``nlp_solver``; the seed's approach; it never takes an SCA step).
         "hybrid": "sca", then a joint non-convex polish of trajectory and power.
     objective : str
         A name of :data:`uavcvx.objectives.OBJECTIVES`: "min" (max-min, [23]), "mean", "pf"
@@ -469,6 +483,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
+    nlp_solver : {"ipopt", "trust-constr"}, optional
+        The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
+        ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
         iteration's typed record (:class:`uavcvx.records.IterationRecord`; ``record.start``
@@ -504,6 +521,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if not isinstance(power_control, (bool, np.bool_)):
         raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
     check_model(trajectory_model)
+    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
+
+    nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
@@ -512,7 +532,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         init = "static" if method == "static" else "circle"
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
-                  window=window)
+                  window=window, nlp_solver=nlp_solver)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -544,9 +564,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     base_method = "sca" if method == "hybrid" else method
     drivers = []
     for name, q0 in starts:
-        tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model)
+        tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model,
+                         nlp_solver)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
-                        fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model),
+                        fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
+                                                   nlp_solver),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(starts) > 1 else None)
         drivers.append(drv.start(q0, p0, t_start=t0))
@@ -569,7 +591,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
 
         joint = power_control and scenario.n_uavs > 1
-        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective)
+        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver)
         q, p, a, history = driver.polish(blk, rounds=polish_rounds)
     rates = channel.user_rates(scenario, q, p, a)
     return Solution(scenario=scenario, trajectory=q, power=p, schedule=a, user_rates=rates,

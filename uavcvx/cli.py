@@ -7,6 +7,7 @@ import sys
 from .bcd import BACKENDS, METHODS
 from .objectives import objective_names
 from .errors import UavcvxError
+from .blocks.nonconvex import NLP_SOLVERS
 from .blocks.trajectory_model import MODELS
 from .init import START_CHOICES
 
@@ -37,6 +38,8 @@ def _parser():
     s.add_argument("--trajectory-model", default="direct", choices=MODELS,
                    help="how the SCA trajectory and power programs are posed: assembled directly for "
                         "Clarabel (default) or as CVXPY models (the reference)")
+    s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
+                   help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
@@ -151,7 +154,8 @@ def _run(args) -> int:
         sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
                     backend=args.backend, power_control=not args.no_power_control,
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
-                    trajectory_model=args.trajectory_model, callback=progress)
+                    trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
+                    callback=progress)
     finally:
         progress.close()
     print(sol.summary())

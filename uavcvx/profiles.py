@@ -32,6 +32,8 @@ DEFAULT_PROFILES = {
     "osqp_relaxed": {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iter": 40000},
     "trust_constr": {"gtol": 1e-7, "xtol": 1e-10, "barrier_tol": 1e-8, "maxiter": 200,
                      "initial_barrier_parameter": 1e-4, "initial_barrier_tolerance": 1e-4},
+    "ipopt": {"tol": 1e-7, "acceptable_tol": 1e-5, "max_iter": 300, "mu_init": 1e-4,
+              "bound_push": 1e-8, "bound_frac": 1e-8, "max_wall_time": 120.0},
 }
 
 _cache: dict | None = None

@@ -134,8 +134,10 @@ class Solution:
         race = self.options.get("portfolio")
         if isinstance(race, dict) and race.get("winner"):
             init = f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
+        nlp = self.options.get("nlp_solver") if self.method in ("nonconvex", "hybrid") else None
         return "\n".join([
-            f"method     {self.method} (init {init}, objective {self.objective_name})",
+            f"method     {self.method} (init {init}, objective {self.objective_name}"
+            + (f", NLP solver {nlp})" if nlp else ")"),
             f"scenario   {self.scenario!r}",
             *([f"altitude   {float(self.altitude.min()):.1f}-{float(self.altitude.max()):.1f} m "
                f"(mean {float(self.altitude.mean()):.1f}; channel {self.scenario.channel.name})"]

@@ -10,7 +10,7 @@ from __future__ import annotations
 from enum import Enum
 
 __all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS",
-           "BACKEND_TABLES", "map_status"]
+           "IPOPT_STATUS", "BACKEND_TABLES", "map_status"]
 
 
 class Status(str, Enum):
@@ -91,11 +91,37 @@ TRUST_CONSTR_STATUS = {
     -1: Status.ERROR,
 }
 
+#: IPOPT's return statuses (``solver.stats()["return_status"]`` through CasADi). IPOPT returns
+#: its last iterate in every case; the blocks shorten it to a feasible point and the driver
+#: checks it like any other.
+IPOPT_STATUS = {
+    "Solve_Succeeded": Status.OPTIMAL,
+    "Solved_To_Acceptable_Level": Status.INACCURATE,
+    "Feasible_Point_Found": Status.INACCURATE,
+    "Infeasible_Problem_Detected": Status.INFEASIBLE,
+    "Diverging_Iterates": Status.UNBOUNDED,
+    "Maximum_Iterations_Exceeded": Status.ITERATION_LIMIT,
+    "Maximum_CpuTime_Exceeded": Status.TIME_LIMIT,
+    "Maximum_WallTime_Exceeded": Status.TIME_LIMIT,
+    "Search_Direction_Becomes_Too_Small": Status.STALLED,
+    "Restoration_Failed": Status.STALLED,
+    "User_Requested_Stop": Status.INTERRUPTED,
+    "Error_In_Step_Computation": Status.ERROR,
+    "Not_Enough_Degrees_Of_Freedom": Status.ERROR,
+    "Invalid_Problem_Definition": Status.ERROR,
+    "Invalid_Option": Status.ERROR,
+    "Invalid_Number_Detected": Status.ERROR,
+    "Unrecoverable_Exception": Status.ERROR,
+    "NonIpopt_Exception_Thrown": Status.ERROR,
+    "Insufficient_Memory": Status.ERROR,
+    "Internal_Error": Status.ERROR,
+}
+
 
 #: Which table maps each backend's statuses: ``(backend, how it is called) -> table``. HiGHS
 #: (the schedule LP), SCS and Clarabel inside CVXPY report CVXPY's statuses, which CVXPY has
 #: already mapped from the solver's own; Clarabel's directly assembled programs, OSQP's
-#: workspace and trust-constr report their own.
+#: workspace, trust-constr and IPOPT (through CasADi) report their own.
 BACKEND_TABLES = {
     ("clarabel", "cvxpy"): CVXPY_STATUS,
     ("clarabel", "direct"): CLARABEL_STATUS,
@@ -103,6 +129,7 @@ BACKEND_TABLES = {
     ("highs", "cvxpy"): CVXPY_STATUS,
     ("osqp", "direct"): OSQP_STATUS,
     ("trust-constr", "direct"): TRUST_CONSTR_STATUS,
+    ("ipopt", "casadi"): IPOPT_STATUS,
 }
 
 

@@ -1,4 +1,5 @@
-"""Direct non-convex blocks (the seed paper's approach), solved by SciPy ``trust-constr``.
+"""Direct non-convex blocks (the seed paper's approach), solved by IPOPT (through CasADi,
+:mod:`uavcvx.blocks.ipopt`) or SciPy ``trust-constr``.
 
 For a fixed schedule the exact user rates are optimised over the trajectory, the power, or both:
 
@@ -34,7 +35,7 @@ from ..profiles import profile
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
-           "NonconvexJointBlock"]
+           "NonconvexJointBlock", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
 
 #: Relative margin inside the speed and collision limits for the NLP (its constraints are met
 #: only to the solver's tolerance).
@@ -344,31 +345,89 @@ class NonconvexProblem:
         return self.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.sc.p_max, info
 
 
-def _status(info):
-    return map_status(TRUST_CONSTR_STATUS, info["status"])
+#: The NLP solvers of the non-convex blocks: name -> how a call is made. "ipopt" (through
+#: CasADi, exact second derivatives by automatic differentiation, :mod:`uavcvx.blocks.ipopt`)
+#: and "trust-constr" (SciPy, the project's analytic derivatives).
+NLP_SOLVERS = ("ipopt", "trust-constr")
+#: The default NLP solver of ``method="nonconvex"`` and of the hybrid polish (see the README:
+#: on the sca_baselines and sca_vs_nonconvex grids it is faster and ends higher).
+DEFAULT_NLP_SOLVER = "ipopt"
+
+
+def check_nlp_solver(name):
+    """``name`` if it is a known NLP solver that can run here, else OptionsError."""
+    from ..errors import OptionsError
+
+    if name not in NLP_SOLVERS:
+        raise OptionsError(f"nlp_solver: expected one of {', '.join(NLP_SOLVERS)}, got {name!r}")
+    if name == "ipopt":
+        from .ipopt import casadi_available
+
+        if not casadi_available():
+            raise OptionsError("nlp_solver: 'ipopt' needs CasADi (pip install casadi)")
+    return name
+
+
+def other_nlp_solver(name):
+    """The NLP solver a failing ``name`` falls back to (the other one, if it can run here)."""
+    alt = "trust-constr" if name == "ipopt" else "ipopt"
+    if alt == "ipopt":
+        from .ipopt import casadi_available
+
+        if not casadi_available():
+            return None
+    return alt
 
 
 class _NonconvexBlock:
     variables: tuple = ()
     block = ""
-    #: the driver's retries with a smaller trust region: none, trust-constr adapts its own region
-    #: from the initial radius, and a restart with a smaller one repeats much the same run
+    #: the driver's retries with a smaller trust region: none, both NLP solvers adapt their own
+    #: steps from the region they are given, and a restart with a smaller one repeats much the
+    #: same run; a failing call falls back to the other NLP solver instead
     shrink_retries = 0
 
-    def __init__(self, scenario, objective="min"):
+    def __init__(self, scenario, objective="min", nlp_solver=DEFAULT_NLP_SOLVER):
         self.scenario = scenario
         self.objective = scenario.objective(objective)
+        #: the driver passes this block its own solver (never the SCA backend)
+        self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
+        self._ipopt = None  # the compiled IPOPT model, built at the first call
 
-    def solve(self, trajectory, power, schedule, radius=None, backend="trust-constr", options=None):
-        """Solve the block's NLP from the current point.
+    def _run_ipopt(self, prob, radius, options):
+        from .ipopt import IpoptModel
 
-        ``radius`` (m for the trajectory, fraction of p_max for the power) is used as
-        trust-constr's initial trust radius in its scaled variables (steps of V_max delta_t for
-        positions, units of P_max for powers). Returns the new value (trajectory
-        [m], power [W], or both as a tuple for the joint block) and a BlockResult whose
-        ``objective`` is the exact objective at the returned point, and whose ``extras`` hold
-        trust-constr's optimality (KKT) residual and constraint violation.
+        if options:  # a one-off model with other settings; the cached one stays as it is
+            model = IpoptModel(prob, options)
+        else:
+            if self._ipopt is None:
+                self._ipopt = IpoptModel(prob)
+            model = self._ipopt
+        info = model.solve(prob, radius=radius)
+        x = info["x"]
+        q, p, _ = prob.unpack(x)
+        q = q.copy()
+        q[:, -1] = q[:, 0]
+        return prob.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.scenario.p_max, info
+
+    def solve(self, trajectory, power, schedule, radius=None, backend=None, options=None):
+        """Solve the block's NLP from the current point with ``backend`` ("ipopt" or
+        "trust-constr"; default: the block's own).
+
+        ``radius`` (m for the trajectory, fraction of p_max for the power) is, in the solver's
+        scaled variables (steps of V_max delta_t for positions, units of P_max for powers),
+        trust-constr's initial trust radius, and the half-width of IPOPT's box about the start.
+        Returns the new value (trajectory [m], power [W], or both as a tuple for the joint
+        block) and a BlockResult whose ``objective`` is the exact objective at the returned
+        point, and whose ``extras`` hold the solver's raw status and, for trust-constr, its
+        optimality (KKT) residual and constraint violation.
         """
+        backend = backend or self.own_backend
+        if backend not in NLP_SOLVERS:  # an SCA backend name passed by mistake: refuse loudly
+            from ..errors import OptionsError
+
+            raise OptionsError(f"{type(self).__name__}: backend must be an NLP solver "
+                               f"({', '.join(NLP_SOLVERS)}), got {backend!r}")
         t0 = time.perf_counter()
         prob = NonconvexProblem(self.scenario, self.objective, schedule, trajectory, power, self.variables)
         if radius is not None and self.variables == ("q",):
@@ -377,36 +436,43 @@ class _NonconvexBlock:
         holder = {}
 
         def run():
-            q, p, info = prob.solve(initial_radius=radius, **(options or {}))
+            if backend == "ipopt":
+                q, p, info = self._run_ipopt(prob, radius, options)
+                status = info["status"]
+            else:
+                q, p, info = prob.solve(initial_radius=radius, **(options or {}))
+                info["raw_status"] = info["status"]
+                status = map_status(TRUST_CONSTR_STATUS, info["status"])
             holder.update(q=q, p=p, info=info)
-            return info["x"], _status(info), info["nit"]
+            return info["x"], status, info["nit"]
 
-        x, att = call_backend("trust-constr", run)
+        x, att = call_backend(backend, run)
         if x is None:
-            return None, BlockResult(self.block, "trust-constr", att.status, False, build_time=build,
+            return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
         q, p, info = holder["q"], holder["p"], holder["info"]
         q, p, frac = back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
         info["feasible_fraction"] = frac
-        if frac < 1.0:  # trust-constr stopped outside the feasible set: step shortened
+        if frac < 1.0 and att.status is Status.OPTIMAL:  # stopped outside the feasible set: shortened
             att.status = Status.INACCURATE
         obj = self.objective.value(channel.user_rates(self.scenario, q, p, schedule))
-        extras = {k: v for k, v in info.items() if k != "x"}
+        extras = {k: v for k, v in info.items() if np.isscalar(v) and k != "status"}
         value = {("q",): q, ("p",): p}.get(self.variables, (q, p))
-        return value, BlockResult(self.block, "trust-constr", att.status, True, objective=obj,
+        return value, BlockResult(self.block, backend, att.status, True, objective=obj,
                                   build_time=build, solve_time=att.solve_time,
                                   iterations=att.iterations, extras=extras)
 
 
 class NonconvexTrajectoryBlock(_NonconvexBlock):
-    """The trajectory block in its exact non-convex form (trust-constr)."""
+    """The trajectory block in its exact non-convex form (IPOPT or trust-constr)."""
 
     variables = ("q",)
     block = "trajectory"
 
 
 class NonconvexPowerBlock(_NonconvexBlock):
-    """The power block in its exact non-convex form (trust-constr), powers bounded in [0, P_max]."""
+    """The power block in its exact non-convex form (IPOPT or trust-constr), powers bounded in
+    [0, P_max]."""
 
     variables = ("p",)
     block = "power"

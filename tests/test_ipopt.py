@@ -1,0 +1,186 @@
+"""The IPOPT (CasADi) form of the non-convex blocks, and the NLP-only nonconvex method."""
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.blocks import clean_schedule
+from uavcvx.blocks.ipopt import IpoptModel, model_rates
+from uavcvx.blocks.nonconvex import NLP_SOLVERS, NonconvexProblem
+from uavcvx.errors import OptionsError
+from uavcvx.init import initial_trajectory
+
+from .conftest import small
+
+
+def _fd(f, x, eps=1e-6):
+    cols = []
+    for i in range(x.size):
+        e = np.zeros_like(x)
+        e[i] = eps
+        cols.append((np.atleast_1d(f(x + e)) - np.atleast_1d(f(x - e))) / (2 * eps))
+    return np.stack(cols, axis=-1)
+
+
+def _problem(variables, m=2, objective="min", altitude=None, channel=None, rng=None):
+    kw = {}
+    if altitude is not None:
+        kw.update(altitude=altitude)
+    if channel is not None:
+        kw.update(channel=channel)
+    sc = small(n_users=3, n_uavs=m, period=3.0, seed=m, d_min=10.0, **kw)
+    rng = np.random.default_rng(5) if rng is None else rng
+    q = initial_trajectory(sc, "kmeans", rng=1) + rng.normal(scale=20.0, size=(m, sc.n_slots, 2))
+    if sc.variable_altitude:
+        q = np.concatenate([q, rng.uniform(80.0, 200.0, (m, sc.n_slots, 1))], axis=-1)
+    p = rng.uniform(0.2, 1.0, (m, sc.n_slots)) * sc.p_max
+    a = clean_schedule(rng.uniform(0.1, 1, (m, 3, sc.n_slots)))
+    return sc, NonconvexProblem(sc, objective, a, q, p, variables)
+
+
+@pytest.mark.parametrize("variables", [("q",), ("p",), ("q", "p")])
+@pytest.mark.parametrize("setting", ["free-space", "urban-3d"])
+def test_casadi_rates_and_derivatives_match_the_analytic_model(variables, setting):
+    """The CasADi rates equal RateModel's; their automatic derivatives equal RateModel's
+    analytic gradients and central finite differences."""
+    kw = {} if setting == "free-space" else {"altitude": (60.0, 400.0), "channel": "urban"}
+    sc, prob = _problem(variables, **kw)
+    model = IpoptModel(prob)
+    x = prob.pack(eta=0.3)
+    np.testing.assert_allclose(model_rates(model, prob, x), prob.rates(x), rtol=1e-12, atol=1e-14)
+    import casadi as ca
+
+    z = ca.SX.sym("z", prob.size)
+    par = model.parameters(prob)
+    jac_fn = ca.Function("j", [z], [ca.jacobian(model.rates_fn(z, par), z)])
+    jz = np.asarray(jac_fn(x / model.d))  # d R / d z
+    nv = prob.nq + prob.np_
+    analytic = prob.rate_jac(x) * model.d[:nv]   # chain rule: z = x / d
+    np.testing.assert_allclose(jz[:, :nv], analytic, rtol=1e-8, atol=1e-10)
+    fd = _fd(lambda zz: model_rates(model, prob, model.d * zz), x / model.d)
+    np.testing.assert_allclose(jz, fd, rtol=1e-5, atol=1e-8)
+
+
+def test_kkt_residual_at_ipopt_solution():
+    """Stationarity of the Lagrangian at IPOPT's answer, with the objective's and constraints'
+    gradients taken by finite differences (independent of CasADi's derivatives): small next
+    to the objective gradient; and complementarity of the bound multipliers."""
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=3, d_min=50.0)
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q",))
+    model = IpoptModel(prob)
+    info = model.solve(prob, radius=None)
+    assert info["raw_status"] == "Solve_Succeeded"
+    z, par = info["z"], model.parameters(prob)
+    f = lambda zz: float(model.f_fn(zz, par))  # noqa: E731
+    g = lambda zz: np.asarray(model.g_fn(zz, par)).ravel()  # noqa: E731
+    gf = _fd(f, z)
+    jg = _fd(g, z)
+    res = gf + jg.T @ info["lam_g"] + info["lam_x"]
+    assert np.max(np.abs(res)) <= 1e-5 * max(1.0, np.max(np.abs(gf)) + np.max(np.abs(info["lam_g"])))
+    # multipliers of inactive constraints vanish (complementarity), within IPOPT's tolerance
+    gz = g(z)
+    slack = np.minimum(np.abs(gz - model.lbg), np.abs(model.ubg - gz))
+    assert np.max(np.abs(info["lam_g"]) * np.minimum(slack, 1e3)) <= 1e-6
+    # the answer is not worse than the start, and feasible after the block's own check
+    q, _, _ = prob.unpack(info["x"])
+    traj = prob.iu.q_out(q)
+    new = uavcvx.channel.user_rates(sc, traj, sol.power, sol.schedule).min()
+    assert new >= sol.objective - 1e-9
+
+
+@pytest.mark.parametrize("nlp", NLP_SOLVERS)
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+def test_nonconvex_takes_no_sca_step(nlp, objective):
+    """Every attempt of a nonconvex run is an NLP solve; the accepted steps name their solver."""
+    sc = uavcvx.Scenario.random(5, 2, 12.0, side=1000.0, rng=4)
+    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=4, nlp_solver=nlp)
+    assert sol.options["nlp_solver"] == nlp
+    own = 0
+    for h in sol.history[1:]:
+        for kind in ("trajectory", "power"):
+            b = h["blocks"][kind]
+            assert {a["backend"] for a in b["attempts"]} <= set(NLP_SOLVERS), b
+            if b.get("accepted"):
+                assert b["accepted_backend"] in NLP_SOLVERS
+                own += b["accepted_backend"] == nlp
+    assert own > 0  # the named solver's own steps, not all from the fallback
+    assert uavcvx.check(sc, sol).ok
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 5])
+@pytest.mark.parametrize("objective", ["min", "mean", "pf", "weighted-min", "weighted-sum"])
+def test_ipopt_nonconvex_monotone_and_feasible(objective, m):
+    sc = uavcvx.Scenario.random(6, m, 8.0, side=1000.0, rng=20 + m, weights=np.arange(1.0, 7.0))
+    sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=3, nlp_solver="ipopt")
+    obj = [r["objective"] for r in sol.history]
+    assert all(b >= a - 1e-12 * max(1.0, abs(a)) for a, b in zip(obj, obj[1:])), obj
+    assert sol.objective >= sol.initial_objective
+    assert uavcvx.check(sc, sol).ok
+
+
+def test_ipopt_nonconvex_3d_probabilistic_los():
+    sc = uavcvx.Scenario.random(5, 2, 10.0, side=1000.0, rng=2, altitude=(60.0, 400.0), channel="urban")
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=3)
+    obj = [r["objective"] for r in sol.history]
+    assert all(b >= a for a, b in zip(obj, obj[1:]))
+    assert uavcvx.check(sc, sol).ok
+    steps = [h["blocks"]["trajectory"] for h in sol.history[1:]]
+    assert any(b.get("accepted") and b["accepted_backend"] == "ipopt" for b in steps)
+
+
+def _broken(name):
+    def fail(*a, **k):
+        raise RuntimeError(f"injected {name} failure")
+    return fail
+
+
+@pytest.mark.parametrize("broken", NLP_SOLVERS)
+def test_a_broken_nlp_solver_is_recorded_and_the_other_takes_over(monkeypatch, broken):
+    from uavcvx.blocks import ipopt, nonconvex
+
+    if broken == "ipopt":
+        monkeypatch.setattr(ipopt.IpoptModel, "solve", _broken("ipopt"))
+    else:
+        monkeypatch.setattr(nonconvex, "minimize", _broken("trust-constr"))
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=6)
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=2, nlp_solver=broken)
+    faults = sol.faults()
+    assert any(f["backend"] == broken and f["status"] == "error" and "injected" in f["error"] for f in faults)
+    other = next(n for n in NLP_SOLVERS if n != broken)
+    accepted = {h["blocks"][k]["accepted_backend"] for h in sol.history[1:] for k in ("trajectory", "power")
+                if h["blocks"][k].get("accepted")}
+    assert accepted == {other}  # never an SCA backend, never the broken one
+    assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective
+
+
+def test_both_nlp_solvers_broken_keeps_the_start(monkeypatch):
+    from uavcvx.blocks import ipopt, nonconvex
+
+    monkeypatch.setattr(ipopt.IpoptModel, "solve", _broken("ipopt"))
+    monkeypatch.setattr(nonconvex, "minimize", _broken("trust-constr"))
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=6)
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=2)
+    assert not any(h["blocks"][k].get("accepted") for h in sol.history[1:] for k in ("trajectory", "power"))
+    assert uavcvx.check(sc, sol).ok
+    assert sol.objective >= sol.initial_objective
+
+
+def test_nlp_solver_option_is_validated():
+    sc = small()
+    with pytest.raises(OptionsError, match="nlp_solver"):
+        uavcvx.solve(sc, "nonconvex", nlp_solver="fmincon")
+    with pytest.raises(OptionsError, match="NLP solver"):
+        from uavcvx.blocks.nonconvex import NonconvexTrajectoryBlock
+
+        sol = uavcvx.solve(sc, "sca", max_iter=1)
+        NonconvexTrajectoryBlock(sc).solve(sol.trajectory, sol.power, sol.schedule, backend="clarabel")
+
+
+def test_hybrid_polish_with_each_nlp_solver():
+    sc = small(n_users=4, n_uavs=2, period=6.0, seed=11)
+    sca = uavcvx.solve(sc, "sca", max_iter=6)
+    for nlp in NLP_SOLVERS:
+        hyb = uavcvx.solve(sc, "hybrid", max_iter=6, polish_rounds=1, nlp_solver=nlp)
+        polish = [r for r in hyb.history if r.get("phase") == "polish"]
+        assert polish and polish[0]["blocks"]["joint"]["backend"] == nlp
+        assert hyb.objective >= sca.objective - 1e-12 and uavcvx.check(sc, hyb).ok

@@ -1,0 +1,240 @@
+"""The non-convex blocks' NLP posed for IPOPT through CasADi.
+
+The program is that of :class:`uavcvx.blocks.nonconvex.NonconvexProblem` (same variables and
+variable scaling, the same constraints in the same order), with the constraints at their
+natural size (:data:`CONSTRAINT_UNIT`), written as a CasADi ``SX`` expression so
+that CasADi's automatic differentiation gives IPOPT exact sparse first and second derivatives,
+including the trajectory-power cross terms of the joint block.
+
+The channel gain is the scenario's own :meth:`uavcvx.channels.Channel.gain`, evaluated on CasADi
+symbols (its NumPy calls dispatch to CasADi), so no formula is written twice.
+
+Variables (scaled as trust-constr's, ``z = x / d``): positions in units of the largest step per
+slot, altitudes in units of the largest climb per slot, powers in units of P_max, and the
+epigraph variable in rate units. The constraints ``g(z)``, in this order:
+
+========================  =========================  ================================
+rows                      constraint                 bounds (scaled)
+========================  =========================  ================================
+K (epigraph kinds)        ``f (R_k - c_k eta)``       ``[0, inf)``
+M (N - 1) (trajectory)    ``||q[n+1] - q[n]||^2 / s`` ``(-inf, S^2 / s]``
+dim M                     ``q[1] - q[N]``             ``0``
+M (N - 1) (3-D)           ``(h[n+1] - h[n]) / c``     ``[-climb / c, climb / c]``
+N (M choose 2)            ``||q_i - q_j||^2 / s'``    ``[d_min^2 / s', inf)``
+========================  =========================  ================================
+
+The altitude range, the power range ``[0, P_max]`` and the trust region (a box of ``radius``
+about the start, in the scaled variables) are variable bounds.
+
+The model depends on the schedule only through parameters, so one compiled solver serves every
+BCD iteration of a run (:class:`IpoptModel` is cached on the block).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..profiles import profile
+from .nonconvex import SLACK_UNIT
+from ..status import IPOPT_STATUS, map_status
+from ..units import LENGTH_SCALE
+
+__all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT"]
+
+#: One unit of constraint value, as a fraction of the constraint's natural size (the squared
+#: step limit, the squared separation, the largest climb, the starting minimum rate). Unlike
+#: trust-constr (:data:`~uavcvx.blocks.nonconvex.SLACK_UNIT`, 1e-3), IPOPT does best with the
+#: constraints at their natural size: on two M = 2, N = 180 trajectory blocks it met its
+#: tolerance in 19-27 iterations with 1, against 100-1000 (or not at all) with 1e-3.
+CONSTRAINT_UNIT = 1.0
+
+#: The numerical settings of IPOPT that are not exposed to profiles (the output is silenced).
+_QUIET = {"print_level": 0, "sb": "yes", "print_timing_statistics": "no"}
+
+
+def casadi_available():
+    """Whether CasADi (with its bundled IPOPT) can be imported."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _numpy_mode():
+    import casadi as ca
+
+    try:  # NumPy calls on CasADi symbols return CasADi expressions, silently
+        ca.GlobalOptions.setNumpyMode(-1)
+    except AttributeError:  # pragma: no cover - older CasADi: the legacy behaviour is the only one
+        pass
+
+
+class IpoptModel:
+    """The CasADi/IPOPT form of a :class:`~uavcvx.blocks.nonconvex.NonconvexProblem`'s structure.
+
+    Built once for a scenario, an objective and a set of variables; each :meth:`solve` takes a
+    problem of that structure (its schedule, fixed trajectory or power, rate scale and start).
+
+    Parameters
+    ----------
+    prob : NonconvexProblem, any problem of the structure (its data is not kept)
+    options : dict, IPOPT settings (the ``[ipopt]`` profile by default)
+    """
+
+    def __init__(self, prob, options=None):
+        import casadi as ca
+
+        _numpy_mode()
+        t0 = time.perf_counter()
+        sc, iu = prob.sc, prob.iu
+        m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+        dim = prob.dim
+        self.structure = (prob.use_q, prob.use_p, prob.epi, dim)
+        d = prob.variable_scale()
+        z = ca.SX.sym("z", prob.size)
+        x = z * ca.DM(d)
+        # parameters: schedule (M*K*N), fixed positions (M*N*dim), fixed powers (M*N), rate scale
+        n_a, n_q, n_p = m * k * n, m * n * dim, m * n
+        par = ca.SX.sym("par", n_a + n_q + n_p + 1)
+        a = par[:n_a]
+        qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
+        pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
+        f_rate = par[-1]
+        eta = x[prob.size - 1] if prob.epi else None
+
+        # link SNRs s_mkn in the order (m, k, n): positions (M, N, dim) are stored row-major
+        mm, kk, nn = np.meshgrid(np.arange(m), np.arange(k), np.arange(n), indexing="ij")
+        mm, kk, nn = mm.ravel(), kk.ravel(), nn.ravel()
+        base = (mm * n + nn) * dim
+        xs, ys = qv[base.tolist()], qv[(base + 1).tolist()]
+        w = iu.users
+        u = (xs - ca.DM(w[kk, 0])) ** 2 + (ys - ca.DM(w[kk, 1])) ** 2          # [km^2]
+        h = qv[(base + 2).tolist()] * LENGTH_SCALE if dim == 3 else iu.altitude  # [m]
+        g = iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
+        s = pv[(mm * n + nn).tolist()] * g
+        # D_kn = 1 + sum_m s_mkn; D_mkn without UAV m; rates per link in bps/Hz
+        s_mat = ca.reshape(s, k * n, m)  # column j: UAV j's links over (k, n)
+        total = 1.0 + ca.sum2(s_mat)
+        r = ca.vertcat(*[(ca.log(total) - ca.log(total - s_mat[:, j])) for j in range(m)]) / np.log(2.0)
+        # R_k = (1/N) sum_{m,n} a_mkn r_mkn
+        import scipy.sparse as sp
+
+        pick = sp.csr_matrix((np.ones(m * k * n), (kk, np.arange(m * k * n))), shape=(k, m * k * n))
+        rates = ca.mtimes(ca.DM(pick), a * r) / n
+        self.rates_fn = ca.Function("rates", [z, par], [rates])
+
+        obj = prob.objective
+        if prob.epi:
+            fobj = -eta
+            cons = [f_rate * (rates - ca.DM(obj.scales(k)) * eta)]
+            lbg, ubg = [np.zeros(k)], [np.full(k, np.inf)]
+        elif obj.kind == "log":
+            fobj = -ca.sum1(ca.log(rates))
+            cons, lbg, ubg = [], [], []
+        else:
+            fobj = -ca.dot(ca.DM(obj.scales(k)), rates)
+            cons, lbg, ubg = [], [], []
+        from .nonconvex import NLP_MARGIN
+
+        unit = CONSTRAINT_UNIT
+
+        if prob.use_q:
+            qq = ca.reshape(qv, dim, m * n).T  # row (j * n + t), columns x, y[, h]
+            rows_a = np.array([j * n + t for j in range(m) for t in range(n - 1)], dtype=int)
+            step = qq[(rows_a + 1).tolist(), :2] - qq[rows_a.tolist(), :2]
+            s2 = (iu.max_step * (1 - NLP_MARGIN)) ** 2
+            scale = unit * s2
+            cons.append(ca.sum2(step**2) / scale)
+            lbg.append(np.full(len(rows_a), -np.inf))
+            ubg.append(np.full(len(rows_a), s2 / scale))
+            first = np.arange(m) * n
+            cons.append(ca.reshape((qq[first.tolist(), :] - qq[(first + n - 1).tolist(), :]).T, dim * m, 1))
+            lbg.append(np.zeros(dim * m))
+            ubg.append(np.zeros(dim * m))
+            if dim == 3:
+                climb = iu.max_climb * (1 - NLP_MARGIN)
+                fc = 1.0 / (unit * climb)
+                cons.append(fc * (qq[(rows_a + 1).tolist(), 2] - qq[rows_a.tolist(), 2]))
+                lbg.append(np.full(len(rows_a), -climb * fc))
+                ubg.append(np.full(len(rows_a), climb * fc))
+            pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+            if pairs and iu.d_min > 0:
+                ri = np.concatenate([i * n + np.arange(n) for i, _ in pairs])
+                rj = np.concatenate([j * n + np.arange(n) for _, j in pairs])
+                d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
+                scale = unit * d2
+                sep = qq[ri.tolist(), :] - qq[rj.tolist(), :]
+                cons.append(ca.sum2(sep**2) / scale)
+                lbg.append(np.full(len(ri), d2 / scale))
+                ubg.append(np.full(len(ri), np.inf))
+        gexpr = ca.vertcat(*cons) if cons else ca.SX(0, 1)
+        self.lbg = np.concatenate(lbg) if lbg else np.zeros(0)
+        self.ubg = np.concatenate(ubg) if ubg else np.zeros(0)
+        self.n_g = int(gexpr.shape[0])
+        #: the objective and constraints as functions of (z, parameters), for checks
+        self.f_fn = ca.Function("f", [z, par], [fobj])
+        self.g_fn = ca.Function("g", [z, par], [gexpr])
+        opts = dict(profile("ipopt"))
+        opts.update(options or {})
+        self.options = opts
+        self.solver = ca.nlpsol("uavcvx_block", "ipopt", {"x": z, "p": par, "f": fobj, "g": gexpr},
+                                {"ipopt": {**_QUIET, **opts}, "print_time": False, "error_on_fail": False})
+        self.sizes = (n_a, n_q, n_p)
+        self.d = d
+        self.build_time = time.perf_counter() - t0
+
+    def parameters(self, prob):
+        """The parameter vector of ``prob``: schedule, fixed positions and powers, rate scale."""
+        return np.concatenate([prob.a.ravel(), prob.q0.ravel(), prob.p0.ravel(),
+                               [prob.rate_scale * SLACK_UNIT / CONSTRAINT_UNIT if prob.epi else 1.0]])
+
+    def bounds(self, prob, z0, radius):
+        """Variable bounds (scaled): the altitude range, the power range, the trust-region box."""
+        lo = np.full(prob.size, -np.inf)
+        hi = np.full(prob.size, np.inf)
+        iu = prob.iu
+        if prob.use_q and prob.dim == 3:
+            from .nonconvex import NLP_MARGIN
+
+            span = iu.h_max - iu.h_min
+            lo[2:prob.nq:3] = (iu.h_min + NLP_MARGIN * span) / iu.max_climb
+            hi[2:prob.nq:3] = (iu.h_max - NLP_MARGIN * span) / iu.max_climb
+        if prob.use_p:
+            lo[prob.nq:prob.nq + prob.np_] = 0.0
+            hi[prob.nq:prob.nq + prob.np_] = 1.0
+        if radius is not None and np.isfinite(radius):
+            nv = prob.nq + prob.np_
+            lo[:nv] = np.maximum(lo[:nv], z0[:nv] - radius)
+            hi[:nv] = np.minimum(hi[:nv], z0[:nv] + radius)
+        # the start may sit a hair outside the altitude range (checked to a tolerance)
+        z0 = np.clip(z0, lo, hi)
+        return lo, hi, z0
+
+    def solve(self, prob, radius=None):
+        """Run IPOPT on ``prob`` from its current point; returns ``(x, info)``, ``x`` unscaled.
+
+        ``radius`` bounds every scaled variable to within ``radius`` of the start (steps of the
+        largest per-slot move for positions, units of P_max for powers); None: no box.
+        """
+        x0 = prob.pack()
+        if prob.epi:
+            x0[-1] = prob.eta0
+        z0 = x0 / self.d
+        lo, hi, z0 = self.bounds(prob, z0, radius)
+        res = self.solver(x0=z0, p=self.parameters(prob), lbx=lo, ubx=hi, lbg=self.lbg, ubg=self.ubg)
+        st = self.solver.stats()
+        raw = str(st.get("return_status", "unknown"))
+        z = np.asarray(res["x"]).ravel()
+        info = {"raw_status": raw, "status": map_status(IPOPT_STATUS, raw),
+                "nit": int(st.get("iter_count", -1)), "x": self.d * z,
+                "lam_g": np.asarray(res["lam_g"]).ravel(), "lam_x": np.asarray(res["lam_x"]).ravel(),
+                "z": z, "lbx": lo, "ubx": hi}
+        return info
+
+
+def model_rates(model, prob, x):
+    """``R_k`` [bps/Hz] of ``prob`` at unscaled ``x`` through the CasADi expression, shape (K,)."""
+    return np.asarray(model.rates_fn(x / model.d, model.parameters(prob))).ravel()
+
