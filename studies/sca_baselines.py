@@ -35,12 +35,13 @@ TIE = 1e-3
 def settings(quick):
     if quick:
         return {"layouts": 1, "uavs": [1, 2], "periods": [20.0], "max_iter": 5,
-                "nonconvex_max_iter": 3, "nonconvex_time_limit": 60.0}
+                "nonconvex_max_iter": 3, "nonconvex_time_limit": 60.0, "nlp_solver": "ipopt"}
     env = os.environ.get
     return {"layouts": int(env("SCA_BASELINES_LAYOUTS", 20)),
             "uavs": [int(x) for x in env("SCA_BASELINES_UAVS", "1,2,3").split(",")],
             "periods": [float(x) for x in env("SCA_BASELINES_PERIODS", "60,90,210").split(",")],
-            "max_iter": 60, "nonconvex_max_iter": 12, "nonconvex_time_limit": 120.0}
+            "max_iter": 60, "nonconvex_max_iter": 60, "nonconvex_time_limit": 120.0,
+            "nlp_solver": "ipopt"}
 
 
 def _cell_cases(s, m, t, group):
@@ -55,9 +56,10 @@ def _cell_cases(s, m, t, group):
             for pc in pcs:
                 out.append(c.case(lay, 6, m, t, "sca", backend="clarabel", power_control=pc,
                                   max_iter=s["max_iter"]))
-            out.append(c.case(lay, 6, m, t, "hybrid", max_iter=s["max_iter"]))
+            out.append(c.case(lay, 6, m, t, "hybrid", max_iter=s["max_iter"],
+                              options={"nlp_solver": s["nlp_solver"]}))
             out.append(c.case(lay, 6, m, t, "nonconvex", max_iter=s["nonconvex_max_iter"],
-                              options={"time_limit": s["nonconvex_time_limit"]}))
+                              options={"time_limit": s["nonconvex_time_limit"], "nlp_solver": s["nlp_solver"]}))
         elif group == "portfolio":
             out.append(c.case(lay, 6, m, t, "sca", init="portfolio", max_iter=s["max_iter"]))
         else:

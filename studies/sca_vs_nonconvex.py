@@ -28,9 +28,9 @@ TIE = 1e-3
 def settings(quick):
     if quick:
         return {"layouts": 2, "n_uavs": 2, "n_users": 6, "period": 20.0, "max_iter": 5,
-                "nonconvex_max_iter": 3, "time_limit": 60.0}
+                "nonconvex_max_iter": 3, "time_limit": 60.0, "nlp_solver": "ipopt"}
     return {"layouts": 50, "n_uavs": 2, "n_users": 6, "period": 40.0, "max_iter": 40,
-            "nonconvex_max_iter": 12, "time_limit": 300.0}
+            "nonconvex_max_iter": 40, "time_limit": 300.0, "nlp_solver": "ipopt"}
 
 
 def cases(quick):
@@ -39,8 +39,11 @@ def cases(quick):
     for lay in range(s["layouts"]):
         for key, meth, init in VARIANTS:
             it = s["nonconvex_max_iter"] if meth == "nonconvex" else s["max_iter"]
+            opts = {"time_limit": s["time_limit"]}
+            if meth in ("nonconvex", "hybrid"):
+                opts["nlp_solver"] = s["nlp_solver"]
             out.append(c.case(lay, s["n_users"], s["n_uavs"], s["period"], meth, init=init, max_iter=it,
-                              options={"time_limit": s["time_limit"]}, tags={"variant": key}))
+                              options=opts, tags={"variant": key}))
     return out, s
 
 
