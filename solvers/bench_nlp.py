@@ -1,0 +1,144 @@
+"""The non-convex blocks' NLP solvers side by side: IPOPT (CasADi, automatic derivatives)
+against SciPy trust-constr (the project's analytic derivatives), on the same block problems.
+
+    python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
+
+For each size and layout the state is taken after three sca iterations from the K-means + GA
+tour (a realistic BCD point); then each block (trajectory, power, joint) is solved once from it
+by each solver. Per call: build time (IPOPT: the CasADi model and its compiled solver, built
+once per run and reused by every later call), solve time, iterations, the solver's status, and
+the exact max-min rate of the returned point after the feasibility shortening (``back_to_feasible``).
+
+It also times one evaluation of the derivatives each solver needs per iteration at that point:
+CasADi's Lagrangian Hessian and constraint Jacobian (``ad_eval_s``) against the project's
+analytic rate Jacobian and Hessian blocks in NumPy (``analytic_eval_s``). That ratio bounds what
+the analytic derivatives could gain as CasADi callbacks: a callback would evaluate the same NumPy
+code, plus Python call overhead, at each IPOPT iteration.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+import uavcvx
+from uavcvx.blocks.nonconvex import (NonconvexJointBlock, NonconvexPowerBlock, NonconvexProblem,
+                                     NonconvexTrajectoryBlock)
+
+RESULTS = Path(__file__).resolve().parent / "results"
+GRID = [(2, 6, 180), (3, 6, 180), (3, 10, 400)]
+QUICK_GRID = [(2, 4, 40)]
+FIELDS = ["M", "K", "N", "layout", "block", "solver", "build_s", "solve_s", "iterations", "status",
+          "objective_start", "objective", "ad_eval_s", "analytic_eval_s"]
+BLOCKS = (("trajectory", NonconvexTrajectoryBlock, ("q",)), ("power", NonconvexPowerBlock, ("p",)),
+          ("joint", NonconvexJointBlock, ("q", "p")))
+
+
+def _eval_times(sc, q, p, a, variables, repeats=5):
+    """One evaluation of the per-iteration derivatives: CasADi (Hessian of the Lagrangian and
+    constraint Jacobian) and the analytic NumPy ones (rate Jacobian and Hessian blocks)."""
+    import casadi as ca
+
+    from uavcvx.blocks.ipopt import IpoptModel
+
+    prob = NonconvexProblem(sc, "min", a, q, p, variables)
+    model = IpoptModel(prob)
+    z = prob.pack(eta=prob.eta0) / model.d
+    par = model.parameters(prob)
+    lam = np.ones(model.n_g)
+    hl = model.solver.get_function("nlp_hess_l")
+    jg = model.solver.get_function("nlp_jac_g")
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        hl(z, par, 1.0, lam)
+        jg(z, par)
+    ad = (time.perf_counter() - t0) / repeats
+    x = prob.pack(eta=prob.eta0)
+    w = np.ones(sc.n_users)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        prob._cache_x = None  # a new point each time, as in the solver
+        prob.rate_jac(x)
+        prob.rate_hess(x, w)
+        for c in prob.constraints():
+            if hasattr(c, "jac"):
+                c.jac(x)
+    analytic = (time.perf_counter() - t0) / repeats
+    del ca
+    return ad, analytic
+
+
+def run(grid, layouts, out):
+    rows = []
+    for (m, k, n) in grid:
+        for lay in range(layouts):
+            sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=lay)
+            start = uavcvx.solve(sc, "sca", init="kmeans", max_iter=3)
+            q, p, a = start.trajectory, start.power, start.schedule
+            for name, cls, variables in BLOCKS:
+                if m == 1 and name != "trajectory":
+                    continue
+                ad, analytic = _eval_times(sc, q, p, a, variables)
+                for solver in ("ipopt", "trust-constr"):
+                    blk = cls(sc, "min", solver)
+                    t0 = time.perf_counter()
+                    value, res = blk.solve(q, p, a)
+                    total = time.perf_counter() - t0
+                    build = getattr(blk._ipopt, "build_time", 0.0) if solver == "ipopt" else res.build_time
+                    row = {"M": m, "K": k, "N": n, "layout": lay, "block": name, "solver": solver,
+                           "build_s": round(build, 4), "solve_s": round(total - build, 4),
+                           "iterations": res.iterations, "status": str(res.status),
+                           "objective_start": start.objective, "objective": res.objective,
+                           "ad_eval_s": ad, "analytic_eval_s": analytic}
+                    rows.append(row)
+                    print(f"M={m} K={k} N={n} layout {lay} {name:10s} {solver:12s} build {build:6.2f} s "
+                          f"solve {total - build:7.2f} s  it {res.iterations:4d} {str(res.status):15s} "
+                          f"{start.objective:.5f} -> {res.objective:.5f}", flush=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    return rows
+
+
+def report(rows):
+    from collections import defaultdict
+
+    g = defaultdict(list)
+    for r in rows:
+        g[(r["M"], r["K"], r["N"], r["block"])].append(r)
+    print("\n| M | K | N | block | calls | IPOPT solve [s] | trust-constr solve [s] | ratio | IPOPT build [s] "
+          "| IPOPT higher / lower / tie | IPOPT solved | AD / analytic eval |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for key, rs in g.items():
+        ip = [r for r in rs if r["solver"] == "ipopt"]
+        tc = [r for r in rs if r["solver"] == "trust-constr"]
+        ti, tt = np.median([r["solve_s"] for r in ip]), np.median([r["solve_s"] for r in tc])
+        hi = sum(a["objective"] > b["objective"] * (1 + 1e-6) for a, b in zip(ip, tc))
+        lo = sum(a["objective"] < b["objective"] * (1 - 1e-6) for a, b in zip(ip, tc))
+        ok = sum(r["status"] in ("optimal", "inaccurate") for r in ip)
+        ev = np.median([r["ad_eval_s"] / r["analytic_eval_s"] for r in ip])
+        print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(ip)} | {ti:.3f} | {tt:.3f} | {tt / ti:.1f} "
+              f"| {np.median([r['build_s'] for r in ip]):.2f} | {hi} / {lo} / {len(ip) - hi - lo} | {ok}/{len(ip)} "
+              f"| {ev:.2f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--layouts", type=int, default=5)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    grid = QUICK_GRID if args.quick else GRID
+    out = args.out or RESULTS / ("bench_nlp_quick.csv" if args.quick else "bench_nlp.csv")
+    rows = run(grid, 1 if args.quick else args.layouts, out)
+    report(rows)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
