@@ -90,15 +90,50 @@ def test_every_backend_failing_keeps_the_initial_point(monkeypatch):
     assert sol.objective == pytest.approx(sol.initial_objective, rel=1e-12)
 
 
-def test_schedule_solver_failure_falls_back(monkeypatch):
+@pytest.mark.parametrize("mode", ["raise", "time_limit"])
+def test_schedule_solver_failure_falls_back(monkeypatch, mode):
+    """The directly posed HiGHS LP fails: the schedule comes from Clarabel (CVXPY) instead; a
+    HiGHS time limit keeps the previous schedule (no time is left for another solver)."""
+    import highspy
+
+    real = highspy.Highs.run
+
+    def fake(self):
+        if mode == "raise":
+            raise RuntimeError("injected highs crash")
+        self.setOptionValue("time_limit", 1e-9)
+        return real(self)
+
+    monkeypatch.setattr(highspy.Highs, "run", fake)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    faults = _assert_safe(sc, sol, "injected" if mode == "raise" else "time_limit")
+    assert any(f["block"] == "schedule" for f in faults)
+    sched = [h["blocks"]["schedule"] for h in sol.history[1:]]
+    if mode == "raise":
+        assert all(s["fallback"]["backend"] == "clarabel" for s in sched)
+    else:
+        assert all("fallback" not in s for s in sched)
+
+
+def test_schedule_solver_failure_through_cvxpy_falls_back(monkeypatch):
     sc = _scenario()
     _patch_cvxpy(monkeypatch, {"HIGHS"}, "raise")
-    sol = uavcvx.solve(sc, "sca", max_iter=2)
-    faults = _assert_safe(sc, sol, "injected")
-    assert any(f["block"] == "schedule" for f in faults)
+    from uavcvx.blocks.scheduling import ScheduleBlock
+
+    blk = ScheduleBlock(sc, "min", "highs-cvxpy")
+    q = uavcvx.init.initial_trajectory(sc, "circle", np.random.default_rng(0))
+    a, res = blk.solve(q, np.full((sc.n_uavs, sc.n_slots), sc.p_max))
+    assert a is None and res.status == "error" and "injected" in res.extras["error"]
 
 
 def test_all_schedule_solvers_failing_still_feasible(monkeypatch):
+    import highspy
+
+    def crash(self):
+        raise RuntimeError("injected highs crash")
+
+    monkeypatch.setattr(highspy.Highs, "run", crash)
     sc = _scenario()
     _patch_cvxpy(monkeypatch, {"HIGHS", "CLARABEL", "SCS"}, "raise")
     sol = uavcvx.solve(sc, "static", max_iter=2)

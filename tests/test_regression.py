@@ -8,6 +8,12 @@ relative; a deliberate change of behaviour updates them and says so in its commi
 The nonconvex and hybrid pins were updated when IPOPT became their default NLP solver and the
 nonconvex fallback became NLP-only (8 of 9 nonconvex pins rose, by up to 26 %; the hybrid pins
 rose or moved by under 1e-7 relative); each new value reproduced exactly on two runs.
+
+The ten max-min pins of M = 2, 3 were updated again when the schedule LP came to be posed
+directly for HiGHS (highspy) instead of through CVXPY: the LP and its optimum are the same, but
+it is degenerate and HiGHS returns another optimal vertex, so the BCD path differs (moves from
+-0.4 % to +5.7 %; over 20 random sca runs the final objectives tied within 0.1 % on 15, median
+difference +0.002 %).
 """
 import pytest
 
@@ -15,8 +21,8 @@ import uavcvx
 
 PINNED = {
     ('static', 'min', 1): 1.6571451602656146,
-    ('static', 'min', 2): 1.4692859040919253,
-    ('static', 'min', 3): 2.121593816864182,
+    ('static', 'min', 2): 1.5515170499867699,
+    ('static', 'min', 3): 2.1579515277208117,
     ('static', 'mean', 1): 2.1720676149796265,
     ('static', 'mean', 2): 2.4937194159403946,
     ('static', 'mean', 3): 3.1663431172583536,
@@ -24,8 +30,8 @@ PINNED = {
     ('static', 'pf', 2): 3.0466634083701907,
     ('static', 'pf', 3): 4.227113781073852,
     ('circular', 'min', 1): 1.7328738668681416,
-    ('circular', 'min', 2): 0.8574688474954743,
-    ('circular', 'min', 3): 0.9935155497862757,
+    ('circular', 'min', 2): 0.8574724432816545,
+    ('circular', 'min', 3): 0.9935324271408676,
     ('circular', 'mean', 1): 2.15073407540282,
     ('circular', 'mean', 2): 1.2648159221012851,
     ('circular', 'mean', 3): 1.351146719345733,
@@ -33,8 +39,8 @@ PINNED = {
     ('circular', 'pf', 2): -0.027026419168497184,
     ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206618099,
-    ('sca', 'min', 2): 1.7675397910979962,
-    ('sca', 'min', 3): 2.4005731698680197,
+    ('sca', 'min', 2): 1.7675220657115915,
+    ('sca', 'min', 3): 2.392831042841795,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
     ('sca', 'mean', 3): 3.5938670090672376,
@@ -42,8 +48,8 @@ PINNED = {
     ('sca', 'pf', 2): 3.3017001183711687,
     ('sca', 'pf', 3): 4.471061213295553,
     ('nonconvex', 'min', 1): 1.7335796092494304,
-    ('nonconvex', 'min', 2): 2.018849640894127,
-    ('nonconvex', 'min', 3): 2.546462868981053,
+    ('nonconvex', 'min', 2): 2.1344705412131453,
+    ('nonconvex', 'min', 3): 2.5914282056669147,
     ('nonconvex', 'mean', 1): 2.491806564708998,
     ('nonconvex', 'mean', 2): 2.5684442857297247,
     ('nonconvex', 'mean', 3): 3.5975820097747704,
@@ -51,8 +57,8 @@ PINNED = {
     ('nonconvex', 'pf', 2): 3.389133881605359,
     ('nonconvex', 'pf', 3): 4.513023276497907,
     ('hybrid', 'min', 1): 1.7356466199712761,
-    ('hybrid', 'min', 2): 2.23866531208778,
-    ('hybrid', 'min', 3): 2.628406674366516,
+    ('hybrid', 'min', 2): 2.238681896668568,
+    ('hybrid', 'min', 3): 2.6177960318338305,
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446907528192,
     ('hybrid', 'mean', 3): 3.59763336754855,

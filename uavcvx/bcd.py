@@ -181,13 +181,20 @@ class BCDDriver:
         record.update(accepted=False, surrogate=float("nan"))
         return record, False
 
+    def remaining(self):
+        """Seconds left of ``time_limit`` (None without one)."""
+        if self.time_limit is None:
+            return None
+        return self.time_limit - (time.perf_counter() - self.t_start)
+
     def _schedule_step(self, state, faults):
-        a_new, res = self.schedule.solve(state["q"], state["p"])
+        a_new, res = self.schedule.solve(state["q"], state["p"], time_limit=self.remaining())
         rec = res.to_dict()
         if a_new is None:
             faults.append({"block": "schedule", "backend": res.backend, "status": res.status,
                            "error": res.extras.get("error", ""), "action": "kept previous"})
-            if res.backend not in ("clarabel", "assignment"):  # the assignment cannot fail
+            out_of_time = res.status is Status.TIME_LIMIT or (self.remaining() is not None and self.remaining() <= 0)
+            if res.backend not in ("clarabel", "assignment") and not out_of_time:  # the assignment cannot fail
                 alt = ScheduleBlock(self.sc, self.objective, "clarabel")
                 a_new, res = alt.solve(state["q"], state["p"])
                 rec["fallback"] = res.to_dict()

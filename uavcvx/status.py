@@ -10,7 +10,7 @@ from __future__ import annotations
 from enum import Enum
 
 __all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS",
-           "IPOPT_STATUS", "BACKEND_TABLES", "map_status"]
+           "IPOPT_STATUS", "HIGHS_STATUS", "BACKEND_TABLES", "map_status"]
 
 
 class Status(str, Enum):
@@ -118,6 +118,29 @@ IPOPT_STATUS = {
 }
 
 
+#: HiGHS's model statuses (``Highs.getModelStatus().name``), for the directly posed schedule
+#: LP. Only an optimal LP's point is used.
+HIGHS_STATUS = {
+    "kOptimal": Status.OPTIMAL,
+    "kInfeasible": Status.INFEASIBLE,
+    "kUnboundedOrInfeasible": Status.INFEASIBLE,
+    "kUnbounded": Status.UNBOUNDED,
+    "kTimeLimit": Status.TIME_LIMIT,
+    "kIterationLimit": Status.ITERATION_LIMIT,
+    "kInterrupt": Status.INTERRUPTED,
+    "kHighsInterrupt": Status.INTERRUPTED,
+    "kMemoryLimit": Status.ERROR,
+    "kSolveError": Status.ERROR,
+    "kModelError": Status.ERROR,
+    "kLoadError": Status.ERROR,
+    "kPresolveError": Status.ERROR,
+    "kPostsolveError": Status.ERROR,
+    "kModelEmpty": Status.ERROR,
+    "kUnknown": Status.ERROR,
+    "kNotset": Status.ERROR,
+}
+
+
 #: Which table maps each backend's statuses: ``(backend, how it is called) -> table``. HiGHS
 #: (the schedule LP), SCS and Clarabel inside CVXPY report CVXPY's statuses, which CVXPY has
 #: already mapped from the solver's own; Clarabel's directly assembled programs, OSQP's
@@ -127,6 +150,7 @@ BACKEND_TABLES = {
     ("clarabel", "direct"): CLARABEL_STATUS,
     ("scs", "cvxpy"): CVXPY_STATUS,
     ("highs", "cvxpy"): CVXPY_STATUS,
+    ("highs", "direct"): HIGHS_STATUS,
     ("osqp", "direct"): OSQP_STATUS,
     ("trust-constr", "direct"): TRUST_CONSTR_STATUS,
     ("ipopt", "casadi"): IPOPT_STATUS,

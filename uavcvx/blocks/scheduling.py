@@ -23,10 +23,10 @@ from ..gateway import solve_cvxpy
 from ..errors import OptionsError
 from .base import BlockResult
 
-__all__ = ["ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
+__all__ = ["ScheduleBlock", "maxmin_lp", "optimize_schedule", "integer_schedule", "binary_schedule",
            "subslot_timetable", "clean_schedule"]
 
-_LP_SOLVERS = ("highs", "clarabel")
+_LP_SOLVERS = ("highs", "highs-cvxpy", "clarabel")
 
 
 #: Largest M K N for which the scheduling problem is built once with a rates parameter.
@@ -50,10 +50,12 @@ class ScheduleBlock:
     ----------
     scenario : Scenario
     objective : str or Objective (:mod:`uavcvx.objectives`)
-    solver : {"auto", "highs", "clarabel", "assignment"}
+    solver : {"auto", "highs", "highs-cvxpy", "clarabel", "assignment"}
         "auto": the objective's choice (:meth:`~uavcvx.objectives.Objective.schedule_solver`):
         the per-slot assignment for the linear kinds (exact and integral), HiGHS for the
-        epigraph kinds, Clarabel for "pf" (exponential cones).
+        epigraph kinds, Clarabel for "pf" (exponential cones). "highs": the epigraph LP
+        assembled directly for HiGHS (highspy; :func:`maxmin_lp`), with only the links that
+        carry rate; "highs-cvxpy": the same LP through CVXPY (the reference).
 
     Notes
     -----
@@ -72,10 +74,12 @@ class ScheduleBlock:
         if solver == "assignment" and obj.assignment_weights(scenario.n_users) is None:
             raise OptionsError(f"schedule solver: 'assignment' is exact only for linear objectives "
                                f"(mean, weighted-sum), not {obj.name!r}")
-        if obj.kind == "log" and solver == "highs":
+        if obj.kind == "log" and solver in ("highs", "highs-cvxpy"):
             raise OptionsError(f"schedule solver: 'highs' solves LPs only; objective {obj.name!r} needs clarabel")
         if solver == "auto":
             solver = obj.schedule_solver()
+        if solver == "highs" and not obj.epigraph:  # the direct LP is the epigraph form
+            solver = "highs-cvxpy"
         self.scenario = scenario
         self.objective = obj
         self.solver = solver
@@ -107,16 +111,37 @@ class ScheduleBlock:
         self.build_time = time.perf_counter() - t0
 
     # ---------------------------------------------------------------- solve
-    def solve_rates(self, rate_array):
-        """Optimal schedule (M, K, N) for given link rates (M, K, N) [bps/Hz], and a BlockResult."""
+    def solve_rates(self, rate_array, time_limit=None):
+        """Optimal schedule (M, K, N) for given link rates (M, K, N) [bps/Hz], and a BlockResult.
+
+        ``time_limit`` [s] bounds the LP solver's time (direct HiGHS only)."""
         r = np.maximum(np.asarray(rate_array, dtype=float), 0.0)
         if self.solver == "assignment":
             return self._solve_assignment(r)
+        if self.solver == "highs":
+            return self._solve_highs(r, time_limit)
         return self._solve_cvxpy(r)
 
-    def solve(self, trajectory, power):
+    def solve(self, trajectory, power, time_limit=None):
         """Optimal schedule for a trajectory (M, N, 2) [m] and power (M, N) [W]."""
-        return self.solve_rates(channel.rates(self.scenario, trajectory, power))
+        return self.solve_rates(channel.rates(self.scenario, trajectory, power), time_limit)
+
+    def _solve_highs(self, r, time_limit=None):
+        t0 = time.perf_counter()
+        m, k, n = r.shape
+        a, info = maxmin_lp(r, self.objective.scales(k), time_limit=time_limit)
+        extras = {"raw_status": info["raw_status"], "error": info.get("error", ""),
+                  "links": info["links"]}
+        if a is None:
+            return None, BlockResult("schedule", "highs", status=info["status"], found=False,
+                                     build_time=info["build_time"], solve_time=info["solve_time"],
+                                     extras=extras)
+        a = clean_schedule(a)
+        ur = np.einsum("mkn,mkn->k", a, r) / n
+        return a, BlockResult("schedule", "highs", status=info["status"], found=True,
+                              objective=self.objective.value(ur), build_time=info["build_time"],
+                              solve_time=info["solve_time"], iterations=info["iterations"],
+                              extras=extras)
 
     def _solve_assignment(self, r):
         t0 = time.perf_counter()
@@ -146,7 +171,7 @@ class ScheduleBlock:
                 self._build()
             self._rates.value = rr
         build = time.perf_counter() - t0
-        att = solve_cvxpy(self._problem, self.solver)
+        att = solve_cvxpy(self._problem, "highs" if self.solver == "highs-cvxpy" else self.solver)
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
         if not att.found:
             return None, BlockResult("schedule", self.solver, status=att.status, found=False,
@@ -158,6 +183,116 @@ class ScheduleBlock:
                               objective=self.objective.value(ur),
                               build_time=build, solve_time=att.solve_time,
                               iterations=att.iterations, extras=extras)
+
+
+_highs_quiet_done = False
+
+#: Above this many links (LP columns) the direct LP is solved by HiGHS's interior-point method
+#: with crossover (a vertex, as simplex gives) instead of HiGHS's default (dual simplex). Measured
+#: at one BCD point each (2 cores, loaded): M = 5, K = 20, N = 400 (40 000 links) simplex 2.5 s,
+#: IPM 5.9 s; M = 10, K = 50, N = 400 (200 000 links) simplex over 120 s (its time limit), IPM
+#: with crossover 21.6 s, without 26.3 s.
+HIGHS_IPM_MIN_LINKS = 50_000
+
+
+def maxmin_lp(r, scales, time_limit=None, options=None):
+    """The epigraph schedule LP ``max eta s.t. sum_{m,n} r_mkn a_mkn >= c_k eta N``, the per-UAV
+    and per-user slot sums at most 1, ``0 <= a <= 1``, posed directly for HiGHS.
+
+    Only links with a positive rate are variables: a link of zero rate adds nothing to any
+    user's rate and only uses up capacity, so fixing it at zero keeps an optimum (exact). The
+    rates are scaled to a largest value of 1 (the argmax is unchanged).
+
+    Parameters
+    ----------
+    r : ndarray (M, K, N), link rates [bps/Hz], non-negative
+    scales : ndarray (K,), the objective's ``c_k`` (ones for max-min, the weights for weighted-min)
+    time_limit : float [s] or None, HiGHS's own time limit (the ``[highs]`` profile's by default)
+    options : dict, further HiGHS options (the ``[highs]`` profile by default)
+
+    Returns
+    -------
+    schedule : ndarray (M, K, N) or None
+    info : dict with ``status`` (:data:`uavcvx.status.HIGHS_STATUS`), ``raw_status``,
+        ``iterations``, ``links`` (variables), ``build_time`` and ``solve_time`` [s]
+    """
+    global _highs_quiet_done
+    import highspy
+
+    from ..gateway import _quiet_stdout_fd
+    from ..profiles import profile
+    from ..status import HIGHS_STATUS, Status, map_status
+
+    t0 = time.perf_counter()
+    m, k, n = r.shape
+    live = np.flatnonzero(r.ravel() > 0)            # flat (m, k, n) indices of links with rate
+    mm, kk, nn = np.unravel_index(live, r.shape)
+    nl = live.size
+    top = float(r.max()) if nl else 1.0
+    val = r.ravel()[live] / top
+    # rows: K user-rate rows, then M N per-UAV slot sums, then K N per-user slot sums
+    rows = np.concatenate([kk, k + mm * n + nn, k + m * n + kk * n + nn])
+    cols = np.tile(np.arange(nl), 3)
+    vals = np.concatenate([val, np.ones(nl), np.ones(nl)])
+    c = np.asarray(scales, dtype=float)
+    rows = np.concatenate([rows, np.arange(k)])      # the eta column: -c_k in the rate rows
+    cols = np.concatenate([cols, np.full(k, nl)])
+    vals = np.concatenate([vals, -c])
+    n_rows = k + m * n + k * n
+    a_mat = sp.csc_matrix((vals, (rows, cols)), shape=(n_rows, nl + 1))
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = nl + 1, n_rows
+    lp.col_cost_ = np.r_[np.zeros(nl), 1.0]
+    lp.col_lower_ = np.zeros(nl + 1)
+    lp.col_upper_ = np.r_[np.ones(nl), highspy.kHighsInf]
+    lp.row_lower_ = np.r_[np.zeros(k), np.full(m * n + k * n, -highspy.kHighsInf)]
+    lp.row_upper_ = np.r_[np.full(k, highspy.kHighsInf), np.ones(m * n + k * n)]
+    lp.sense_ = highspy.ObjSense.kMaximize
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = a_mat.indptr
+    lp.a_matrix_.index_ = a_mat.indices
+    lp.a_matrix_.value_ = a_mat.data
+    if not _highs_quiet_done:  # HiGHS prints a banner once per process, at its first instance
+        with _quiet_stdout_fd():
+            h = highspy.Highs()
+        _highs_quiet_done = True
+    else:
+        h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    opts = dict(profile("highs"))
+    if nl > HIGHS_IPM_MIN_LINKS:
+        opts.update(solver="ipm", run_crossover="on")
+    opts.update(options or {})
+    if time_limit is not None:
+        opts["time_limit"] = max(min(float(opts.get("time_limit", np.inf)), float(time_limit)), 1e-3)
+    for key, v in opts.items():
+        h.setOptionValue(key, v)
+    h.passModel(lp)
+    build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    try:
+        h.run()
+    except Exception as exc:  # noqa: BLE001 - a backend failure is a status, not a crash
+        return None, {"status": Status.ERROR, "raw_status": "exception", "error": str(exc),
+                      "iterations": -1, "links": nl, "build_time": build,
+                      "solve_time": time.perf_counter() - t1}
+    solve_time = time.perf_counter() - t1
+    raw = h.getModelStatus().name
+    status = map_status(HIGHS_STATUS, raw)
+    info = h.getInfo()
+    its = int(info.simplex_iteration_count) + int(info.ipm_iteration_count)
+    out = {"status": status, "raw_status": raw, "iterations": its, "links": nl, "build_time": build,
+           "solve_time": solve_time}
+    sol = h.getSolution()
+    if status is not Status.OPTIMAL or not sol.value_valid:
+        return None, out
+    x = np.asarray(sol.col_value)[:nl]
+    if not np.all(np.isfinite(x)):
+        out["error"] = "non-finite point"
+        return None, out
+    a = np.zeros(r.size)
+    a[live] = np.clip(x, 0.0, 1.0)
+    return a.reshape(r.shape), out
 
 
 def optimize_schedule(scenario, trajectory, power=None, objective="min", solver="auto"):
