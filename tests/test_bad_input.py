@@ -222,3 +222,33 @@ def test_bad_per_call_solver_options_refused(block, model):
         cls(sc, "min", model=model).solve(q, p, a, radius, options={"max_iters": 5})
     with pytest.raises(uavcvx.OptionsError, match="tol_feas must be a float"):
         cls(sc, "min", model=model).solve(q, p, a, radius, options={"tol_feas": "tight"})
+
+
+def test_a_scenario_too_large_for_memory_is_refused_with_its_size():
+    """Two million slots: the solve refuses before building anything (no process abort)."""
+    from uavcvx.errors import OptionsError
+
+    sc = uavcvx.Scenario.random(3, 3, 1_000_000.0, rng=1)
+    assert sc.n_slots == 2_000_000
+    with pytest.raises(OptionsError, match=r"too large.*N = 2000000.*GB"):
+        uavcvx.solve(sc)
+    with pytest.raises(OptionsError, match="too large"):
+        uavcvx.solve(sc, "nonconvex")
+
+
+def test_memory_limit_option():
+    from uavcvx.errors import OptionsError
+    from uavcvx.sizing import estimate_memory
+
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=1)
+    need = estimate_memory(sc, "sca") / 1e9
+    with pytest.raises(OptionsError, match="memory_limit=0.1 GB"):
+        uavcvx.solve(sc, max_iter=1, memory_limit=0.1)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=1, memory_limit=2 * need)
+    assert uavcvx.check(sc, sol).ok
+    # the NLP needs more per link than sca, and grows with M
+    big = uavcvx.Scenario.random(4, 3, 10.0, side=800.0, rng=1)
+    assert estimate_memory(big, "nonconvex") > estimate_memory(big, "sca")
+    for bad in (0, -1.0, "4", True):
+        with pytest.raises(OptionsError, match="memory_limit"):
+            uavcvx.solve(sc, max_iter=1, memory_limit=bad)

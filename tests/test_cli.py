@@ -42,6 +42,7 @@ def test_cli_nonconvex_with_each_nlp_solver(nlp, tmp_path, capsys):
 
 @pytest.mark.parametrize("args,needle", [
     (["solve", "--nlp-solver", "fmincon"], "invalid choice"),
+    (["solve", "--memory-limit", "0.01"], "too large"),
     (["solve", "missing.toml"], "does not exist"),
     (["solve", "--method", "nope"], "invalid choice"),
     (["solve", "--objective", "max"], "invalid choice"),

@@ -128,3 +128,22 @@ def test_large_instance_path_same_lp(objective, monkeypatch):
         a, r = blk.solve(traj, p)
         assert r.found and r.objective == pytest.approx(r_ref.objective, rel=1e-6)
         assert uavcvx.check(sc, trajectory=traj, power=p, schedule=a).ok
+
+
+@pytest.mark.parametrize("objective", ["min", "weighted-min"])
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_direct_highs_lp_equals_the_cvxpy_lp(objective, m):
+    """The directly posed HiGHS LP and the CVXPY one have the same optimum (two formulations of
+    one program), also with many zero-rate links left out of the direct one."""
+    from uavcvx.blocks.scheduling import ScheduleBlock
+
+    rng = np.random.default_rng(m)
+    sc = uavcvx.Scenario.random(5, m, 10.0, side=800.0, rng=m, weights=[1.0, 2.0, 1.0, 3.0, 1.5])
+    r = rng.uniform(0.0, 3.0, (m, 5, sc.n_slots))
+    r[rng.uniform(size=r.shape) < 0.4] = 0.0
+    a1, res1 = ScheduleBlock(sc, objective, "highs").solve_rates(r)
+    a2, res2 = ScheduleBlock(sc, objective, "highs-cvxpy").solve_rates(r)
+    assert res1.backend == "highs" and res1.extras["links"] == int(np.sum(r > 0))
+    assert res1.objective == pytest.approx(res2.objective, rel=1e-7)
+    assert np.all(a1[r <= 0] == 0)
+    assert np.all(a1.sum(axis=1) <= 1 + 1e-9) and np.all(a1.sum(axis=0) <= 1 + 1e-9)

@@ -444,7 +444,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None) -> Solution:
+          nlp_solver=None, memory_limit=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -493,6 +493,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
+    memory_limit : float [GB], optional
+        Refuse (OptionsError, naming the size) a scenario whose estimated memory need
+        (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
         iteration's typed record (:class:`uavcvx.records.IterationRecord`; ``record.start``
@@ -531,6 +534,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
 
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
+    from .sizing import check_size
+
+    n_starts = 1
+    if isinstance(init, str) and init == "portfolio":
+        from .portfolio import PORTFOLIO
+
+        n_starts = len(PORTFOLIO)
+    check_size(scenario, method, n_starts, memory_limit)
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
@@ -539,7 +550,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         init = "static" if method == "static" else "circle"
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
-                  window=window, nlp_solver=nlp_solver)
+                  window=window, nlp_solver=nlp_solver, memory_limit=memory_limit)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:

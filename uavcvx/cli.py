@@ -44,6 +44,8 @@ def _parser():
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
+    s.add_argument("--memory-limit", type=float, default=None,
+                   help="GB; refuse a scenario whose estimated memory need is above it (default: the memory available)")
     s.add_argument("-v", "--verbose", action="store_true",
                    help="print one line per BCD iteration as it happens (on stderr)")
     s.add_argument("--out", help="write the solution as JSON")
@@ -155,6 +157,7 @@ def _run(args) -> int:
                     backend=args.backend, power_control=not args.no_power_control,
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
+                    memory_limit=args.memory_limit,
                     callback=progress)
     finally:
         progress.close()
