@@ -25,7 +25,7 @@ from .records import IterationRecord
 from .status import Status
 from .channel import with_altitude
 from .init import INITS, START_CHOICES, initial_altitude, initial_trajectory
-from .profiles import profile
+from .profiles import TIME_LIMIT_KEYS, profile
 from .scenario import Scenario, as_rng
 from .solution import Solution
 
@@ -123,6 +123,16 @@ class BCDDriver:
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
                 break
+            rem = self.remaining()
+            if rem is not None:
+                if rem <= 0:  # out of time: keep the previous value, try nothing more
+                    faults.append({"block": kind, "backend": backend, "status": Status.TIME_LIMIT,
+                                   "error": "time_limit reached", "action": "kept previous"})
+                    break
+                key = TIME_LIMIT_KEYS.get(backend)
+                if key and rem < float(profile(backend).get(key, np.inf)):
+                    # the solver's own time limit: what is left of the solve's
+                    options = dict(options or {}, **{key: max(rem, 0.01)})
             value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
             if res.status is Status.INTERRUPTED:
                 interrupt.request()

@@ -18,7 +18,7 @@ else:  # pragma: no cover
 
 from .errors import OptionsError
 
-__all__ = ["DEFAULT_PROFILES", "profile", "profiles_path", "check_settings"]
+__all__ = ["DEFAULT_PROFILES", "TIME_LIMIT_KEYS", "profile", "profiles_path", "check_settings"]
 
 DEFAULT_PROFILES = {
     "clarabel": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 100,
@@ -35,6 +35,12 @@ DEFAULT_PROFILES = {
     "ipopt": {"tol": 1e-7, "acceptable_tol": 1e-5, "max_iter": 300, "mu_init": 1e-4,
               "bound_push": 1e-8, "bound_frac": 1e-8, "max_wall_time": 120.0},
 }
+
+#: The setting that bounds each backend's time [s]; the BCD driver lowers it to what is left of
+#: ``solve(time_limit=...)``. IPOPT's is fixed when its model is compiled and trust-constr has
+#: none, so the non-convex blocks are bounded only by their own iteration limits.
+TIME_LIMIT_KEYS = {"clarabel": "time_limit", "osqp": "time_limit", "scs": "time_limit_secs",
+                   "highs": "time_limit"}
 
 _cache: dict | None = None
 

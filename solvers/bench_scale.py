@@ -1,0 +1,169 @@
+"""Scale: sca on large networks, and the time per BCD iteration against M, K and N.
+
+    python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
+                                  [--out solvers/results/bench_scale.csv]
+
+``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
+N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027). Each solve runs
+in its own process, so ``peak_mb`` is that process's peak resident memory.
+
+``slopes``: three one-factor sweeps around M = 3, K = 10, N = 200 (N in 100-800, K in 5-40,
+M in 1-8), sca from the given start for 4 iterations; the time per iteration is the BCD loop's
+time (history) divided by the iterations. Fits log-log slopes and draws them.
+
+Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+FIELDS = ["part", "M", "K", "N", "method", "init", "max_iter", "objective", "static_objective",
+          "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error"]
+TARGETS = [(5, 20, 400), (10, 50, 400), (10, 100, 400)]
+QUICK_TARGETS = [(2, 6, 40)]
+BASE = (3, 10, 200)
+SWEEPS = {"N": [100, 200, 400, 800], "K": [5, 10, 20, 40], "M": [1, 2, 4, 8]}
+QUICK_SWEEPS = {"N": [20, 40], "K": [3, 6], "M": [1, 2]}
+
+_CHILD = r"""
+import json, resource, sys, time
+from collections import defaultdict
+import uavcvx
+m, k, n, method, init, max_iter = json.loads(sys.argv[1])
+sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=2027)
+t = time.perf_counter()
+sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter)
+dt = time.perf_counter() - t
+blocks = defaultdict(float)
+for h in sol.history[1:]:
+    for b, r in (h.get("blocks") or {}).items():
+        for a in r.get("attempts", [r]):
+            blocks[b] += a.get("build_time", 0.0) + a.get("solve_time", 0.0)
+loop = sol.history[-1]["time"] - sol.history[0]["time"]
+print(json.dumps({"objective": sol.objective, "time_s": dt, "init_s": sol.history[0]["time"],
+                  "iterations": sol.iterations,
+                  "s_per_iteration": loop / max(sol.iterations, 1),
+                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                  "feasible": bool(uavcvx.check(sc, sol).ok),
+                  "blocks_s": {b: round(v, 2) for b, v in blocks.items()}}))
+"""
+
+
+def _run(m, k, n, method, init, max_iter, timeout=3600):
+    proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps([m, k, n, method, init, max_iter])],
+                          capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        return {"error": (proc.stderr.strip().splitlines() or ["exit %d" % proc.returncode])[-1]}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _done(path):
+    if not path.exists():
+        return set()
+    with path.open() as fh:
+        return {(r["part"], int(r["M"]), int(r["K"]), int(r["N"]), r["method"], r["init"], int(r["max_iter"]))
+                for r in csv.DictReader(fh)}
+
+
+def _append(path, row):
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def _case(path, part, m, k, n, method, init, max_iter, extra=None):
+    key = (part, m, k, n, method, init, max_iter)
+    if key in _done(path):
+        return
+    res = _run(m, k, n, method, init, max_iter)
+    row = {"part": part, "M": m, "K": k, "N": n, "method": method, "init": init, "max_iter": max_iter,
+           **{f: res.get(f, "") for f in FIELDS if f in res}, **(extra or {})}
+    if isinstance(row.get("blocks_s"), dict):
+        row["blocks_s"] = json.dumps(row["blocks_s"])
+    row["error"] = res.get("error", "")
+    _append(path, row)
+    print({k_: row[k_] for k_ in ("part", "M", "K", "N", "method", "init") if k_ in row},
+          {f: res.get(f) for f in ("objective", "time_s", "iterations", "s_per_iteration", "peak_mb",
+                                   "feasible", "error") if f in res}, flush=True)
+
+
+def run(parts, quick, init, out):
+    targets = QUICK_TARGETS if quick else TARGETS
+    sweeps = QUICK_SWEEPS if quick else SWEEPS
+    if "targets" in parts:
+        for (m, k, n) in targets:
+            _case(out, "targets", m, k, n, "static", "static", 60)
+            _case(out, "targets", m, k, n, "sca", init, 60)
+    if "slopes" in parts:
+        for var, values in sweeps.items():
+            for v in values:
+                m, k, n = BASE if not quick else (2, 4, 40)
+                m, k, n = {"M": (v, k, n), "K": (m, v, n), "N": (m, k, v)}[var]
+                _case(out, f"slope_{var}", m, k, n, "sca", init, 4)
+
+
+def report(out):
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    print("\n| M | K | N | method | init | objective | time [s] | iterations | s / iteration | peak [MB] | feasible |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if r["part"] == "targets":
+            print(f"| {r['M']} | {r['K']} | {r['N']} | {r['method']} | {r['init']} | {float(r['objective'] or 'nan'):.4f} "
+                  f"| {float(r['time_s'] or 'nan'):.1f} | {r['iterations']} | {float(r['s_per_iteration'] or 'nan'):.2f} "
+                  f"| {float(r['peak_mb'] or 'nan'):.0f} | {r['feasible']} {r['error']} |")
+    slopes = {}
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
+    for ax, var in zip(axes, ("N", "K", "M")):
+        pts = [(float(r[var]), float(r["s_per_iteration"])) for r in rows
+               if r["part"] == f"slope_{var}" and r["s_per_iteration"]]
+        if len(pts) < 2:
+            continue
+        x, y = np.array(pts).T
+        slope, icpt = np.polyfit(np.log(x), np.log(y), 1)
+        slopes[var] = slope
+        ax.loglog(x, y, "o-")
+        ax.loglog(x, np.exp(icpt) * x**slope, "k--", lw=1, label=f"slope {slope:.2f}")
+        ax.set_xlabel(var)
+        ax.set_ylabel("s per BCD iteration")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out.with_suffix(".png"), dpi=110)
+    print("\n| sweep | points | fitted slope (log time per iteration / log size) |")
+    print("|---|---|---|")
+    for var, s in slopes.items():
+        print(f"| {var} | {sum(r['part'] == f'slope_{var}' for r in rows)} | {s:.2f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--parts", default="targets,slopes")
+    ap.add_argument("--init", default="kmeans", help="sca's start (default kmeans; 'portfolio' is the package default)")
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+    out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    run(args.parts.split(","), args.quick, args.init, out)
+    report(out)
+    print(f"wrote {out}, {out.with_suffix('.png')}")
+
+
+if __name__ == "__main__":
+    main()
