@@ -2,6 +2,12 @@
 against SciPy trust-constr (the project's analytic derivatives), on the same block problems.
 
     python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
+    python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3]
+
+``--end-to-end``: whole solves side by side, per layout one after the other in one process
+(K = 6, T = 90 s): ``nonconvex`` (IPOPT) and ``nonconvex`` (trust-constr) from the K-means + GA
+tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
+most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``).
 
 For each size and layout the state is taken after three sca iterations from the K-means + GA
 tour (a realistic BCD point); then each block (trajectory, power, joint) is solved once from it
@@ -127,12 +133,57 @@ def report(rows):
               f"| {ev:.2f} |")
 
 
+E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps"]
+E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
+                ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
+                ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}))
+
+
+def end_to_end(layouts, uavs, out):
+    rows = []
+    for m in uavs:
+        for lay in range(layouts):
+            sc = uavcvx.Scenario.random(6, m, 90.0, rng=lay)
+            for name, method, kw in E2E_VARIANTS:
+                t0 = time.perf_counter()
+                sol = uavcvx.solve(sc, method, max_iter=60, **kw)
+                dt = time.perf_counter() - t0
+                sca_steps = sum(1 for h in sol.history[1:] for b in ("trajectory", "power")
+                                if (h.get("blocks") or {}).get(b, {}).get("accepted")
+                                and h["blocks"][b]["accepted_backend"] in ("clarabel", "scs", "osqp"))
+                row = {"M": m, "layout": lay, "variant": name, "objective": sol.objective, "time_s": dt,
+                       "iterations": sol.iterations, "sca_steps": sca_steps if method == "nonconvex" else ""}
+                rows.append(row)
+                print(row, flush=True)
+    with out.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=E2E_FIELDS)
+        w.writeheader()
+        w.writerows(rows)
+    print("\n| M | variant | layouts | median objective | median time [s] | time / sca (kmeans), median |")
+    print("|---|---|---|---|---|---|")
+    for m in uavs:
+        ref = {r["layout"]: r["time_s"] for r in rows if r["M"] == m and r["variant"] == "sca (kmeans)"}
+        for name, _, _ in E2E_VARIANTS:
+            rs = [r for r in rows if r["M"] == m and r["variant"] == name]
+            ratio = np.median([r["time_s"] / ref[r["layout"]] for r in rs])
+            print(f"| {m} | {name} | {len(rs)} | {np.median([r['objective'] for r in rs]):.4f} "
+                  f"| {np.median([r['time_s'] for r in rs]):.1f} | {ratio:.2f} |")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--layouts", type=int, default=5)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--end-to-end", action="store_true")
+    ap.add_argument("--uavs", default="2,3")
     args = ap.parse_args(argv)
+    if args.end_to_end:
+        out = args.out or RESULTS / ("bench_nlp_end_to_end_quick.csv" if args.quick else "bench_nlp_end_to_end.csv")
+        end_to_end(1 if args.quick else args.layouts, [int(x) for x in args.uavs.split(",")], out)
+        print(f"wrote {out}")
+        return
     grid = QUICK_GRID if args.quick else GRID
     out = args.out or RESULTS / ("bench_nlp_quick.csv" if args.quick else "bench_nlp.csv")
     rows = run(grid, 1 if args.quick else args.layouts, out)

@@ -65,15 +65,15 @@ def test_hover_tour_hovers_above_users():
 
 def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
     """window=1 (stop at the first iteration of small gain, the old rule) stops early here; the
-    default window of 5 follows the same path further and ends more than 1 % higher (here 15
-    against 38 iterations, +3.6 %; the case was found by a search over seeds once the schedule
-    LP went to HiGHS directly, which moved the earlier case's path)."""
-    sc = small(n_users=4, n_uavs=2, period=12.0, seed=12)
+    default window of 5 follows the same path further and ends more than 1 % higher (here 22
+    against 44 iterations, +1.5 %; the case was found by a search over seeds once the schedule
+    LP went to HiGHS directly and warm-started, which moved the earlier case's path)."""
+    sc = small(n_users=4, n_uavs=2, period=12.0, seed=5)
     early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60)
     full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60)
     assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
     assert full.iterations > early.iterations
-    for a, b in zip(early.history, full.history):
+    for a, b in zip(early.history[:-1], full.history):  # the same path up to the early stop
         assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
     assert full.objective > 1.01 * early.objective
     last = [r["objective"] for r in full.history]

@@ -13,7 +13,8 @@ The ten max-min pins of M = 2, 3 were updated again when the schedule LP came to
 directly for HiGHS (highspy) instead of through CVXPY: the LP and its optimum are the same, but
 it is degenerate and HiGHS returns another optimal vertex, so the BCD path differs (moves from
 -0.4 % to +5.7 %; over 20 random sca runs the final objectives tied within 0.1 % on 15, median
-difference +0.002 %).
+difference +0.002 %). They moved once more (by -1.3 % to +0.002 %) when that LP came to be
+warm-started from the previous solve's basis.
 """
 import pytest
 
@@ -21,8 +22,8 @@ import uavcvx
 
 PINNED = {
     ('static', 'min', 1): 1.6571451602656146,
-    ('static', 'min', 2): 1.5515170499867699,
-    ('static', 'min', 3): 2.1579515277208117,
+    ('static', 'min', 2): 1.5515451197319265,
+    ('static', 'min', 3): 2.130523106207582,
     ('static', 'mean', 1): 2.1720676149796265,
     ('static', 'mean', 2): 2.4937194159403946,
     ('static', 'mean', 3): 3.1663431172583536,
@@ -30,8 +31,8 @@ PINNED = {
     ('static', 'pf', 2): 3.0466634083701907,
     ('static', 'pf', 3): 4.227113781073852,
     ('circular', 'min', 1): 1.7328738668681416,
-    ('circular', 'min', 2): 0.8574724432816545,
-    ('circular', 'min', 3): 0.9935324271408676,
+    ('circular', 'min', 2): 0.8574720506714281,
+    ('circular', 'min', 3): 0.9935270317054036,
     ('circular', 'mean', 1): 2.15073407540282,
     ('circular', 'mean', 2): 1.2648159221012851,
     ('circular', 'mean', 3): 1.351146719345733,
@@ -39,8 +40,8 @@ PINNED = {
     ('circular', 'pf', 2): -0.027026419168497184,
     ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206618099,
-    ('sca', 'min', 2): 1.7675220657115915,
-    ('sca', 'min', 3): 2.392831042841795,
+    ('sca', 'min', 2): 1.767512796792331,
+    ('sca', 'min', 3): 2.3924807507453103,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
     ('sca', 'mean', 3): 3.5938670090672376,
@@ -57,8 +58,8 @@ PINNED = {
     ('nonconvex', 'pf', 2): 3.389133881605359,
     ('nonconvex', 'pf', 3): 4.513023276497907,
     ('hybrid', 'min', 1): 1.7356466199712761,
-    ('hybrid', 'min', 2): 2.238681896668568,
-    ('hybrid', 'min', 3): 2.6177960318338305,
+    ('hybrid', 'min', 2): 2.2386972083622787,
+    ('hybrid', 'min', 3): 2.617793494836355,
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446907528192,
     ('hybrid', 'mean', 3): 3.59763336754855,

@@ -71,7 +71,7 @@ class BCDDriver:
     tol, window, max_iter, time_limit : stopping rules (see :meth:`advance`)
     max_resets : int, how often collapsed trust regions may be reset to their starting radii
     schedule_block : ScheduleBlock, optional; one may be shared by drivers on the same
-        scenario and objective (it holds no state of a run)
+        scenario and objective (it holds only a warm start for its LP)
     callback : callable(IterationRecord) or None, called after each iteration with its record;
         returning False stops the run ("callback"), keeping the best point so far
     label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)

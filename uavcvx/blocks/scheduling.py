@@ -55,7 +55,10 @@ class ScheduleBlock:
         the per-slot assignment for the linear kinds (exact and integral), HiGHS for the
         epigraph kinds, Clarabel for "pf" (exponential cones). "highs": the epigraph LP
         assembled directly for HiGHS (highspy; :func:`maxmin_lp`), with only the links that
-        carry rate; "highs-cvxpy": the same LP through CVXPY (the reference).
+        carry rate, warm-started from the previous solve's optimal basis (between BCD
+        iterations only the rates change: at M = 5, K = 20, N = 400 simplex took 135
+        iterations and 0.08 s warm against 16 639 and 2.06 s cold); "highs-cvxpy": the same LP
+        through CVXPY (the reference).
 
     Notes
     -----
@@ -84,6 +87,7 @@ class ScheduleBlock:
         self.objective = obj
         self.solver = solver
         self._problem = None
+        self._basis = None  # the direct HiGHS LP's last optimal basis (a warm start)
         self.build_time = 0.0
 
     # ---------------------------------------------------------------- model
@@ -129,9 +133,11 @@ class ScheduleBlock:
     def _solve_highs(self, r, time_limit=None):
         t0 = time.perf_counter()
         m, k, n = r.shape
-        a, info = maxmin_lp(r, self.objective.scales(k), time_limit=time_limit)
+        a, info = maxmin_lp(r, self.objective.scales(k), time_limit=time_limit, basis=self._basis)
+        if "basis" in info:  # the next solve (new rates, same links) starts from this vertex
+            self._basis = info["basis"]
         extras = {"raw_status": info["raw_status"], "error": info.get("error", ""),
-                  "links": info["links"]}
+                  "links": info["links"], "warm_start": info.get("warm_start", False)}
         if a is None:
             return None, BlockResult("schedule", "highs", status=info["status"], found=False,
                                      build_time=info["build_time"], solve_time=info["solve_time"],
@@ -187,15 +193,16 @@ class ScheduleBlock:
 
 _highs_quiet_done = False
 
-#: Above this many links (LP columns) the direct LP is solved by HiGHS's interior-point method
-#: with crossover (a vertex, as simplex gives) instead of HiGHS's default (dual simplex). Measured
+#: Above this many links (LP columns) a cold start of the direct LP is solved by HiGHS's
+#: interior-point method with crossover (a vertex, as simplex gives, and a basis for the next
+#: warm start) instead of HiGHS's default (dual simplex). Measured
 #: at one BCD point each (2 cores, loaded): M = 5, K = 20, N = 400 (40 000 links) simplex 2.5 s,
 #: IPM 5.9 s; M = 10, K = 50, N = 400 (200 000 links) simplex over 120 s (its time limit), IPM
 #: with crossover 21.6 s, without 26.3 s.
 HIGHS_IPM_MIN_LINKS = 50_000
 
 
-def maxmin_lp(r, scales, time_limit=None, options=None):
+def maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     """The epigraph schedule LP ``max eta s.t. sum_{m,n} r_mkn a_mkn >= c_k eta N``, the per-UAV
     and per-user slot sums at most 1, ``0 <= a <= 1``, posed directly for HiGHS.
 
@@ -209,6 +216,9 @@ def maxmin_lp(r, scales, time_limit=None, options=None):
     scales : ndarray (K,), the objective's ``c_k`` (ones for max-min, the weights for weighted-min)
     time_limit : float [s] or None, HiGHS's own time limit (the ``[highs]`` profile's by default)
     options : dict, further HiGHS options (the ``[highs]`` profile by default)
+    basis : the ``info["basis"]`` of an earlier solve of an LP of the same shape (same links),
+        or None; simplex then starts from it (a warm start: between BCD iterations only the
+        rates change)
 
     Returns
     -------
@@ -260,7 +270,8 @@ def maxmin_lp(r, scales, time_limit=None, options=None):
         h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     opts = dict(profile("highs"))
-    if nl > HIGHS_IPM_MIN_LINKS:
+    usable_basis = basis is not None and basis[0] == (nl, k + m * n + k * n)
+    if nl > HIGHS_IPM_MIN_LINKS and not usable_basis:  # a cold start of a large LP
         opts.update(solver="ipm", run_crossover="on")
     opts.update(options or {})
     if time_limit is not None:
@@ -268,6 +279,12 @@ def maxmin_lp(r, scales, time_limit=None, options=None):
     for key, v in opts.items():
         h.setOptionValue(key, v)
     h.passModel(lp)
+    warm = False
+    if usable_basis and opts.get("solver") != "ipm":
+        try:
+            warm = h.setBasis(basis[1]) == highspy.HighsStatus.kOk
+        except Exception:  # noqa: BLE001 - a basis HiGHS refuses: start cold
+            warm = False
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     try:
@@ -282,7 +299,12 @@ def maxmin_lp(r, scales, time_limit=None, options=None):
     info = h.getInfo()
     its = int(info.simplex_iteration_count) + int(info.ipm_iteration_count)
     out = {"status": status, "raw_status": raw, "iterations": its, "links": nl, "build_time": build,
-           "solve_time": solve_time}
+           "solve_time": solve_time, "warm_start": warm}
+    if status is Status.OPTIMAL:
+        try:
+            out["basis"] = ((nl, n_rows), h.getBasis())
+        except Exception:  # noqa: BLE001
+            pass
     sol = h.getSolution()
     if status is not Status.OPTIMAL or not sol.value_valid:
         return None, out
