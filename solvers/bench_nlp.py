@@ -46,8 +46,6 @@ BLOCKS = (("trajectory", NonconvexTrajectoryBlock, ("q",)), ("power", NonconvexP
 def _eval_times(sc, q, p, a, variables, repeats=5):
     """One evaluation of the per-iteration derivatives: CasADi (Hessian of the Lagrangian and
     constraint Jacobian) and the analytic NumPy ones (rate Jacobian and Hessian blocks)."""
-    import casadi as ca
-
     from uavcvx.blocks.ipopt import IpoptModel
 
     prob = NonconvexProblem(sc, "min", a, q, p, variables)
@@ -73,7 +71,6 @@ def _eval_times(sc, q, p, a, variables, repeats=5):
             if hasattr(c, "jac"):
                 c.jac(x)
     analytic = (time.perf_counter() - t0) / repeats
-    del ca
     return ad, analytic
 
 

@@ -93,21 +93,27 @@ def _solve_scs(problem, opts):
     problem.unpack_results(raw, chain, inverse)
 
 
+def silence_highs_banner():
+    """HiGHS prints a banner at its first instance in a process: create that one silently."""
+    global _highs_banner_done
+    if not _highs_banner_done:
+        with _quiet_stdout_fd():
+            import highspy
+
+            highspy.Highs()
+        _highs_banner_done = True
+
+
 def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     """Solve a CVXPY problem with ``backend`` ("clarabel", "scs", "highs", "osqp")."""
-    global _highs_banner_done
     opts = profile(backend)
     opts.update(check_settings(backend, dict(overrides), "solver options"))
     name = CVXPY_NAMES[backend]
     t0 = time.perf_counter()
     err = ""
     try:
-        if backend == "highs" and not _highs_banner_done:
-            with _quiet_stdout_fd():
-                import highspy
-
-                highspy.Highs()
-            _highs_banner_done = True
+        if backend == "highs":
+            silence_highs_banner()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # inaccuracy is reported through the status
             if backend == "scs":

@@ -34,9 +34,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..profiles import profile
-from .nonconvex import SLACK_UNIT
+from .nonconvex import NLP_MARGIN, SLACK_UNIT
 from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
 
@@ -119,8 +120,6 @@ class IpoptModel:
         total = 1.0 + ca.sum2(s_mat)
         r = ca.vertcat(*[(ca.log(total) - ca.log(total - s_mat[:, j])) for j in range(m)]) / np.log(2.0)
         # R_k = (1/N) sum_{m,n} a_mkn r_mkn
-        import scipy.sparse as sp
-
         pick = sp.csr_matrix((np.ones(m * k * n), (kk, np.arange(m * k * n))), shape=(k, m * k * n))
         rates = ca.mtimes(ca.DM(pick), a * r) / n
         self.rates_fn = ca.Function("rates", [z, par], [rates])
@@ -136,8 +135,6 @@ class IpoptModel:
         else:
             fobj = -ca.dot(ca.DM(obj.scales(k)), rates)
             cons, lbg, ubg = [], [], []
-        from .nonconvex import NLP_MARGIN
-
         unit = CONSTRAINT_UNIT
 
         if prob.use_q:
@@ -196,8 +193,6 @@ class IpoptModel:
         hi = np.full(prob.size, np.inf)
         iu = prob.iu
         if prob.use_q and prob.dim == 3:
-            from .nonconvex import NLP_MARGIN
-
             span = iu.h_max - iu.h_min
             lo[2:prob.nq:3] = (iu.h_min + NLP_MARGIN * span) / iu.max_climb
             hi[2:prob.nq:3] = (iu.h_max - NLP_MARGIN * span) / iu.max_climb

@@ -131,7 +131,6 @@ class ScheduleBlock:
         return self.solve_rates(channel.rates(self.scenario, trajectory, power), time_limit)
 
     def _solve_highs(self, r, time_limit=None):
-        t0 = time.perf_counter()
         m, k, n = r.shape
         a, info = maxmin_lp(r, self.objective.scales(k), time_limit=time_limit, basis=self._basis)
         if "basis" in info:  # the next solve (new rates, same links) starts from this vertex
@@ -191,8 +190,6 @@ class ScheduleBlock:
                               iterations=att.iterations, extras=extras)
 
 
-_highs_quiet_done = False
-
 #: Above this many links (LP columns) a cold start of the direct LP is solved by HiGHS's
 #: interior-point method with crossover (a vertex, as simplex gives, and a basis for the next
 #: warm start) instead of HiGHS's default (dual simplex). Measured
@@ -226,10 +223,9 @@ def maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     info : dict with ``status`` (:data:`uavcvx.status.HIGHS_STATUS`), ``raw_status``,
         ``iterations``, ``links`` (variables), ``build_time`` and ``solve_time`` [s]
     """
-    global _highs_quiet_done
     import highspy
 
-    from ..gateway import _quiet_stdout_fd
+    from ..gateway import silence_highs_banner
     from ..profiles import profile
     from ..status import HIGHS_STATUS, Status, map_status
 
@@ -262,12 +258,8 @@ def maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     lp.a_matrix_.start_ = a_mat.indptr
     lp.a_matrix_.index_ = a_mat.indices
     lp.a_matrix_.value_ = a_mat.data
-    if not _highs_quiet_done:  # HiGHS prints a banner once per process, at its first instance
-        with _quiet_stdout_fd():
-            h = highspy.Highs()
-        _highs_quiet_done = True
-    else:
-        h = highspy.Highs()
+    silence_highs_banner()
+    h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     opts = dict(profile("highs"))
     usable_basis = basis is not None and basis[0] == (nl, k + m * n + k * n)
