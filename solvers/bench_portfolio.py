@@ -1,20 +1,30 @@
 """The default start (the raced portfolio) against the single starts it races, side by side.
 
-    python -m solvers.bench_portfolio [--quick] [--workers N] [--report-only]
+    python -m solvers.bench_portfolio [--quick] [--workers N] [--report-only] [--live-layouts 4]
 
 Grid: 20 random layouts (K = 6 users uniform in a 2 km square, seed = layout index, as in
 ``studies/sca_baselines``) x M in {2, 3} x T in {60, 90, 210} s, N = 2T, max-min rate, sca with
-Clarabel and power control, max_iter 60. Each (layout, M, T) runs three starts in the same
-sweep: ``circle`` ([23]'s circle packing), ``kmeans`` (the seed's K-means + GA tour) and
-``portfolio`` (the default). Cells run in order of cost (T = 60 s first), the three starts of a
-layout together, so a run cut short leaves paired results; it resumes from the CSV.
+Clarabel and power control, max_iter 60. Each (layout, M, T) runs every portfolio member
+(:data:`uavcvx.portfolio.PORTFOLIO`: circle, kmeans, kmeans_circles, hover_tour) as a single
+start in the same sweep, the starts of a layout together, cells in order of cost (T = 60 s
+first), so a run cut short leaves paired results; it resumes from the CSV. On the first
+``--live-layouts`` layouts of every cell the default (``init="portfolio"``) is run live as well.
 
-The report (printed, and written beside the CSV as ``bench_portfolio.md``) gives, per cell and
-over all cases: how often the portfolio is within 0.5 % of the better single start or above
-it, the median and spread of its gain over that better start and over today's default before
-the portfolio existed (the ``sca (pc)`` rows of ``studies/results/sca_baselines.csv``: circles,
-the CVXPY models and the one-iteration stopping rule, on the same layouts), and its time
-against the slower single start (median of the per-case ratios, and the ratio of medians).
+**Replay.** A portfolio member's run is the one it makes alone (each member is its own BCD
+driver; tested), so a race's outcome is fixed by its members' single-start histories. The
+report feeds those histories (objective and time after every iteration, the ``history`` and
+``history_time`` columns) through :func:`uavcvx.portfolio.race` itself, wrapped in
+:class:`Replayed` members, for every race policy in :data:`POLICIES`; the replayed time of a
+race is the sum over members of each one's time at the last iteration it ran. The live rows
+check the replay: same objective, and the live time against the replayed one.
+
+The report (printed, and written beside the CSV as ``.md``) gives, per cell and over all
+cases, for each policy: how often the portfolio is within 0.5 % of the better of the circle
+and kmeans single starts or above it, the median and spread of its gain over that better
+start and over today's default before the portfolio existed (the ``sca (pc)`` rows of
+``studies/results/sca_baselines.csv``: circles, the CVXPY models and the one-iteration
+stopping rule, on the same layouts), and its time against the slower of those two single
+starts (median of the per-case ratios).
 """
 from __future__ import annotations
 
@@ -24,16 +34,21 @@ from pathlib import Path
 import numpy as np
 
 import uavcvx
+from uavcvx.portfolio import PORTFOLIO, RACE_POLICIES, race
 from uavcvx.sweep import Case, read_rows, run_sweep
 
 RESULTS = Path(__file__).resolve().parent / "results"
 BASELINES = Path(__file__).resolve().parent.parent / "studies" / "results" / "sca_baselines.csv"
-INITS = ("circle", "kmeans", "portfolio")
+SINGLES = tuple(PORTFOLIO)
+#: the two single starts the portfolio is judged against
+REFERENCES = ("circle", "kmeans")
 #: the portfolio "matches" a single start when within this fraction of it
 MATCH = 0.005
+#: race policies replayed: name -> keyword arguments of :func:`uavcvx.portfolio.race`
+POLICIES = RACE_POLICIES
 
 
-def cases(quick=False):
+def cases(quick=False, live_layouts=4):
     layouts = 2 if quick else 20
     cells = [(2, 20.0), (3, 20.0)] if quick else [(m, t) for t in (60.0, 90.0, 210.0) for m in (2, 3)]
     max_iter = 8 if quick else 60
@@ -41,10 +56,55 @@ def cases(quick=False):
     for m, t in cells:
         for lay in range(layouts):
             sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay).to_dict()
-            for init in INITS:
+            inits = SINGLES + (("portfolio",) if lay < live_layouts else ())
+            for init in inits:
                 out.append(Case(scenario=sc, method="sca", init=init, max_iter=max_iter,
                                 tags={"layout": lay, "bench": "portfolio"}))
     return out
+
+
+class Replayed:
+    """A portfolio member replayed from its single-start history, with the attributes of a
+    :class:`uavcvx.bcd.BCDDriver` that :func:`uavcvx.portfolio.race` uses.
+
+    objectives : list of float, the objective after each record (record 0 the start)
+    times : list of float [s], each record's time since that solve began
+    """
+
+    def __init__(self, objectives, times):
+        self.objectives, self.times = list(objectives), list(times)
+        self.iteration = 0
+        self.history = [{"objective": self.objectives[0]}]
+
+    @property
+    def last(self):
+        return len(self.objectives) - 1
+
+    @property
+    def stopped(self):
+        return "replayed" if self.iteration >= self.last else None
+
+    @property
+    def state(self):
+        return {"objective": self.objectives[self.iteration]}
+
+    def advance(self, n=None):
+        self.iteration = self.last if n is None else min(self.iteration + int(n), self.last)
+
+    @property
+    def time(self):
+        return self.times[self.iteration]
+
+
+def replay(rows_by_init, **policy):
+    """Replay a race over the members' rows: ``(objective, time [s], winner)``."""
+    members = []
+    for name in SINGLES:
+        r = rows_by_init[name]
+        members.append(Replayed([float(v) for v in r["history"].split(";")],
+                                [float(v) for v in r["history_time"].split(";")]))
+    winner, _ = race(members, list(SINGLES), **policy)
+    return members[winner].state["objective"], sum(m.time for m in members), SINGLES[winner]
 
 
 def _num(row, key):
@@ -71,53 +131,62 @@ def _q(v):
     return f"{np.median(v):+.2%} [{np.min(v):+.2%}, {np.max(v):+.2%}]"
 
 
-def report(rows):
-    """The markdown report of the rows so far."""
-    base = _baseline()
+def _group(rows):
     by = {}
     for r in rows:
+        if r.get("error"):
+            continue
         key = (int(r["layout"]), int(r["n_uavs"]), float(r["period"]))
         by.setdefault(key, {})[r["init"]] = r
+    return {k: v for k, v in by.items() if all(i in v and v[i].get("history_time") for i in SINGLES)}
+
+
+def report(rows, layouts=None, title=None):
+    """The markdown report of the rows so far (``layouts``: only these layout indices)."""
+    base = _baseline()
+    by = _group(rows)
+    if layouts is not None:
+        by = {k: v for k, v in by.items() if k[0] in layouts}
     cells = sorted({(k[1], k[2]) for k in by}, key=lambda c: (c[1], c[0]))
-    lines = ["| M | T [s] | cases | portfolio within 0.5 % of the better single start or above | "
-             "gain over the better single start, median [min, max] | gain over today's default (circles) | "
-             "median objective circle / kmeans / portfolio | time: median per-case ratio to the slower single start | "
-             "time: ratio of medians | median portfolio time [s] | winners |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for m, t in cells + [(None, None)]:
-        if m is None:
-            keys = [k for k in by if len(by[k]) == 3]
-            label = ("all", "")
-        else:
-            keys = [k for k in by if (k[1], k[2]) == (m, t) and len(by[k]) == 3]
-            label = (str(m), f"{t:g}")
-        if not keys:
+    lines = [f"### {title}", ""] if title else []
+    lines += ["| policy | M | T [s] | cases | within 0.5 % of the better of circle, kmeans or above | "
+              "gain over it, median [min, max] | gain over today's default (circles) | "
+              "time / slower of circle, kmeans: median [min, max] | winners |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for pname, policy in POLICIES.items():
+        for m, t in cells + [(None, None)]:
+            keys = sorted(k for k in by if m is None or (k[1], k[2]) == (m, t))
+            if not keys:
+                continue
+            ok, gain, gain_old, ratio, winners = 0, [], [], [], {}
+            for k in keys:
+                obj, tm, win = replay(by[k], **policy)
+                best = max(_num(by[k][i], "objective") for i in REFERENCES)
+                ok += obj >= (1 - MATCH) * best
+                gain.append(obj / best - 1)
+                if k in base:
+                    gain_old.append(obj / base[k] - 1)
+                ratio.append(tm / max(_num(by[k][i], "time_s") for i in REFERENCES))
+                winners[win] = winners.get(win, 0) + 1
+            win = ", ".join(f"{w} {n}" for w, n in sorted(winners.items(), key=lambda x: -x[1]))
+            label = ("all", "") if m is None else (str(m), f"{t:g}")
+            lines.append(f"| {pname} | {label[0]} | {label[1]} | {len(keys)} | {ok}/{len(keys)} ({ok / len(keys):.0%}) | "
+                         f"{_q(gain)} | {_q(gain_old)} | {np.median(ratio):.2f} [{np.min(ratio):.2f}, {np.max(ratio):.2f}] | {win} |")
+    return "\n".join(lines)
+
+
+def live_check(rows):
+    """The live default runs against their replay under the default policy."""
+    by = _group(rows)
+    lines = ["| M | T [s] | layout | live objective | replayed | live time [s] | replayed time [s] | live winner | replayed winner |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for k in sorted(by, key=lambda k: (k[2], k[1], k[0])):
+        if "portfolio" not in by[k]:
             continue
-        ok, gain, gain_old, ratio, tp, ts, winners = 0, [], [], [], [], [], {}
-        objs = {i: [] for i in INITS}
-        for k in keys:
-            c = {i: _num(by[k][i], "objective") for i in INITS}
-            for i in INITS:
-                objs[i].append(c[i])
-            best = max(c["circle"], c["kmeans"])
-            ok += c["portfolio"] >= (1 - MATCH) * best
-            gain.append(c["portfolio"] / best - 1)
-            if k in base:
-                gain_old.append(c["portfolio"] / base[k] - 1)
-            t_p = _num(by[k]["portfolio"], "time_s")
-            t_s = max(_num(by[k]["circle"], "time_s"), _num(by[k]["kmeans"], "time_s"))
-            ratio.append(t_p / t_s)
-            tp.append(t_p)
-            ts.append(t_s)
-        for k in keys:
-            w = by[k]["portfolio"].get("start_winner", "")
-            if w:
-                winners[w] = winners.get(w, 0) + 1
-        med = " / ".join(f"{np.median(objs[i]):.4f}" for i in INITS)
-        win = ", ".join(f"{w} {n}" for w, n in sorted(winners.items(), key=lambda x: -x[1])) or "n/a"
-        lines.append(f"| {label[0]} | {label[1]} | {len(keys)} | {ok}/{len(keys)} ({ok / len(keys):.0%}) | "
-                     f"{_q(gain)} | {_q(gain_old)} ({len(gain_old)} cases) | {med} | {np.median(ratio):.2f} | "
-                     f"{np.median(tp) / np.median(ts):.2f} | {np.median(tp):.1f} | {win} |")
+        live = by[k]["portfolio"]
+        obj, tm, win = replay(by[k])
+        lines.append(f"| {k[1]} | {k[2]:g} | {k[0]} | {_num(live, 'objective'):.6f} | {obj:.6f} | "
+                     f"{_num(live, 'time_s'):.1f} | {tm:.1f} | {live.get('start_winner', '')} | {win} |")
     return "\n".join(lines)
 
 
@@ -126,17 +195,25 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--live-layouts", type=int, default=4,
+                    help="layouts per cell on which the default portfolio also runs live")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    out = args.out or RESULTS / ("bench_portfolio_quick.csv" if args.quick else "bench_portfolio.csv")
+    out = args.out or RESULTS / ("bench_race_quick.csv" if args.quick else "bench_race.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    cs = cases(args.quick)
+    cs = cases(args.quick, args.live_layouts)
     if not args.report_only:
         run_sweep(cs, out, workers=args.workers, config={"bench": "portfolio", "quick": args.quick},
                   solutions_dir=None)
     ids = {c.case_id for c in cs}
     rows = [r for r in read_rows(out) if r["case_id"] in ids]
-    text = report(rows)
+    n_lay = 2 if args.quick else 20
+    half = set(range(n_lay // 2))
+    text = "\n\n".join([
+        report(rows, title="all layouts"),
+        report(rows, layouts=half, title=f"layouts 0-{n_lay // 2 - 1} (the policy was chosen on these)"),
+        report(rows, layouts=set(range(n_lay)) - half, title=f"layouts {n_lay // 2}-{n_lay - 1} (held out)"),
+        "### live default runs against their replay\n\n" + live_check(rows)])
     out.with_suffix(".md").write_text(text + "\n")
     print(text)
 

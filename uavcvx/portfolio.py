@@ -18,13 +18,25 @@ import numpy as np
 from .init import hover_above_user_trajectory, initial_trajectory
 from .scenario import as_rng
 
-__all__ = ["PORTFOLIO", "portfolio_members", "race", "RUNG_ITERATIONS"]
+__all__ = ["PORTFOLIO", "portfolio_members", "race", "RUNG_ITERATIONS", "RACE_POLICIES"]
 
 #: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
 PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
 
 #: Iterations of the first rung; rung r ends after ``RUNG_ITERATIONS * 2**(r-1)`` in all.
 RUNG_ITERATIONS = 3
+
+#: Race policies (keyword arguments of :func:`race`) compared by ``solvers/bench_portfolio``;
+#: "default" is the one :func:`uavcvx.solve` uses.
+RACE_POLICIES = {
+    "default": {},
+    "rung 5": {"rung": 5},
+    "rung 8": {"rung": 8},
+    "rung 3, 2 finalists": {"rung": 3, "finalists": 2},
+    "rung 2, 2 finalists": {"rung": 2, "finalists": 2},
+    "rung 5, 2 finalists": {"rung": 5, "finalists": 2},
+    "all to the end": {"finalists": len(PORTFOLIO)},
+}
 
 
 def portfolio_members(scenario, objective, seed=0):
@@ -41,7 +53,7 @@ def portfolio_members(scenario, objective, seed=0):
     return out
 
 
-def race(drivers, names, rung=RUNG_ITERATIONS):
+def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -49,6 +61,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
     drivers : list of BCDDriver, each already ``start``-ed from its member's trajectory
     names : list of str, the members' names
     rung : int, iterations of the first rung
+    finalists : int, members that run to the end (the best of them wins); halving stops when
+        this many are left and never keeps fewer
 
     Returns
     -------
@@ -63,7 +77,7 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
     rungs = []
     budget = rung
     r = 0
-    while len(alive) > 1:
+    while len(alive) > finalists:
         r += 1
         for i in alive:
             d = drivers[i]
@@ -71,7 +85,7 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
                 d.advance(max(budget - d.iteration, 0))
             members[i]["rungs"].append(float(d.state["objective"]))
         order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
-        keep = order[: max(1, len(order) // 2)]
+        keep = order[: max(1, finalists, len(order) // 2)]
         for i in order[len(keep):]:
             members[i]["left_at"] = r
         rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
@@ -79,10 +93,11 @@ def race(drivers, names, rung=RUNG_ITERATIONS):
         if any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers):
             break
         budget *= 2
-    winner = alive[0]
-    if not any(d.stopped in ("callback", "interrupted") for d in drivers):
-        drivers[winner].advance()
-    members[winner]["final"] = float(drivers[winner].state["objective"])
+    for i in alive:  # the finalists, best first, each run to its end
+        if not any(d.stopped in ("callback", "interrupted") for d in drivers):
+            drivers[i].advance()
+        members[i]["final"] = float(drivers[i].state["objective"])
+    winner = max(alive, key=lambda i: (_score(drivers[i]), -i))
     # by construction the winner is the best; guard against a tie broken the other way
     best = max(range(len(drivers)), key=lambda i: (_score(drivers[i]), -i))
     if _score(drivers[best]) > _score(drivers[winner]):

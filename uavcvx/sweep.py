@@ -43,7 +43,9 @@ from .solution import atomic_write_text
 
 __all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS"]
 
-#: Columns every row has, in this order; tag columns follow, then ``history``.
+#: Columns every row has, in this order; tag columns follow, then ``history`` (the objective
+#: after each record of ``Solution.history``, "v;v;...") and ``history_time`` (each record's time
+#: since the solve began [s]).
 CORE_FIELDS = [
     "case_id", "method", "objective_name", "init", "backend", "power_control", "max_iter", "seed",
     "n_uavs", "n_users", "period", "n_slots",
@@ -125,7 +127,8 @@ def run_case(case: Case, solutions_dir=None) -> dict:
                jain_index=jain, iterations=sol.iterations, time_s=elapsed, feasible=rep.ok,
                check_message=rep.message, n_faults=len(sol.faults()),
                fallback_steps=sum(rec.fallback_steps() for rec in records), statuses=_statuses(records),
-               error="", history=";".join(f"{rec.objective:.6g}" for rec in records))
+               error="", history=";".join(f"{rec.objective:.6g}" for rec in records),
+               history_time=";".join(f"{rec.time:.4g}" for rec in records))
     race = sol.options.get("portfolio")
     if isinstance(race, dict):
         row["start_winner"] = race.get("winner", "")
@@ -146,7 +149,7 @@ def _races(case):
 
 #: Columns a row may have or not; a CSV written without them is resumed with its own columns.
 ALTITUDE_FIELDS = ("altitude_mean", "altitude_min", "altitude_max", "elevation_mean", "altitude_profile")
-OPTIONAL_FIELDS = ("start_winner",) + ALTITUDE_FIELDS
+OPTIONAL_FIELDS = ("start_winner",) + ALTITUDE_FIELDS + ("history_time",)
 
 
 def _altitude_columns(sc, sol):
@@ -179,7 +182,7 @@ def _fields(cases):
     extra = ["start_winner"] if any(_races(c) for c in cases) else []
     if any(isinstance(c.scenario.get("altitude"), (list, tuple)) for c in cases):
         extra += list(ALTITUDE_FIELDS)
-    return CORE_FIELDS + extra + tags + ["history"]
+    return CORE_FIELDS + extra + tags + ["history", "history_time"]
 
 
 def _repair(path):
