@@ -1,11 +1,14 @@
 """Scale: sca on large networks, and the time per BCD iteration against M, K and N.
 
     python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
-                                  [--out solvers/results/bench_scale.csv]
+                                  [--bounds exp,soc] [--sizes 5x20x400] [--out solvers/results/bench_scale.csv]
 
 ``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
 N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027). Each solve runs
 in its own process, so ``peak_mb`` is that process's peak resident memory.
+
+``--bounds exp,soc`` runs the sca targets with each trajectory bound (``trajectory_bound``;
+method "sca-soc" in the CSV), one after the other.
 
 ``slopes``: three one-factor sweeps around M = 3, K = 10, N = 200 (N in 100-800, K in 5-40,
 M in 1-8), sca from the given start for 4 iterations; the time per iteration is the BCD loop's
@@ -39,8 +42,9 @@ from collections import defaultdict
 import uavcvx
 m, k, n, method, init, max_iter = json.loads(sys.argv[1])
 sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=2027)
+method, _, bound = method.partition("-")  # "sca-soc": sca with trajectory_bound="soc"
 t = time.perf_counter()
-sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter)
+sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **({"trajectory_bound": bound} if bound else {}))
 dt = time.perf_counter() - t
 blocks = defaultdict(float)
 for h in sol.history[1:]:
@@ -98,13 +102,14 @@ def _case(path, part, m, k, n, method, init, max_iter, extra=None):
                                    "feasible", "error") if f in res}, flush=True)
 
 
-def run(parts, quick, init, out):
-    targets = QUICK_TARGETS if quick else TARGETS
+def run(parts, quick, init, out, bounds=("exp",), targets=None):
+    targets = targets or (QUICK_TARGETS if quick else TARGETS)
     sweeps = QUICK_SWEEPS if quick else SWEEPS
     if "targets" in parts:
         for (m, k, n) in targets:
             _case(out, "targets", m, k, n, "static", "static", 60)
-            _case(out, "targets", m, k, n, "sca", init, 60)
+            for b in bounds:
+                _case(out, "targets", m, k, n, "sca" if b == "exp" else f"sca-{b}", init, 60)
     if "slopes" in parts:
         for var, values in sweeps.items():
             for v in values:
@@ -156,11 +161,15 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", default="targets,slopes")
     ap.add_argument("--init", default="kmeans", help="sca's start (default kmeans; 'portfolio' is the package default)")
+    ap.add_argument("--bounds", default="exp",
+                    help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV)")
+    ap.add_argument("--sizes", default=None, help="target sizes MxKxN,... (default: the three targets)")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
+    sizes = [tuple(int(v) for v in s_.split("x")) for s_ in args.sizes.split(",")] if args.sizes else None
     out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    run(args.parts.split(","), args.quick, args.init, out)
+    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes)
     report(out)
     print(f"wrote {out}, {out.with_suffix('.png')}")
 

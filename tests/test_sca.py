@@ -14,6 +14,18 @@ def _monotone(history, rel=1e-9):
     return all(b >= a - rel * abs(a) for a, b in zip(obj, obj[1:]))
 
 
+@pytest.mark.parametrize("objective", ["min", "pf"])
+@pytest.mark.parametrize("m", [2, 3])
+def test_sca_with_soc_bound_monotone_and_feasible(objective, m):
+    sc = small(n_users=4, n_uavs=m, period=10.0, seed=m)
+    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=6, trajectory_bound="soc")
+    assert sol.options["trajectory_bound"] == "soc"
+    assert _monotone(sol.history) and uavcvx.check(sc, sol).ok
+    assert sol.objective > sol.initial_objective
+    with pytest.raises(uavcvx.OptionsError, match="trajectory_bound"):
+        uavcvx.solve(sc, "sca", objective, max_iter=1, trajectory_bound="log")
+
+
 @pytest.mark.parametrize("backend", ["clarabel", "osqp"])
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 @pytest.mark.parametrize("m", [1, 2, 3])
@@ -29,6 +41,8 @@ def test_sca_monotone_and_feasible(backend, objective, m):
 
 @pytest.mark.parametrize("m", [1, 2, 3])
 def test_trajectory_bound_tight_and_below(m, rng):
+    """[23]'s bound ("exp") and the tangent bound ("soc"): both tight at the expansion point,
+    soc <= exp <= the true rates elsewhere."""
     sc = small(n_users=4, n_uavs=m, period=10.0, seed=3, d_min=0.0)
     q = initial_trajectory(sc, "kmeans", rng=1)
     p = rng.uniform(0.0, sc.p_max, (m, sc.n_slots))
@@ -36,11 +50,35 @@ def test_trajectory_bound_tight_and_below(m, rng):
     a = rng.uniform(0, 1, (m, 4, sc.n_slots))
     a = uavcvx.blocks.clean_schedule(a)
     true = channel.user_rates(sc, q, p, a)
-    np.testing.assert_allclose(trajectory_lower_bound(sc, q, q, p, a), true, rtol=1e-8, atol=1e-10)
+    for bound in ("exp", "soc"):
+        np.testing.assert_allclose(trajectory_lower_bound(sc, q, q, p, a, bound=bound), true, rtol=1e-8, atol=1e-10)
+    gaps = []
     for _ in range(20):
         q2 = q + rng.normal(scale=150.0, size=q.shape)
         lb = trajectory_lower_bound(sc, q2, q, p, a)
+        lb_soc = trajectory_lower_bound(sc, q2, q, p, a, bound="soc")
         assert np.all(lb <= channel.user_rates(sc, q2, p, a) + 1e-10)
+        assert np.all(lb_soc <= lb + 1e-10)
+        fin = np.isfinite(lb_soc)
+        gaps.append(np.max((lb - lb_soc)[fin]) if fin.any() else 0.0)
+    if m > 1:  # with interference the two bounds differ away from the point
+        assert max(gaps) > 1e-6
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_soc_bound_gradient_equals_the_rates(m, rng):
+    """The soc bound has the true rates' gradient at the expansion point (central differences)."""
+    sc = small(n_users=4, n_uavs=m, period=10.0, seed=2, d_min=0.0)
+    q = initial_trajectory(sc, "kmeans", rng=1)
+    p = rng.uniform(0.2 * sc.p_max, sc.p_max, (m, sc.n_slots))
+    a = uavcvx.blocks.clean_schedule(rng.uniform(0, 1, (m, 4, sc.n_slots)))
+    for _ in range(5):
+        d = rng.normal(size=q.shape)
+        h = 0.02  # [m]
+        g_true = (channel.user_rates(sc, q + h * d, p, a) - channel.user_rates(sc, q - h * d, p, a)) / (2 * h)
+        g_soc = (trajectory_lower_bound(sc, q + h * d, q, p, a, bound="soc")
+                 - trajectory_lower_bound(sc, q - h * d, q, p, a, bound="soc")) / (2 * h)
+        np.testing.assert_allclose(g_soc, g_true, rtol=1e-5, atol=1e-10)
 
 
 @pytest.mark.parametrize("m", [2, 3])
@@ -91,6 +129,28 @@ def test_solve_with_cvxpy_models_matches_default(objective):
     for a, b in zip(sol.history[:6], ref.history[:6]):
         assert a["objective"] == pytest.approx(b["objective"], rel=1e-3)
     assert sol.objective == pytest.approx(ref.objective, rel=1e-2)
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+@pytest.mark.parametrize("m", [2, 3])
+@pytest.mark.parametrize("alt", [None, (60.0, 300.0)])
+def test_soc_bound_direct_program_equals_cvxpy_model(m, objective, alt):
+    """With bound="soc", the direct Clarabel program and the CVXPY model (inv_pos) have the same
+    optimum, equal to the NumPy soc bound at the returned point; a step never leaves the trust region."""
+    kw = {} if alt is None else {"altitude": alt}
+    sc = small(n_users=5, n_uavs=m, period=15.0, seed=3, **kw)
+    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=1)
+    q = np.concatenate([sol.trajectory, sol.altitude[..., None]], -1) if alt else sol.trajectory
+    p, a = sol.power.copy(), sol.schedule
+    p[1, ::4] = 0.0  # a silent UAV in some slots
+    q1, r1 = uavcvx.SCATrajectoryBlock(sc, objective, model="cvxpy", bound="soc").solve(q, p, a, 80.0)
+    q2, r2 = uavcvx.SCATrajectoryBlock(sc, objective, bound="soc").solve(q, p, a, 80.0)
+    assert r1.found and r2.found and r2.extras["direct"] and not r1.extras["direct"]
+    assert r2.objective == pytest.approx(r1.objective, rel=3e-5)  # measured: 1e-5 at worst (3-D, pf, M = 3)
+    assert r1.extras["model_value"] == pytest.approx(r1.objective, rel=1e-5)
+    start = channel.objective_value(objective, channel.user_rates(sc, q, p, a))
+    assert r2.objective >= start - 1e-7
+    assert np.all(np.linalg.norm(q2 - q, axis=-1) <= 80.0 * (1 + 1e-6))
 
 
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])

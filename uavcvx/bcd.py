@@ -19,7 +19,7 @@ from .blocks.scheduling import ScheduleBlock
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
-from .blocks.trajectory_model import check_model
+from .blocks.trajectory_model import check_bound, check_model
 from . import interrupt
 from .records import IterationRecord
 from .status import Status
@@ -389,7 +389,7 @@ def _validate(scenario, method, objective, backend, init):
 
 
 def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct",
-            nlp_solver=None):
+            nlp_solver=None, trajectory_bound="exp"):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -401,7 +401,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
     else:
-        tb = SCATrajectoryBlock(scenario, objective, model=trajectory_model)
+        tb = SCATrajectoryBlock(scenario, objective, model=trajectory_model, bound=trajectory_bound)
     if not use_power:
         pb = None
     elif method == "nonconvex":
@@ -425,7 +425,7 @@ def sca_bound_applies(scenario):
     return scenario.channel.inverse_square is not None
 
 
-def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None):
+def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None, bound="exp"):
     """The alternative for a failing block. sca and hybrid: the SCA block on another backend.
     nonconvex: the same non-convex block on the other NLP solver, never an SCA step (the
     method stays the seed's direct approach)."""
@@ -443,9 +443,10 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
             elif kind == "trajectory" and not sca_bound_applies(scenario):
                 cache[kind] = None  # [23]'s trajectory bound holds for free space only
             else:
-                cls = SCATrajectoryBlock if kind == "trajectory" else SCAPowerBlock
                 alt = "scs" if backend == "clarabel" else "clarabel"
-                cache[kind] = (cls(scenario, objective, model=model), alt)
+                blk = (SCATrajectoryBlock(scenario, objective, model=model, bound=bound) if kind == "trajectory"
+                       else SCAPowerBlock(scenario, objective, model=model))
+                cache[kind] = (blk, alt)
         return cache[kind]
 
     return fallback
@@ -454,7 +455,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None) -> Solution:
+          nlp_solver=None, memory_limit=None, trajectory_bound="exp") -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -500,6 +501,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
+    trajectory_bound : {"exp", "soc"}
+        How the SCA trajectory step bounds each link's interference term
+        (:data:`uavcvx.blocks.trajectory_model.BOUNDS`): "exp" ([23]'s bound, exponential cones;
+        the default) or "soc" (the tangent of the log at the expansion point, rotated
+        second-order cones: a looser bound with the same value and gradient there, and a
+        program several times cheaper at scale).
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
@@ -541,6 +548,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if not isinstance(power_control, (bool, np.bool_)):
         raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
     check_model(trajectory_model)
+    check_bound(trajectory_bound)
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
 
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
@@ -560,7 +568,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         init = "static" if method == "static" else "circle"
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
-                  window=window, nlp_solver=nlp_solver, memory_limit=memory_limit)
+                  window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
+                  trajectory_bound=trajectory_bound)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -593,10 +602,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     drivers = []
     for name, q0 in starts:
         tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model,
-                         nlp_solver)
+                         nlp_solver, trajectory_bound)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
-                                                   nlp_solver),
+                                                   nlp_solver, trajectory_bound),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(starts) > 1 else None)
         drivers.append(drv.start(q0, p0, t_start=t0))

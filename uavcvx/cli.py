@@ -8,7 +8,7 @@ from .bcd import BACKENDS, METHODS
 from .objectives import objective_names
 from .errors import UavcvxError
 from .blocks.nonconvex import NLP_SOLVERS
-from .blocks.trajectory_model import MODELS
+from .blocks.trajectory_model import BOUNDS, MODELS
 from .init import START_CHOICES
 
 
@@ -38,6 +38,9 @@ def _parser():
     s.add_argument("--trajectory-model", default="direct", choices=MODELS,
                    help="how the SCA trajectory and power programs are posed: assembled directly for "
                         "Clarabel (default) or as CVXPY models (the reference)")
+    s.add_argument("--trajectory-bound", default="exp", choices=BOUNDS,
+                   help="interference bound of the SCA trajectory step: exp ([23]'s, default) or soc "
+                        "(looser, second-order cones only; cheaper at scale)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--max-iter", type=int, default=60)
@@ -157,6 +160,7 @@ def _run(args) -> int:
                     backend=args.backend, power_control=not args.no_power_control,
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
+                    trajectory_bound=args.trajectory_bound,
                     memory_limit=args.memory_limit,
                     callback=progress)
     finally:

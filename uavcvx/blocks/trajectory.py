@@ -33,17 +33,18 @@ from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult, OSQPWorkspace, back_to_feasible
 from .trajectory_cvxpy import CvxpyAssembler
 from .trajectory_direct import DirectAssembler
-from .trajectory_model import FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, check_model, model_data, pairs
+from .trajectory_model import (BOUNDS, FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, check_bound, check_model,
+                               model_data, pairs)
 
 __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
-           "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "ASSEMBLERS", "check_model"]
+           "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "ASSEMBLERS", "check_model", "check_bound"]
 
 #: model name -> the assembler that poses and solves the SCA step (one interface:
 #: ``solve(data, backend, options) -> (x or None, Attempt, extras, assembly time)``).
 ASSEMBLERS = {"direct": DirectAssembler(), "cvxpy": CvxpyAssembler()}
 
 
-def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule):
+def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule, bound="exp"):
     """The SCA lower bound ``R^lb_k(Q)`` of [23] eq. (28) about ``ref_trajectory`` [bps/Hz].
 
     Evaluated in NumPy with the slack at its largest value (the linearised distance). Equals the
@@ -56,7 +57,15 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
         last (variable altitude: the bound in d^2 = h^2 + ||q - w||^2)
     power : ndarray (M, N) [W]
     schedule : ndarray (M, K, N)
+    bound : {"exp", "soc"}
+        "exp": [23]'s bound. "soc": the interference term's log replaced by its tangent at the
+        expansion point, ``log(1 + I^r) + (I - I^r) / (1 + I^r)`` (:data:`BOUNDS`); below "exp".
+
+    Returns
+    -------
+    ndarray (K,) [bps/Hz]
     """
+    check_bound(bound)
     iu = Internal.of(scenario)
     iu.require_inverse_square("the SCA trajectory bound of [23]")
     q = iu.q_in(trajectory)
@@ -84,7 +93,13 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
     valid = h2 + lin > 0
     sj = np.where(valid, p[:, None] * iu.gain / np.where(valid, h2 + lin, 1.0), 0.0)
     tot = sj.sum(axis=0)
-    interf = LOG2E * np.log1p(tot[None] - sj)         # (M, K, N)
+    if bound == "soc":  # tangent of log(1 + I) at the expansion point's interference
+        valid_r = h2 + ref_u > 0
+        sj_r = p[:, None] * iu.gain / np.where(valid_r, h2 + ref_u, 1.0)
+        i_r = sj_r.sum(axis=0)[None] - sj_r
+        interf = LOG2E * (np.log1p(i_r) + ((tot[None] - sj) - i_r) / (1.0 + i_r))
+    else:
+        interf = LOG2E * np.log1p(tot[None] - sj)     # (M, K, N)
     invalid = (~valid).sum(axis=0)[None] - (~valid)   # invalid interferers of each link
     link = np.where(invalid > 0, -np.inf, rhat[None] - interf)
     with np.errstate(invalid="ignore"):
@@ -112,12 +127,16 @@ class SCATrajectoryBlock:
         data (links with zero schedule weight dropped, which is exact); the reference that the
         direct program is tested against. Both pose the same program; the SCS backend always
         uses the CVXPY model.
+    bound : {"exp", "soc"}
+        The interference bound (:data:`~.trajectory_model.BOUNDS`): "exp" ([23]'s, the default)
+        or "soc" (looser away from the expansion point, no exponential cones).
     """
 
     block = "trajectory"
 
-    def __init__(self, scenario, objective="min", model="direct"):
+    def __init__(self, scenario, objective="min", model="direct", bound="exp"):
         self.scenario = scenario
+        self.bound = check_bound(bound)
         self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
         self.iu.require_inverse_square("the SCA trajectory block (backend clarabel or scs)")
@@ -139,7 +158,7 @@ class SCATrajectoryBlock:
         Returns
         -------
         new_trajectory : ndarray (M, N, 2) [m] or None on failure
-        result : BlockResult, ``objective`` being the lower-bound objective at the new point
+        result : BlockResult, ``objective`` being the lower-bound objective (of ``bound``) at the new point
         """
         if backend not in ("clarabel", "scs"):
             raise OptionsError(f"backend: the SCA trajectory block takes clarabel or scs, got {backend!r}")
@@ -148,7 +167,7 @@ class SCATrajectoryBlock:
         p = np.asarray(power, dtype=float) / sc.p_max
         a = np.asarray(schedule, dtype=float)
         data = model_data(iu, self.layout, self.objective, iu.q_in(trajectory), p, a,
-                          float(radius) / LENGTH_SCALE)
+                          float(radius) / LENGTH_SCALE, bound=self.bound)
         order = ["direct", "cvxpy"] if (self.model == "direct" and backend == "clarabel") else ["cvxpy"]
         direct_status = None
         for name in order:
@@ -174,7 +193,7 @@ class SCATrajectoryBlock:
         if dim == 3:  # Clarabel meets bounds to its tolerance; the box is met exactly
             q[..., 2] = np.clip(q[..., 2], self.iu.h_min, self.iu.h_max)
         q_m = self.iu.q_out(q)
-        lb = trajectory_lower_bound(sc, q_m, trajectory, power, a)
+        lb = trajectory_lower_bound(sc, q_m, trajectory, power, a, bound=self.bound)
         return q_m, BlockResult(self.block, backend, att.status, True,
                                 objective=self.objective.value(lb), build_time=build,
                                 solve_time=solve_time, iterations=att.iterations, extras=extras)

@@ -13,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..gateway import solve_cvxpy
-from .trajectory_model import FEAS_MARGIN
+from .trajectory_model import FEAS_MARGIN, soc_interference
 
 __all__ = ["formulate", "CvxpyAssembler"]
 
@@ -40,16 +40,22 @@ def formulate(V):
         wx = w[V.k_idx[zi], 0]
         wy = w[V.k_idx[zi], 1]
         ww = wx**2 + wy**2
-        slack = cp.Variable(len(zi), name="slack")
-        z = cp.Variable(len(zi), name="z")
         # linearised ||q_j - w_k||^2 = ||w_k||^2 - ||q^r_j||^2 + 2 q^r_j.q_j - 2 w_k.q_j
         own = 2 * cp.multiply(V.qrx, qx) + 2 * cp.multiply(V.qry, qy) - V.r2
         if V.variable:  # the altitude's part of the linearised h^2 + ||q - w||^2
             own = own + 2 * cp.multiply(V.hr, h)
         lin = ww + tz @ own - 2 * cp.multiply(wx, tz @ qx) - 2 * cp.multiply(wy, tz @ qy)
-        cons.append(slack <= lin)
-        cons.append(cp.log(V.h2 + slack) >= tz @ V.cz - z)
-        if len(V.terms):
+        if V.bound == "soc":  # the tangent of log(1 + I) at I^r, with e >= p g / (H^2 + lin)
+            c_e, we, const_e = soc_interference(V)
+            e = cp.Variable(len(zi), name="e")
+            cons.append(e >= cp.multiply(c_e, cp.inv_pos(V.h2 + lin)))
+            lb = lb - we @ e + const_e
+        else:
+            slack = cp.Variable(len(zi), name="slack")
+            cons.append(slack <= lin)
+            z = cp.Variable(len(zi), name="z")
+            cons.append(cp.log(V.h2 + slack) >= tz @ V.cz - z)
+        if len(V.terms) and V.bound != "soc":
             rows_t = [sel @ z for sel in V.sels] + [np.zeros(len(V.terms))]
             t_all = cp.log_sum_exp(cp.vstack(rows_t), axis=0)  # one per kept link
             lb = lb - V.wt @ t_all

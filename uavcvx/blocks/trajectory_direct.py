@@ -8,7 +8,9 @@ row ``-a`` of ``A`` and the entry ``d`` of ``b``.
 Variables, in order: ``qx, qy, s`` (M N each; ``s >= qx^2 + qy^2``), and for M > 1 ``slack, z``
 (one per needed link; ``slack <=`` the linearised squared distance, ``log(H^2 + slack) >=
 log(p g) - z``), ``t`` (one per kept link: ``t >= log(1 + sum of exp(z) over the interferers)``)
-and ``u`` (M per kept link, the exponentials of that log-sum-exp); then the objective's own
+and ``u`` (M per kept link, the exponentials of that log-sum-exp); with the "soc" bound
+``e`` instead (one per needed link: ``e y >= p g``, a rotated second-order cone, with ``y`` =
+H^2 + the linearised squared distance); then the objective's own
 variables (:meth:`uavcvx.objectives.Objective.cone_variables`: ``eta`` for the epigraph kinds,
 ``v`` (K) with ``v_k <= log R^lb_k`` for ``pf``).
 """
@@ -21,7 +23,7 @@ import scipy.sparse as sp
 
 from ..gateway import call_backend
 from .cone import ConeProgram, Variables, solve_clarabel
-from .trajectory_model import FEAS_MARGIN
+from .trajectory_model import FEAS_MARGIN, soc_interference
 
 __all__ = ["build", "DirectAssembler"]
 
@@ -35,19 +37,27 @@ def build(V):
         x.add(name, mn)
     if V.variable:
         x.add("h", mn)
+    soc = m > 1 and V.bound == "soc"
     if m > 1:
         zi = V.zidx
-        x.add("slack", len(zi))
-        x.add("z", len(zi))
-        x.add("t", len(V.terms))
-        x.add("u", len(V.terms) * m)
+        if soc:
+            x.add("e", len(zi))
+        else:
+            x.add("slack", len(zi))
+            x.add("z", len(zi))
+            x.add("t", len(V.terms))
+            x.add("u", len(V.terms) * m)
     V.objective.cone_variables(x, k)
     prog = ConeProgram(x)
     # rate lower bounds R^lb (K rows): c0 - fs s + fx qx + fy qy - wt t
     lb = x.put("s", -sp.csr_matrix(V.fs)) + x.put("qx", sp.csr_matrix(V.fx)) + x.put("qy", sp.csr_matrix(V.fy))
-    if m > 1 and len(V.terms):
-        lb = lb - x.put("t", sp.csr_matrix(V.wt))
     lb_const = np.asarray(V.c0, dtype=float)
+    if soc:
+        c_e, we, const_e = soc_interference(V)
+        lb = lb - x.put("e", we)
+        lb_const = lb_const + const_e
+    elif m > 1 and len(V.terms):
+        lb = lb - x.put("t", sp.csr_matrix(V.wt))
     obj_rows, obj_exp, cost = V.objective.cone_rows(x, lb, lb_const)
     # equalities: periodicity
     first = np.arange(m) * n
@@ -62,13 +72,15 @@ def build(V):
         kz = V.k_idx[zi]
         jn = V.jn  # the (j, n) of each needed link
         wx, wy = w[kz, 0], w[kz, 1]
-        # linearised ||q_j - w_k||^2 - slack >= 0
-        row = x.eye("qx", jn, 2.0 * (V.qrx[jn] - wx)) + x.eye("qy", jn, 2.0 * (V.qry[jn] - wy)) - x.eye("slack")
+        # linearised ||q_j - w_k||^2 (+ h_j^2): the slack's upper bound, or ("soc") the slack itself
+        lin = x.eye("qx", jn, 2.0 * (V.qrx[jn] - wx)) + x.eye("qy", jn, 2.0 * (V.qry[jn] - wy))
         if V.variable:  # the altitude's part of the linearised h^2 + ||q - w||^2
-            row = row + x.eye("h", jn, 2.0 * V.hr[jn])
-        lin_rows.append(row)
-        lin_const.append(wx**2 + wy**2 - V.r2[jn])
-        nt = len(V.terms)
+            lin = lin + x.eye("h", jn, 2.0 * V.hr[jn])
+        lin_c = wx**2 + wy**2 - V.r2[jn]
+        if not soc:  # linearised distance - slack >= 0
+            lin_rows.append(lin - x.eye("slack"))
+            lin_const.append(lin_c)
+        nt = 0 if soc else len(V.terms)
         if nt:  # sum of the log-sum-exp's exponentials <= 1
             rows = np.repeat(np.arange(nt), m)
             summ = sp.csr_matrix((np.ones(nt * m), (rows, np.arange(nt * m))), shape=(nt, nt * m))
@@ -106,8 +118,12 @@ def build(V):
     prog.cones("soc", [(sp.csr_matrix((mn, x.n)), float(V.radius) * ones),
                        (x.eye("qx"), -V.qrx), (x.eye("qy"), -V.qry)]
                + ([(x.eye("h"), -V.hr)] if V.variable else []))  # trust region
+    if soc:  # e y >= c with y = H^2 + the linearised distance: ||(2 sqrt c, e - y)|| <= e + y
+        nz = len(zi)
+        prog.cones("soc", [(x.eye("e") + lin, V.h2 + lin_c), (sp.csr_matrix((nz, x.n)), 2.0 * np.sqrt(c_e)),
+                           (x.eye("e") - lin, -V.h2 - lin_c)])
     # exponential cones (x, y, z): y exp(x / y) <= z
-    if m > 1:
+    if m > 1 and not soc:
         nz = len(zi)
         zrows = sp.csr_matrix((nz, x.n))
         prog.cones("exp", [(-x.eye("z"), V.cz[jn]), (zrows, 1.0), (x.eye("slack"), V.h2)])

@@ -21,8 +21,8 @@ from ..derivatives import RateModel
 from ..errors import OptionsError
 from ..units import LOG2E
 
-__all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "check_model", "TrajectoryModelData",
-           "model_data", "pairs"]
+__all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "check_model", "check_bound",
+           "TrajectoryModelData", "model_data", "pairs", "soc_interference"]
 
 #: Normalised power below which a UAV is treated as silent inside the exponential-cone model
 #: (log 0 is avoided); its interference is then below 1e-13 of the noise power.
@@ -32,6 +32,23 @@ FEAS_MARGIN = 1e-6
 #: How the SCA blocks pose their convex subproblem: "direct" (assembled as a Clarabel cone
 #: program, :mod:`uavcvx.blocks.cone`) or "cvxpy" (the readable CVXPY reference model).
 MODELS = ("direct", "cvxpy")
+
+
+#: How the step bounds the interference term ``-log2(1 + I)`` of each kept link from below:
+#: "exp" ([23]'s bound: ``-log(1 + sum_j exp(z_j))`` with ``z_j >= log(p_j g) - log(H^2 + S_j)``,
+#: exponential cones) or "soc" (the same slacks, then the tangent of the concave log at
+#: ``I^r``, ``-log(1 + I^r) - (I - I^r) / (1 + I^r)``, with ``I <= sum_j e_j`` and
+#: ``e_j (H^2 + S_j) >= p_j g`` as rotated second-order cones). Both are tight at the expansion
+#: point with the rate's gradient there; "soc" is below "exp" elsewhere and its program has no
+#: exponential cones, so each step is cheaper at scale.
+BOUNDS = ("exp", "soc")
+
+
+def check_bound(bound):
+    """Validate a ``trajectory_bound=`` option."""
+    if bound not in BOUNDS:
+        raise OptionsError(f"trajectory_bound: expected one of {', '.join(BOUNDS)}, got {bound!r}")
+    return bound
 
 
 def check_model(model):
@@ -69,6 +86,8 @@ class TrajectoryModelData:
         hr (M N,): the expansion point's altitudes [km] (None at a fixed altitude); the
         epigraph ``s >= qx^2 + qy^2 + h^2``, h2 = 0, and ``r2`` includes ``hr^2``; gh (P N,);
         h_min, h_max, max_climb [km]
+    Interference bound
+        bound : "exp" or "soc" (:data:`BOUNDS`)
     """
 
     m: int
@@ -105,6 +124,7 @@ class TrajectoryModelData:
     h_min: float = np.nan
     h_max: float = np.nan
     max_climb: float = np.nan
+    bound: str = "exp"
 
     @property
     def variable(self):
@@ -154,7 +174,7 @@ class Layout:
         return terms, tk, zidx, sels
 
 
-def model_data(iu, layout, objective, qr, p, a, radius):
+def model_data(iu, layout, objective, qr, p, a, radius, bound="exp"):
     """The :class:`TrajectoryModelData` of the step about ``qr``.
 
     Parameters
@@ -164,6 +184,7 @@ def model_data(iu, layout, objective, qr, p, a, radius):
     qr : ndarray (M, N, 2) [km, internal], the expansion point, or (M, N, 3) with the altitude
     p : ndarray (M, N) [normalised power]; a : ndarray (M, K, N), the schedule
     radius : float [km], the trust radius
+    bound : "exp" or "soc", the interference bound (:data:`BOUNDS`)
     """
     m, n = qr.shape[0], qr.shape[1]
     k = iu.users.shape[0]
@@ -182,7 +203,7 @@ def model_data(iu, layout, objective, qr, p, a, radius):
     data = dict(m=m, k=k, n=n, users=w, h2=0.0 if var else iu.h2, max_step=iu.max_step, d_min=iu.d_min,
                 radius=float(radius), objective=objective, c0=c0, fs=fk, fx=2.0 * fk * w[:, :1],
                 fy=2.0 * fk * w[:, 1:], qrx=qr[:, :, 0].ravel(), qry=qr[:, :, 1].ravel(),
-                tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn)
+                tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn, bound=check_bound(bound))
     if var:
         data.update(hr=qr[:, :, 2].ravel(), h_min=iu.h_min, h_max=iu.h_max, max_climb=iu.max_climb)
     if m > 1:
@@ -202,3 +223,26 @@ def model_data(iu, layout, objective, qr, p, a, radius):
                     r2=np.sum(qr**2, axis=-1).ravel(), cz=np.log(np.maximum(p, POWER_FLOOR) * iu.gain).ravel(),
                     wt=wt, gx=np.concatenate(gx), gy=np.concatenate(gy), gc=np.concatenate(gc))
     return TrajectoryModelData(**data)
+
+
+def soc_interference(V):
+    """The "soc" bound's data: ``(c, we, const)``.
+
+    c : ndarray (Z,), ``p_j g`` of each needed link (the right side of ``e (H^2 + S) >= c``)
+    we : sparse (K, Z), the weight of each ``e`` in the rate bounds (entered with a minus sign)
+    const : ndarray (K,), added to ``c0``: ``-sum_t wt (log(1 + I^r_t) - I^r_t / (1 + I^r_t))``
+
+    ``I^r_t`` is the interference of kept link t at the expansion point, so the bound
+    ``-wt (log(1 + I^r) + (sum_j e_j - I^r) / (1 + I^r))`` equals ``-wt log(1 + I^r)`` there.
+    """
+    zi, jn = V.zidx, V.jn
+    kz = V.k_idx[zi]
+    d0 = (V.qrx[jn] - V.users[kz, 0]) ** 2 + (V.qry[jn] - V.users[kz, 1]) ** 2
+    if V.variable:
+        d0 = d0 + V.hr[jn] ** 2
+    c = np.exp(V.cz[jn])
+    sel = sum(V.sels)                       # (T, Z): the interferers of each kept link
+    i0 = sel @ (c / (V.h2 + d0))            # (T,)
+    we = sp.csr_matrix(V.wt / (1.0 + i0)[None, :]) @ sel
+    const = -(V.wt @ (np.log1p(i0) - i0 / (1.0 + i0)))
+    return c, sp.csr_matrix(we), const
