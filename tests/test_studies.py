@@ -6,7 +6,7 @@ import pytest
 from uavcvx.sweep import read_rows
 
 STUDIES = ["rate_vs_period", "trajectories", "sca_vs_nonconvex", "initialisation", "objectives", "convergence",
-           "sca_baselines", "iteration_cap", "altitude"]
+           "sca_baselines", "iteration_cap", "altitude", "network_size"]
 
 
 @pytest.mark.slow
