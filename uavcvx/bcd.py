@@ -585,34 +585,40 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     options = {"method": method, "objective": objective,
                "init": init if isinstance(init, str) else "array", **common}
     if isinstance(init, str) and init == "portfolio":
-        from .portfolio import portfolio_members
+        from .portfolio import member_builders
 
-        starts = portfolio_members(scenario, objective, seed)
+        builders = member_builders(scenario, objective, seed)
     else:
-        starts = [(options["init"], initial_trajectory(scenario, init, as_rng(seed)))]
-    if scenario.variable_altitude:  # 3-D positions: the horizontal start at its best altitude
-        starts = [(n, q if q.shape[-1] == 3 else with_altitude(scenario, q, initial_altitude(scenario, q, objective)))
-                  for n, q in starts]
+        builders = [(options["init"], lambda: initial_trajectory(scenario, init, as_rng(seed)))]
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
-    starts = [(n, q) for n, q in starts if check(scenario, trajectory=q, power=p0, schedule=zero).ok]
-    if not starts:
-        raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
-                           "collision constraints")
     base_method = "sca" if method == "hybrid" else method
-    drivers = []
-    for name, q0 in starts:
+    drivers, starts, skipped = [], [], []
+    for name, build in builders:
+        if drivers and time_limit is not None and time.perf_counter() - t0 >= time_limit:
+            skipped.append(name)  # the time limit is spent: race the members already started
+            continue
+        q0 = build()
+        if scenario.variable_altitude and q0.shape[-1] != 3:  # the horizontal start at its best altitude
+            q0 = with_altitude(scenario, q0, initial_altitude(scenario, q0, objective))
+        if not check(scenario, trajectory=q0, power=p0, schedule=zero).ok:
+            continue
+        starts.append((name, q0))
         tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model,
                          nlp_solver, trajectory_bound)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
                                                    nlp_solver, trajectory_bound),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
-                        callback=callback, label=name if len(starts) > 1 else None)
+                        callback=callback, label=name if len(builders) > 1 else None)
         drivers.append(drv.start(q0, p0, t_start=t0))
-    if len(drivers) > 1:
+    if not drivers:
+        raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
+                           "collision constraints")
+    if len(builders) > 1:
         from .portfolio import race
 
         winner, record = race(drivers, [n for n, _ in starts])
+        record["not_started"] = skipped
         options["portfolio"] = record
     else:
         winner = 0

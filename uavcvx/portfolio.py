@@ -18,7 +18,7 @@ import numpy as np
 from .init import hover_above_user_trajectory, initial_trajectory
 from .scenario import as_rng
 
-__all__ = ["PORTFOLIO", "portfolio_members", "race", "RUNG_ITERATIONS", "RACE_POLICIES"]
+__all__ = ["PORTFOLIO", "portfolio_members", "member_builders", "race", "RUNG_ITERATIONS", "RACE_POLICIES"]
 
 #: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
 PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
@@ -46,9 +46,15 @@ def portfolio_members(scenario, objective, seed=0):
     start that ``init=name, seed=seed`` gives); for a linear objective (mean, weighted sum) with
     one UAV, also a hover above each user ("hover_user_k"), one of which is optimal for ``mean``.
     """
-    out = [(name, initial_trajectory(scenario, name, as_rng(seed))) for name in PORTFOLIO]
+    return [(name, build()) for name, build in member_builders(scenario, objective, seed)]
+
+
+def member_builders(scenario, objective, seed=0):
+    """The members of :func:`portfolio_members` unbuilt: ``(name, build)`` pairs, ``build()``
+    giving the trajectory, so that a caller with a time limit can stop building."""
+    out = [(name, lambda name=name: initial_trajectory(scenario, name, as_rng(seed))) for name in PORTFOLIO]
     if scenario.objective(objective).kind == "linear" and scenario.n_uavs == 1:
-        out += [(f"hover_user_{k}", hover_above_user_trajectory(scenario, k, as_rng(seed)))
+        out += [(f"hover_user_{k}", lambda k=k: hover_above_user_trajectory(scenario, k, as_rng(seed)))
                 for k in range(scenario.n_users)]
     return out
 
