@@ -71,10 +71,14 @@ class Replayed:
     times : list of float [s], each record's time since that solve began
     """
 
-    def __init__(self, objectives, times):
+    def __init__(self, objectives, times, max_iter=60):
         self.objectives, self.times = list(objectives), list(times)
         self.iteration = 0
-        self.history = [{"objective": self.objectives[0]}]
+        self.max_iter = max_iter
+
+    @property
+    def history(self):
+        return [{"objective": v} for v in self.objectives[:self.iteration + 1]]
 
     @property
     def last(self):
@@ -102,7 +106,7 @@ def replay(rows_by_init, **policy):
     for name in SINGLES:
         r = rows_by_init[name]
         members.append(Replayed([float(v) for v in r["history"].split(";")],
-                                [float(v) for v in r["history_time"].split(";")]))
+                                [float(v) for v in r["history_time"].split(";")], int(r["max_iter"])))
     winner, _ = race(members, list(SINGLES), **policy)
     return members[winner].state["objective"], sum(m.time for m in members), SINGLES[winner]
 
@@ -119,7 +123,7 @@ def _baseline():
     out = {}
     for r in read_rows(BASELINES):
         if r["method"] == "sca" and r["backend"] == "clarabel" and r["power_control"] == "True" \
-                and not r.get("error"):
+                and r.get("init") == "circle" and not r.get("error"):
             out[(int(r["layout"]), int(r["n_uavs"]), float(r["period"]))] = _num(r, "objective")
     return out
 

@@ -141,3 +141,54 @@ def test_spent_time_limit_starts_no_further_member():
     assert race["not_started"] == list(PORTFOLIO[1:])
     assert sol.status == "time_limit" and sol.iterations <= 1
     assert uavcvx.check(sc, sol).ok
+
+
+class _Fake:
+    """A driver stand-in with a fixed objective path (the attributes race() uses)."""
+
+    def __init__(self, path, max_iter=60):
+        from solvers.bench_portfolio import Replayed
+
+        self.r = Replayed(path, list(range(len(path))), max_iter)
+
+    def __getattr__(self, name):
+        return getattr(self.r, name)
+
+
+def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
+    from uavcvx.portfolio import race
+
+    flat = [1.0, 1.5, 1.6] + [1.6] * 57             # ahead early, then stalls
+    climb = [1.0, 1.2, 1.3] + [1.3 + 0.02 * i for i in range(1, 58)]  # behind, climbing steadily
+    slow = [0.5, 0.6, 0.7] + [0.7 + 1e-4 * i for i in range(1, 58)]   # behind, barely moving
+    low = [0.1] * 60
+    drivers = [_Fake(p) for p in (flat, climb, slow, low)]
+    winner, rec = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2, prune=True)
+    assert rec["winner"] == "climb" and drivers[1].iteration == len(climb) - 1
+    by = {m["name"]: m for m in rec["members"]}
+    assert by["low"]["left_at"] == 1 and by["slow"]["left_at"] == 1   # halved away at the first rung
+    assert by["flat"]["left_at"] == "pruned" and drivers[0].iteration < len(flat) - 1
+    # without pruning the stalled finalist runs to its end as well
+    drivers = [_Fake(p) for p in (flat, climb, slow, low)]
+    winner2, _ = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2)
+    assert winner2 == 1 and drivers[0].iteration == len(flat) - 1
+    # a trailing finalist whose projection stays above the leader is never pruned
+    drivers = [_Fake(p) for p in (climb, flat, slow, low)]
+    _, rec = race(drivers, ["climb", "flat", "slow", "low"], rung=2, finalists=2, prune=True)
+    assert rec["winner"] == "climb"
+
+
+def test_replayed_race_equals_the_live_one():
+    """The benchmark's replay of a race from single-start histories gives the live result."""
+    from solvers.bench_portfolio import Replayed
+    from uavcvx.portfolio import race
+
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    live = uavcvx.solve(sc, "sca", max_iter=20)
+    members = []
+    for name in PORTFOLIO:
+        alone = uavcvx.solve(sc, "sca", init=name, max_iter=20)
+        members.append(Replayed([r.objective for r in alone.records], [r.time for r in alone.records], 20))
+    winner, _ = race(members, list(PORTFOLIO))
+    assert PORTFOLIO[winner] == live.options["portfolio"]["winner"]
+    assert members[winner].state["objective"] == pytest.approx(live.objective, rel=1e-9)

@@ -31,10 +31,16 @@ RUNG_ITERATIONS = 3
 RACE_POLICIES = {
     "default": {},
     "rung 5": {"rung": 5},
-    "rung 8": {"rung": 8},
     "rung 3, 2 finalists": {"rung": 3, "finalists": 2},
     "rung 2, 2 finalists": {"rung": 2, "finalists": 2},
-    "rung 5, 2 finalists": {"rung": 5, "finalists": 2},
+    "rung 2, 2 finalists, pruned": {"rung": 2, "finalists": 2, "prune": True},
+    "rung 3, 2 finalists, pruned": {"rung": 3, "finalists": 2, "prune": True},
+    "rung 2, 3 finalists, pruned": {"rung": 2, "finalists": 3, "prune": True},
+    "rung 2, growth 4": {"rung": 2, "growth": 4},
+    "rung 2, growth 6": {"rung": 2, "growth": 6},
+    "rung 3, growth 4": {"rung": 3, "growth": 4},
+    "rung 3, growth 5": {"rung": 3, "growth": 5},
+    "rung 1, growth 8": {"rung": 1, "growth": 8},
     "all to the end": {"finalists": len(PORTFOLIO)},
 }
 
@@ -59,7 +65,7 @@ def member_builders(scenario, objective, seed=0):
     return out
 
 
-def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1):
+def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1, growth=2, prune=False):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -69,6 +75,11 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1):
     rung : int, iterations of the first rung
     finalists : int, members that run to the end (the best of them wins); halving stops when
         this many are left and never keeps fewer
+    growth : int, each rung ends after ``growth`` times the iterations of the one before
+    prune : bool, with several finalists: advance them ``rung`` iterations at a time, and drop
+        a trailing finalist once even its optimistic projection (its current objective plus its
+        gain per iteration over the last ``rung`` iterations, times the iterations it has left
+        before ``max_iter``) is below the leader's current objective, or once it has stopped
 
     Returns
     -------
@@ -98,7 +109,23 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1):
         alive = keep
         if any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers):
             break
-        budget *= 2
+        budget *= growth
+    halt = lambda: any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers)  # noqa: E731
+    while prune and len(alive) > 1 and not halt():
+        for i in alive:
+            if drivers[i].stopped is None and not halt():
+                drivers[i].advance(rung)
+        lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
+        keep = [i for i in alive if i == lead or (drivers[i].stopped is None
+                                                  and _projection(drivers[i], rung) >= _score(drivers[lead]))]
+        for i in alive:
+            if i not in keep:
+                members[i]["left_at"] = "pruned"
+                members[i]["final"] = float(drivers[i].state["objective"])
+        if all(drivers[i].stopped is not None for i in keep):
+            alive = keep
+            break
+        alive = keep
     for i in alive:  # the finalists, best first, each run to its end
         if not any(d.stopped in ("callback", "interrupted") for d in drivers):
             drivers[i].advance()
@@ -109,6 +136,16 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1):
     if _score(drivers[best]) > _score(drivers[winner]):
         winner = best
     return winner, {"members": members, "rungs": rungs, "winner": names[winner]}
+
+
+def _projection(driver, span):
+    """An optimistic final objective: the current one plus the mean gain per iteration over the
+    last ``span`` iterations for every iteration left before ``max_iter``."""
+    it = driver.iteration
+    back = driver.history[max(it - span, 0)]["objective"]
+    now = _score(driver)
+    rate = max(now - float(back), 0.0) / max(min(span, it), 1)
+    return now + rate * max(driver.max_iter - it, 0)
 
 
 def _score(driver):
