@@ -1,14 +1,15 @@
 """The default start (the raced portfolio) against the single starts it races, side by side.
 
-    python -m solvers.bench_portfolio [--quick] [--workers N] [--report-only] [--live-layouts 4]
+    python -m solvers.bench_portfolio [--quick] [--workers N] [--report-only] [--live-layouts 2]
 
 Grid: 20 random layouts (K = 6 users uniform in a 2 km square, seed = layout index, as in
 ``studies/sca_baselines``) x M in {2, 3} x T in {60, 90, 210} s, N = 2T, max-min rate, sca with
 Clarabel and power control, max_iter 60. Each (layout, M, T) runs every portfolio member
 (:data:`uavcvx.portfolio.PORTFOLIO`: circle, kmeans, kmeans_circles, hover_tour) as a single
 start in the same sweep, the starts of a layout together, cells in order of cost (T = 60 s
-first), so a run cut short leaves paired results; it resumes from the CSV. On the first
-``--live-layouts`` layouts of every cell the default (``init="portfolio"``) is run live as well.
+first), so a run cut short leaves paired results; it resumes from the CSV. Then, on the first
+``--live-layouts`` layouts of every cell, the default (``init="portfolio"``) is run live into a
+second CSV (``bench_race_live.csv``).
 
 **Replay.** A portfolio member's run is the one it makes alone (each member is its own BCD
 driver; tested), so a race's outcome is fixed by its members' single-start histories. The
@@ -46,18 +47,23 @@ REFERENCES = ("circle", "kmeans")
 MATCH = 0.005
 #: race policies replayed: name -> keyword arguments of :func:`uavcvx.portfolio.race`
 POLICIES = RACE_POLICIES
+#: the default policy's parameters, recorded in the live sidecar
+DEFAULT_POLICY = "rung 2, 2 finalists, pruned"
+#: the policy that was the default when live rows were written into the singles' CSV (at 11a7c11)
+EARLY_POLICY = "before (rung 3, halving to one)"
 
 
-def cases(quick=False, live_layouts=4):
+def cases(quick=False, live_layouts=None):
+    """The single starts of every member on the grid; with ``live_layouts`` = L instead the live
+    default runs (``init="portfolio"``) on the first L layouts of every cell."""
     layouts = 2 if quick else 20
     cells = [(2, 20.0), (3, 20.0)] if quick else [(m, t) for t in (60.0, 90.0, 210.0) for m in (2, 3)]
     max_iter = 8 if quick else 60
     out = []
     for m, t in cells:
-        for lay in range(layouts):
+        for lay in range(layouts if live_layouts is None else min(live_layouts, layouts)):
             sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay).to_dict()
-            inits = SINGLES + (("portfolio",) if lay < live_layouts else ())
-            for init in inits:
+            for init in (SINGLES if live_layouts is None else ("portfolio",)):
                 out.append(Case(scenario=sc, method="sca", init=init, max_iter=max_iter,
                                 tags={"layout": lay, "bench": "portfolio"}))
     return out
@@ -179,17 +185,20 @@ def report(rows, layouts=None, title=None):
     return "\n".join(lines)
 
 
-def live_check(rows):
-    """The live default runs against their replay under the default policy."""
+def live_check(rows, live_rows, policy_name):
+    """Live default runs (``live_rows``, made under the race policy ``policy_name`` of
+    :data:`POLICIES`) against their replay under that policy."""
     by = _group(rows)
-    lines = ["| M | T [s] | layout | live objective | replayed | live time [s] | replayed time [s] | live winner | replayed winner |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for k in sorted(by, key=lambda k: (k[2], k[1], k[0])):
-        if "portfolio" not in by[k]:
+    lines = ["| policy | M | T [s] | layout | live objective | replayed | live time [s] | replayed time [s] | live winner | replayed winner |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    live_by = {(int(r["layout"]), int(r["n_uavs"]), float(r["period"])): r for r in live_rows
+               if r.get("init") == "portfolio" and not r.get("error")}
+    for k in sorted(live_by, key=lambda k: (k[2], k[1], k[0])):
+        if k not in by:
             continue
-        live = by[k]["portfolio"]
-        obj, tm, win = replay(by[k])
-        lines.append(f"| {k[1]} | {k[2]:g} | {k[0]} | {_num(live, 'objective'):.6f} | {obj:.6f} | "
+        live = live_by[k]
+        obj, tm, win = replay(by[k], **POLICIES[policy_name])
+        lines.append(f"| {policy_name} | {k[1]} | {k[2]:g} | {k[0]} | {_num(live, 'objective'):.6f} | {obj:.6f} | "
                      f"{_num(live, 'time_s'):.1f} | {tm:.1f} | {live.get('start_winner', '')} | {win} |")
     return "\n".join(lines)
 
@@ -199,25 +208,34 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--report-only", action="store_true")
-    ap.add_argument("--live-layouts", type=int, default=4,
-                    help="layouts per cell on which the default portfolio also runs live")
+    ap.add_argument("--live-layouts", type=int, default=2,
+                    help="layouts per cell on which the default portfolio also runs live (into --live-out)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--live-out", type=Path, default=None)
     args = ap.parse_args(argv)
-    out = args.out or RESULTS / ("bench_race_quick.csv" if args.quick else "bench_race.csv")
+    stem = "bench_race_quick" if args.quick else "bench_race"
+    out = args.out or RESULTS / f"{stem}.csv"
+    live_out = args.live_out or out.with_name(out.stem + "_live.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    cs = cases(args.quick, args.live_layouts)
+    cs, live_cs = cases(args.quick), cases(args.quick, args.live_layouts)
     if not args.report_only:
         run_sweep(cs, out, workers=args.workers, config={"bench": "portfolio", "quick": args.quick},
                   solutions_dir=None)
-    ids = {c.case_id for c in cs}
-    rows = [r for r in read_rows(out) if r["case_id"] in ids]
+        run_sweep(live_cs, live_out, workers=args.workers,
+                  config={"bench": "portfolio-live", "policy": DEFAULT_POLICY, "quick": args.quick},
+                  solutions_dir=None)
+    all_rows = read_rows(out)
+    rows = [r for r in all_rows if r["init"] in SINGLES]
+    # live rows in the singles' CSV were run there under the policy that was the default then
+    early_live = [r for r in all_rows if r["init"] == "portfolio"]
     n_lay = 2 if args.quick else 20
     half = set(range(n_lay // 2))
     text = "\n\n".join([
         report(rows, title="all layouts"),
         report(rows, layouts=half, title=f"layouts 0-{n_lay // 2 - 1} (the policy was chosen on these)"),
         report(rows, layouts=set(range(n_lay)) - half, title=f"layouts {n_lay // 2}-{n_lay - 1} (held out)"),
-        "### live default runs against their replay\n\n" + live_check(rows)])
+        "### live default runs against their replay\n\n" + live_check(rows, read_rows(live_out), "default")
+        + ("\n" + "\n".join(live_check(rows, early_live, EARLY_POLICY).splitlines()[2:]) if early_live else "")])
     out.with_suffix(".md").write_text(text + "\n")
     print(text)
 

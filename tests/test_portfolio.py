@@ -21,10 +21,18 @@ def test_portfolio_result_never_below_any_member_and_recorded(objective):
     for m in race["members"]:
         alone = uavcvx.solve(sc, "sca", objective, init=m["name"], max_iter=0)
         assert m["start"] == pytest.approx(alone.objective, rel=1e-9)
-    # one winner, who survived every rung; the others left at a rung and ran no further
-    assert race["winner"] in race["rungs"][-1]["survivors"] and len(race["rungs"][-1]["survivors"]) == 1
+    # one winner, who survived every rung; the others left at a rung and ran no further, or
+    # were finalists (pruned behind the leader, or run to their end and beaten)
+    from uavcvx.portfolio import FINALISTS
+
+    assert race["winner"] in race["rungs"][-1]["survivors"]
+    assert len(race["rungs"][-1]["survivors"]) == FINALISTS
     for m in race["members"]:
-        if m["name"] != race["winner"]:
+        if m["name"] == race["winner"]:
+            assert m["left_at"] is None and m["final"] == pytest.approx(sol.objective, rel=1e-12)
+        elif m["name"] in race["rungs"][-1]["survivors"]:
+            assert m["left_at"] in (None, "pruned") and m["final"] <= sol.objective + 1e-12
+        else:
             assert m["left_at"] == len(m["rungs"])
     # the winner's run is the one it makes alone: racing does not perturb it
     alone = uavcvx.solve(sc, "sca", objective, init=race["winner"], max_iter=20)
@@ -170,7 +178,7 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
     assert by["flat"]["left_at"] == "pruned" and drivers[0].iteration < len(flat) - 1
     # without pruning the stalled finalist runs to its end as well
     drivers = [_Fake(p) for p in (flat, climb, slow, low)]
-    winner2, _ = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2)
+    winner2, _ = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2, prune=False)
     assert winner2 == 1 and drivers[0].iteration == len(flat) - 1
     # a trailing finalist whose projection stays above the leader is never pruned
     drivers = [_Fake(p) for p in (climb, flat, slow, low)]

@@ -3,13 +3,18 @@
 Which local optimum BCD reaches depends mostly on where it starts, and no single start is
 best on every layout ([23]'s circles lose to K-means tours on most random layouts, and the
 ``mean`` objective with one UAV is solved exactly only by hovering above a user). The
-portfolio starts BCD from each member, runs every member for ``rung`` iterations, keeps the
-better half (by the exact objective), runs the survivors for twice as many iterations in all,
-and so on until one is left, which then runs to the end. Each member's run is the one it would
-have made alone, so the survivor's history is a complete BCD history.
+portfolio starts BCD from each member and races them (:func:`race`, default policy): every
+member runs ``rung`` = 2 iterations and the better half (by the exact objective) goes on;
+halving stops when two finalists are left. The finalists then run on ``rung`` iterations at
+a time, and a trailing finalist is dropped as soon as even its optimistic projection (its
+current gain per iteration kept up until ``max_iter``) falls below the leader's objective;
+the survivor runs to the end. Each member's run is the one it would have made alone, so the
+winner's history is a complete BCD history. The policy was chosen by replaying every member's
+single-start history through this function (``solvers/bench_portfolio.py``).
 
 Because every member's objective is non-decreasing and members leave the race only behind a
-survivor, the result is never below any member's value at any rung, including its start.
+better one, the result is never below any member's value at any point it reached, including
+its start.
 """
 from __future__ import annotations
 
@@ -18,29 +23,32 @@ import numpy as np
 from .init import hover_above_user_trajectory, initial_trajectory
 from .scenario import as_rng
 
-__all__ = ["PORTFOLIO", "portfolio_members", "member_builders", "race", "RUNG_ITERATIONS", "RACE_POLICIES"]
+__all__ = ["PORTFOLIO", "portfolio_members", "member_builders", "race", "RUNG_ITERATIONS", "FINALISTS",
+           "RACE_POLICIES"]
 
 #: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
 PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
 
-#: Iterations of the first rung; rung r ends after ``RUNG_ITERATIONS * 2**(r-1)`` in all.
-RUNG_ITERATIONS = 3
+#: Iterations of the first rung (and of each step of the finalists' pruning).
+RUNG_ITERATIONS = 2
+#: Members left when halving stops; they race on with pruning.
+FINALISTS = 2
 
 #: Race policies (keyword arguments of :func:`race`) compared by ``solvers/bench_portfolio``;
 #: "default" is the one :func:`uavcvx.solve` uses.
 RACE_POLICIES = {
     "default": {},
-    "rung 5": {"rung": 5},
-    "rung 3, 2 finalists": {"rung": 3, "finalists": 2},
-    "rung 2, 2 finalists": {"rung": 2, "finalists": 2},
-    "rung 2, 2 finalists, pruned": {"rung": 2, "finalists": 2, "prune": True},
+    "before (rung 3, halving to one)": {"rung": 3, "finalists": 1, "prune": False},
+    "rung 5": {"rung": 5, "finalists": 1, "prune": False},
+    "rung 3, 2 finalists": {"rung": 3, "finalists": 2, "prune": False},
+    "rung 2, 2 finalists": {"rung": 2, "finalists": 2, "prune": False},
     "rung 3, 2 finalists, pruned": {"rung": 3, "finalists": 2, "prune": True},
     "rung 2, 3 finalists, pruned": {"rung": 2, "finalists": 3, "prune": True},
-    "rung 2, growth 4": {"rung": 2, "growth": 4},
-    "rung 2, growth 6": {"rung": 2, "growth": 6},
-    "rung 3, growth 4": {"rung": 3, "growth": 4},
-    "rung 3, growth 5": {"rung": 3, "growth": 5},
-    "rung 1, growth 8": {"rung": 1, "growth": 8},
+    "rung 2, growth 4": {"rung": 2, "growth": 4, "finalists": 1, "prune": False},
+    "rung 2, growth 6": {"rung": 2, "growth": 6, "finalists": 1, "prune": False},
+    "rung 3, growth 4": {"rung": 3, "growth": 4, "finalists": 1, "prune": False},
+    "rung 3, growth 5": {"rung": 3, "growth": 5, "finalists": 1, "prune": False},
+    "rung 1, growth 8": {"rung": 1, "growth": 8, "finalists": 1, "prune": False},
     "all to the end": {"finalists": len(PORTFOLIO)},
 }
 
@@ -65,7 +73,7 @@ def member_builders(scenario, objective, seed=0):
     return out
 
 
-def race(drivers, names, rung=RUNG_ITERATIONS, finalists=1, growth=2, prune=False):
+def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
