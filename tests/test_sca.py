@@ -60,7 +60,7 @@ def test_trajectory_bound_tight_and_below(m, rng):
         assert np.all(lb <= channel.user_rates(sc, q2, p, a) + 1e-10)
         assert np.all(lb_soc <= lb + 1e-10)
         fin = np.isfinite(lb_soc)
-        gaps.append(np.max((lb - lb_soc)[fin]) if fin.any() else 0.0)
+        gaps.append(np.max(lb[fin] - lb_soc[fin]) if fin.any() else 0.0)
     if m > 1:  # with interference the two bounds differ away from the point
         assert max(gaps) > 1e-6
 
