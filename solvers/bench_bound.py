@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import uavcvx
+from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["layout", "M", "T", "init", "bound", "objective", "time_s", "iterations", "trajectory_calls",
@@ -58,12 +59,7 @@ def run(out, layouts, uavs, periods, init, max_iter):
                     row = {"layout": lay, "M": m, "T": t, "init": init, "bound": bound, "objective": sol.objective,
                            "time_s": dt, "iterations": sol.iterations, "trajectory_calls": calls,
                            "trajectory_s_per_call": per, "feasible": uavcvx.check(sc, sol).ok}
-                    new = not out.exists()
-                    with out.open("a", newline="") as fh:
-                        w = csv.DictWriter(fh, fieldnames=FIELDS)
-                        if new:
-                            w.writeheader()
-                        w.writerow(row)
+                    append_row(out, FIELDS, row)
                     print(row, flush=True)
 
 

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers._csv import append_row
+
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["part", "M", "K", "N", "method", "init", "max_iter", "objective", "static_objective",
           "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error"]
@@ -78,12 +80,7 @@ def _done(path):
 
 
 def _append(path, row):
-    new = not path.exists()
-    with path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        w.writerow(row)
+    append_row(path, FIELDS, row)
 
 
 def _case(path, part, m, k, n, method, init, max_iter, extra=None):

@@ -1,0 +1,15 @@
+"""The one CSV-row appender of the benchmarks that keep their own CSV (not a sweep's)."""
+from __future__ import annotations
+
+import csv
+
+
+def append_row(path, fields, row):
+    """Append ``row`` (a dict) to the CSV at ``path`` (a Path) with columns ``fields``,
+    writing the header first when the file is new."""
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        if new:
+            w.writeheader()
+        w.writerow(row)
