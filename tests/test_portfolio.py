@@ -200,3 +200,38 @@ def test_replayed_race_equals_the_live_one():
     winner, _ = race(members, list(PORTFOLIO))
     assert PORTFOLIO[winner] == live.options["portfolio"]["winner"]
     assert members[winner].state["objective"] == pytest.approx(live.objective, rel=1e-9)
+
+
+def test_race_in_threads_gives_the_serial_answer_and_serial_callbacks():
+    """Members racing in two threads end exactly where the one-thread race ends; callback
+    calls never overlap, and a False from it stops every member."""
+    import threading
+    import time as _time
+
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    one = uavcvx.solve(sc, "sca", max_iter=20, threads=1)
+    inside = threading.Lock()
+    overlaps = []
+
+    def slow(rec):
+        if not inside.acquire(blocking=False):
+            overlaps.append(rec.start)
+            return True
+        _time.sleep(0.01)
+        inside.release()
+        return True
+
+    two = uavcvx.solve(sc, "sca", max_iter=20, threads=2, callback=slow)
+    assert one.options["portfolio"]["threads"] == 1 and two.options["portfolio"]["threads"] == 2
+    assert not overlaps
+    assert two.options["portfolio"]["winner"] == one.options["portfolio"]["winner"]
+    assert [m["rungs"] for m in two.options["portfolio"]["members"]] == \
+        [m["rungs"] for m in one.options["portfolio"]["members"]]
+    assert [h["objective"] for h in two.history] == [h["objective"] for h in one.history]
+    assert np.array_equal(two.trajectory, one.trajectory) and two.objective == one.objective
+    calls = []
+    stopped = uavcvx.solve(sc, "sca", max_iter=20, threads=2,
+                           callback=lambda rec: calls.append(rec) or len(calls) < 3)
+    assert len(calls) == 3 and stopped.status == "callback" and uavcvx.check(sc, stopped).ok
+    with pytest.raises(uavcvx.OptionsError, match="threads"):
+        uavcvx.solve(sc, "sca", threads=0)

@@ -9,6 +9,7 @@ value is kept. Every fault and what was done about it goes into the history.
 from __future__ import annotations
 
 import functools
+import threading
 import time
 
 import numpy as np
@@ -93,6 +94,9 @@ class BCDDriver:
         self.max_resets = int(max_resets)
         self.callback = callback
         self.label = label
+        #: callable() -> bool, checked before each iteration: True ends :meth:`advance` early
+        #: (without a stop reason; a race sets it so that one member's stop halts the others)
+        self.halt = lambda: False
         self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, self.objective)
         sc = scenario
         self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.h_max)
@@ -281,7 +285,7 @@ class BCDDriver:
         """
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
-        while self.stopped is None and todo > 0 and not interrupt.requested():
+        while self.stopped is None and todo > 0 and not interrupt.requested() and not self.halt():
             todo -= 1
             t_it = time.perf_counter()
             it = self.iteration + 1
@@ -455,7 +459,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None, trajectory_bound="exp") -> Solution:
+          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -513,10 +517,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
+    threads : int, optional
+        sca and hybrid with a start portfolio: members advanced at once while they race
+        (threads; Clarabel releases the GIL, HiGHS calls are taken one at a time). The answer
+        does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
+        nonconvex races one member at a time (its NLP solvers are not run concurrently).
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
         iteration's typed record (:class:`uavcvx.records.IterationRecord`; ``record.start``
-        names the member in a race). Returning
+        names the member in a race; calls never overlap, also when members race in threads). Returning
         ``False`` stops the solve cleanly: the best point so far is returned, with
         ``Solution.status == "callback"``.
 
@@ -564,12 +573,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
         raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
+    if threads is not None and not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool)
+                                    and threads >= 1):
+        raise OptionsError(f"threads: expected a positive integer or None, got {threads!r}")
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
-                  trajectory_bound=trajectory_bound)
+                  trajectory_bound=trajectory_bound, threads=threads)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -615,9 +627,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
                            "collision constraints")
     if len(builders) > 1:
-        from .portfolio import race
+        from .portfolio import available_cpus, race
 
-        winner, record = race(drivers, [n for n, _ in starts])
+        n_threads = 1 if method == "nonconvex" else min(threads or available_cpus(), len(drivers))
+        if n_threads > 1 and callback is not None:
+            shared = _serialised(callback)
+            for d in drivers:
+                d.callback = shared
+        winner, record = race(drivers, [n for n, _ in starts], threads=n_threads)
+        record["threads"] = n_threads
         record["not_started"] = skipped
         options["portfolio"] = record
     else:
@@ -641,6 +659,24 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+def _serialised(callback):
+    """``callback`` behind a lock, so that calls from racing threads never overlap; once it
+    has returned False it is not called again (a member still finishing its iteration in
+    another thread is told False at once)."""
+    lock = threading.Lock()
+    said_stop = []
+
+    def call(rec):
+        with lock:
+            if said_stop:
+                return False
+            out = callback(rec)
+            if out is False:
+                said_stop.append(True)
+            return out
+    return call
 
 
 @functools.wraps(_solve)

@@ -47,6 +47,8 @@ def _parser():
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
+    s.add_argument("--threads", type=int, default=None,
+                   help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
                    help="GB; refuse a scenario whose estimated memory need is above it (default: the memory available)")
     s.add_argument("-v", "--verbose", action="store_true",
@@ -161,7 +163,7 @@ def _run(args) -> int:
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
                     trajectory_bound=args.trajectory_bound,
-                    memory_limit=args.memory_limit,
+                    memory_limit=args.memory_limit, threads=args.threads,
                     callback=progress)
     finally:
         progress.close()

@@ -8,10 +8,11 @@ a failure comes back as an :class:`Attempt` with ``found=False``; the BCD driver
 from __future__ import annotations
 
 import os
+import threading
 import sys
 import time
 import warnings
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 
 import cvxpy as cp
@@ -29,6 +30,11 @@ CVXPY_NAMES = {"clarabel": "CLARABEL", "scs": "SCS", "highs": "HIGHS", "osqp": "
 
 
 _highs_banner_done = False
+
+#: Held around every HiGHS call: separate HiGHS instances in concurrent threads share HiGHS's
+#: global task scheduler, which is not safe to use from several threads at once, so portfolio
+#: members racing in threads take their (short) schedule LPs one at a time.
+HIGHS_LOCK = threading.RLock()
 
 
 @dataclass
@@ -96,6 +102,12 @@ def _solve_scs(problem, opts):
 def silence_highs_banner():
     """HiGHS prints a banner at its first instance in a process: create that one silently."""
     global _highs_banner_done
+    with HIGHS_LOCK:
+        _silence_highs_banner()
+
+
+def _silence_highs_banner():
+    global _highs_banner_done
     if not _highs_banner_done:
         with _quiet_stdout_fd():
             import highspy
@@ -114,7 +126,7 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     try:
         if backend == "highs":
             silence_highs_banner()
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), (HIGHS_LOCK if backend == "highs" else nullcontext()):
             warnings.simplefilter("ignore")  # inaccuracy is reported through the status
             if backend == "scs":
                 _solve_scs(problem, opts)

@@ -18,13 +18,16 @@ its start.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from .init import hover_above_user_trajectory, initial_trajectory
 from .scenario import as_rng
 
 __all__ = ["PORTFOLIO", "portfolio_members", "member_builders", "race", "RUNG_ITERATIONS", "FINALISTS",
-           "RACE_POLICIES"]
+           "RACE_POLICIES", "available_cpus"]
 
 #: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
 PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
@@ -73,7 +76,15 @@ def member_builders(scenario, objective, seed=0):
     return out
 
 
-def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True):
+def available_cpus():
+    """CPUs this process may run on (its affinity set where the platform has one)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):  # no affinity call here (macOS, Windows)
+        return max(os.cpu_count() or 1, 1)
+
+
+def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -100,43 +111,60 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     members = [{"name": n, "start": float(d.history[0]["objective"]), "rungs": [], "left_at": None}
                for n, d in zip(names, drivers)]
     rungs = []
-    budget = rung
-    r = 0
-    while len(alive) > finalists:
-        r += 1
-        for i in alive:
-            d = drivers[i]
-            if not any(x.stopped in ("callback", "interrupted") for x in drivers):
-                d.advance(max(budget - d.iteration, 0))
-            members[i]["rungs"].append(float(d.state["objective"]))
-        order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
-        keep = order[: max(1, finalists, len(order) // 2)]
-        for i in order[len(keep):]:
-            members[i]["left_at"] = r
-        rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
-        alive = keep
-        if any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers):
-            break
-        budget *= growth
+    user_stop = lambda: any(d.stopped in ("callback", "interrupted") for d in drivers)  # noqa: E731
     halt = lambda: any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers)  # noqa: E731
-    while prune and len(alive) > 1 and not halt():
-        for i in alive:
-            if drivers[i].stopped is None and not halt():
-                drivers[i].advance(rung)
-        lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
-        keep = [i for i in alive if i == lead or (drivers[i].stopped is None
-                                                  and _projection(drivers[i], rung) >= _score(drivers[lead]))]
-        for i in alive:
-            if i not in keep:
-                members[i]["left_at"] = "pruned"
-                members[i]["final"] = float(drivers[i].state["objective"])
-        if all(drivers[i].stopped is not None for i in keep):
+    pool = ThreadPoolExecutor(max_workers=int(threads)) if int(threads) > 1 else None
+    try:
+        def advance(jobs, stop=user_stop):
+            """Advance ``(index, iterations or None)`` pairs, at once when there is a pool;
+            one after another, a member is not started once ``stop()`` holds."""
+            jobs = [(i, k) for i, k in jobs if k is None or k > 0]
+            if pool is None or len(jobs) < 2:
+                for i, k in jobs:
+                    if not stop():
+                        drivers[i].advance(k)
+                return
+            if stop():
+                return
+            for d in drivers:  # a callback stop in one member halts the others mid-rung
+                d.halt = user_stop
+            for fut in [pool.submit(drivers[i].advance, k) for i, k in jobs]:
+                fut.result()
+
+        budget = rung
+        r = 0
+        while len(alive) > finalists:
+            r += 1
+            advance([(i, max(budget - drivers[i].iteration, 0)) for i in alive])
+            for i in alive:
+                members[i]["rungs"].append(float(drivers[i].state["objective"]))
+            order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
+            keep = order[: max(1, finalists, len(order) // 2)]
+            for i in order[len(keep):]:
+                members[i]["left_at"] = r
+            rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
             alive = keep
-            break
-        alive = keep
-    for i in alive:  # the finalists, best first, each run to its end
-        if not any(d.stopped in ("callback", "interrupted") for d in drivers):
-            drivers[i].advance()
+            if halt():
+                break
+            budget *= growth
+        while prune and len(alive) > 1 and not halt():
+            advance([(i, rung) for i in alive if drivers[i].stopped is None], stop=halt)
+            lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
+            keep = [i for i in alive if i == lead or (drivers[i].stopped is None
+                                                      and _projection(drivers[i], rung) >= _score(drivers[lead]))]
+            for i in alive:
+                if i not in keep:
+                    members[i]["left_at"] = "pruned"
+                    members[i]["final"] = float(drivers[i].state["objective"])
+            if all(drivers[i].stopped is not None for i in keep):
+                alive = keep
+                break
+            alive = keep
+        advance([(i, None) for i in alive])  # the finalists, each run to its end
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
+    for i in alive:
         members[i]["final"] = float(drivers[i].state["objective"])
     winner = max(alive, key=lambda i: (_score(drivers[i]), -i))
     # by construction the winner is the best; guard against a tie broken the other way

@@ -200,6 +200,13 @@ HIGHS_IPM_MIN_LINKS = 50_000
 
 
 def maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
+    from ..gateway import HIGHS_LOCK
+
+    with HIGHS_LOCK:
+        return _maxmin_lp(r, scales, time_limit, options, basis)
+
+
+def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     """The epigraph schedule LP ``max eta s.t. sum_{m,n} r_mkn a_mkn >= c_k eta N``, the per-UAV
     and per-user slot sums at most 1, ``0 <= a <= 1``, posed directly for HiGHS.
 
