@@ -184,3 +184,34 @@ def test_hybrid_polish_with_each_nlp_solver():
         polish = [r for r in hyb.history if r.get("phase") == "polish"]
         assert polish and polish[0]["blocks"]["joint"]["backend"] == nlp
         assert hyb.objective >= sca.objective - 1e-12 and uavcvx.check(sc, hyb).ok
+
+
+def test_nlp_solvers_stop_at_a_spent_time_limit_and_at_ctrl_c():
+    """A per-call time limit (what is left of the solve's) and Ctrl-C end both NLP solvers at
+    their next iteration, with status time_limit / interrupted; without either they solve."""
+    from uavcvx import interrupt
+    from uavcvx.status import Status
+
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=3, d_min=50.0)
+    sol = uavcvx.solve(sc, "sca", max_iter=2)
+    prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q",))
+    model = IpoptModel(prob)
+    free = model.solve(prob, radius=None, time_limit=60.0)
+    assert free["status"] is Status.OPTIMAL and free["nit"] > 2
+    spent = model.solve(prob, radius=None, time_limit=0.0)
+    assert spent["status"] is Status.TIME_LIMIT and spent["raw_status"] == "User_Requested_Stop"
+    assert spent["nit"] <= 1
+    _, _, info = prob.solve(time_limit=0.0)
+    assert info["stopped"] is Status.TIME_LIMIT and info["nit"] <= 2
+    try:
+        with interrupt.interrupt_guard():
+            interrupt.request()
+            cut = model.solve(prob, radius=None)
+            _, _, tc = prob.solve()
+    finally:
+        interrupt._state["requested"] = False
+    assert cut["status"] is Status.INTERRUPTED and cut["nit"] <= 1
+    assert tc["stopped"] is Status.INTERRUPTED
+    # the block reports it, and the solve keeps its best point
+    again = model.solve(prob, radius=None)
+    assert again["status"] is Status.OPTIMAL

@@ -37,10 +37,11 @@ DEFAULT_PROFILES = {
 }
 
 #: The setting that bounds each backend's time [s]; the BCD driver lowers it to what is left of
-#: ``solve(time_limit=...)``. IPOPT's is fixed when its model is compiled and trust-constr has
-#: none, so the non-convex blocks are bounded only by their own iteration limits.
+#: ``solve(time_limit=...)``. IPOPT's ``max_wall_time`` is fixed when its model is compiled, so
+#: a lower one is applied per call through its iteration callback (:mod:`uavcvx.blocks.ipopt`);
+#: trust-constr's "time_limit" is this package's own, checked in trust-constr's callback.
 TIME_LIMIT_KEYS = {"clarabel": "time_limit", "osqp": "time_limit", "scs": "time_limit_secs",
-                   "highs": "time_limit"}
+                   "highs": "time_limit", "ipopt": "max_wall_time", "trust-constr": "time_limit"}
 
 _cache: dict | None = None
 

@@ -28,6 +28,10 @@ about the start, in the scaled variables) are variable bounds.
 
 The model depends on the schedule only through parameters, so one compiled solver serves every
 BCD iteration of a run (:class:`IpoptModel` is cached on the block).
+
+A time limit per call (what is left of the solve's ``time_limit``) and Ctrl-C reach IPOPT
+through CasADi's iteration callback (:class:`_StopCheck`), checked at every IPOPT iteration,
+so neither needs a new compiled solver.
 """
 from __future__ import annotations
 
@@ -36,9 +40,10 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+from .. import interrupt
 from ..profiles import profile
 from .nonconvex import NLP_MARGIN, SLACK_UNIT
-from ..status import IPOPT_STATUS, map_status
+from ..status import IPOPT_STATUS, Status, map_status
 from ..units import LENGTH_SCALE
 
 __all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT"]
@@ -70,6 +75,52 @@ def _numpy_mode():
         ca.GlobalOptions.setNumpyMode(-1)
     except AttributeError:  # pragma: no cover - older CasADi: the legacy behaviour is the only one
         pass
+
+
+def _stop_check_class():
+    import casadi as ca
+
+    class _StopCheck(ca.Callback):
+        """IPOPT's iteration callback: asks IPOPT to stop ("User_Requested_Stop") once the
+        call's deadline (a ``time.perf_counter()`` value) has passed or Ctrl-C was pressed."""
+
+        def __init__(self, nx, ng):
+            ca.Callback.__init__(self)
+            self.nx, self.ng = nx, ng
+            self.deadline = np.inf
+            self.why = None
+            self.construct("uavcvx_stop_check", {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "ret"
+
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(self.nx)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(self.ng)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg):
+            if interrupt.requested():
+                self.why = Status.INTERRUPTED
+            elif time.perf_counter() > self.deadline:
+                self.why = Status.TIME_LIMIT
+            return [1 if self.why is not None else 0]
+
+    return _StopCheck
 
 
 class IpoptModel:
@@ -176,8 +227,10 @@ class IpoptModel:
         opts = dict(profile("ipopt"))
         opts.update(options or {})
         self.options = opts
+        self._stop = _stop_check_class()(prob.size, self.n_g)
         self.solver = ca.nlpsol("uavcvx_block", "ipopt", {"x": z, "p": par, "f": fobj, "g": gexpr},
-                                {"ipopt": {**_QUIET, **opts}, "print_time": False, "error_on_fail": False})
+                                {"ipopt": {**_QUIET, **opts}, "print_time": False, "error_on_fail": False,
+                                 "iteration_callback": self._stop})
         self.sizes = (n_a, n_q, n_p)
         self.d = d
         self.build_time = time.perf_counter() - t0
@@ -207,22 +260,30 @@ class IpoptModel:
         z0 = np.clip(z0, lo, hi)
         return lo, hi, z0
 
-    def solve(self, prob, radius=None):
+    def solve(self, prob, radius=None, time_limit=None):
         """Run IPOPT on ``prob`` from its current point; returns ``(x, info)``, ``x`` unscaled.
 
         ``radius`` bounds every scaled variable to within ``radius`` of the start (steps of the
         largest per-slot move for positions, units of P_max for powers); None: no box.
+        ``time_limit`` [s] ends this call (status "time_limit") at the first IPOPT iteration
+        after it; the profile's ``max_wall_time`` still applies. Ctrl-C ends it the same way
+        (status "interrupted").
         """
         x0 = prob.pack()
         if prob.epi:
             x0[-1] = prob.eta0
         z0 = x0 / self.d
         lo, hi, z0 = self.bounds(prob, z0, radius)
+        self._stop.why = None
+        self._stop.deadline = np.inf if time_limit is None else time.perf_counter() + float(time_limit)
         res = self.solver(x0=z0, p=self.parameters(prob), lbx=lo, ubx=hi, lbg=self.lbg, ubg=self.ubg)
         st = self.solver.stats()
         raw = str(st.get("return_status", "unknown"))
         z = np.asarray(res["x"]).ravel()
-        info = {"raw_status": raw, "status": map_status(IPOPT_STATUS, raw),
+        status = map_status(IPOPT_STATUS, raw)
+        if raw == "User_Requested_Stop" and self._stop.why is not None:
+            status = self._stop.why
+        info = {"raw_status": raw, "status": status,
                 "nit": int(st.get("iter_count", -1)), "x": self.d * z,
                 "lam_g": np.asarray(res["lam_g"]).ravel(), "lam_x": np.asarray(res["lam_x"]).ravel(),
                 "z": z, "lbx": lo, "ubx": hi}

@@ -27,7 +27,7 @@ import scipy.sparse as sp
 from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
 from scipy.sparse.linalg import LinearOperator
 
-from .. import channel
+from .. import channel, interrupt
 from ..status import TRUST_CONSTR_STATUS, Status, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
@@ -305,14 +305,26 @@ class NonconvexProblem:
     def solve(self, initial_radius=None, **overrides):
         """Run trust-constr from the current point; returns ``(q [m], p [W], info)``.
 
-        ``initial_radius`` is in the solver's scaled variables (steps for the trajectory)."""
+        ``initial_radius`` is in the solver's scaled variables (steps for the trajectory).
+        ``time_limit`` [s] (an override) ends the run at the first iteration after it, as
+        Ctrl-C does (through trust-constr's callback; ``info["stopped"]`` says which)."""
         d = self.variable_scale()
         x0 = self.pack()
         if self.epi:
             x0[-1] = self.eta0
         opts = profile("trust_constr")
         opts["sparse_jacobian"] = True
+        limit = overrides.pop("time_limit", None)
         opts.update(overrides)
+        deadline = np.inf if limit is None else time.perf_counter() + float(limit)
+        stopped = []
+
+        def stop_check(xk, state):  # True ends trust-constr (its status 3)
+            if interrupt.requested():
+                stopped.append(Status.INTERRUPTED)
+            elif time.perf_counter() > deadline:
+                stopped.append(Status.TIME_LIMIT)
+            return bool(stopped)
         if initial_radius is not None:
             opts["initial_tr_radius"] = float(initial_radius)
         dm = sp.diags(d)
@@ -334,14 +346,14 @@ class NonconvexProblem:
             warnings.simplefilter("ignore")
             res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
                            jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
-                           constraints=cons, options=opts)
+                           constraints=cons, options=opts, callback=stop_check)
         x = d * res.x
         q, p, _ = self.unpack(x)
         q = q.copy()
         q[:, -1] = q[:, 0]
         info = {"status": int(res.status), "message": str(res.message), "nit": int(res.nit),
                 "optimality": float(res.optimality), "constr_violation": float(res.constr_violation),
-                "x": x}
+                "x": x, "stopped": stopped[0] if stopped else None}
         return self.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.sc.p_max, info
 
 
@@ -397,13 +409,15 @@ class _NonconvexBlock:
     def _run_ipopt(self, prob, radius, options):
         from .ipopt import IpoptModel
 
+        options = dict(options or {})
+        wall = options.pop("max_wall_time", None)  # a per-call limit: no new model needed
         if options:  # a one-off model with other settings; the cached one stays as it is
             model = IpoptModel(prob, options)
         else:
             if self._ipopt is None:
                 self._ipopt = IpoptModel(prob)
             model = self._ipopt
-        info = model.solve(prob, radius=radius)
+        info = model.solve(prob, radius=radius, time_limit=wall)
         x = info["x"]
         q, p, _ = prob.unpack(x)
         q = q.copy()
@@ -442,7 +456,7 @@ class _NonconvexBlock:
             else:
                 q, p, info = prob.solve(initial_radius=radius, **(options or {}))
                 info["raw_status"] = info["status"]
-                status = map_status(TRUST_CONSTR_STATUS, info["status"])
+                status = info["stopped"] or map_status(TRUST_CONSTR_STATUS, info["status"])
             holder.update(q=q, p=p, info=info)
             return info["x"], status, info["nit"]
 
