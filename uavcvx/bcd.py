@@ -59,6 +59,13 @@ def _not_worse(new, old):
     return new >= old
 
 
+#: Default SCA power steps per BCD iteration (``solve(power_steps=...)``).
+POWER_STEPS = 1
+#: A further power step is taken only while the one before gained at least this fraction of
+#: ``tol`` (relative).
+POWER_STEP_TOL = 1.0
+
+
 class BCDDriver:
     """Alternates schedule / trajectory / power blocks with the acceptance rule above.
 
@@ -80,7 +87,7 @@ class BCDDriver:
 
     def __init__(self, scenario, objective, trajectory_block, power_block, backend,
                  fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
-                 max_resets=2, schedule_block=None, callback=None, label=None):
+                 max_resets=2, schedule_block=None, callback=None, label=None, power_steps=1):
         self.sc = scenario
         self.objective = scenario.objective(objective)
         self.tblock = trajectory_block
@@ -94,6 +101,7 @@ class BCDDriver:
         self.max_resets = int(max_resets)
         self.callback = callback
         self.label = label
+        self.power_steps = int(power_steps)
         #: callable() -> bool, checked before each iteration: True ends :meth:`advance` early
         #: (without a stop reason; a race sets it so that one member's stop halts the others)
         self.halt = lambda: False
@@ -194,6 +202,25 @@ class BCDDriver:
             self.radius_p = max(self.radius_p / 4, 1e-6)
         record.update(accepted=False, surrogate=float("nan"))
         return record, False
+
+    def _repeat_power(self, state, faults):
+        """Further power steps at the same trajectory and schedule (up to ``power_steps`` in
+        all), each from the point the one before reached, while each is accepted and gains at
+        least ``tol`` (relative). The power bound is cheap and tight only at its expansion
+        point, so a few steps take the power much nearer its optimum for this trajectory than
+        one. Returns the steps' records, compact: objective, status, solve time."""
+        out = []
+        for _ in range(self.power_steps - 1):
+            if interrupt.requested() or self.halt() or (self.remaining() is not None and self.remaining() <= 0):
+                break
+            before = state["objective"]
+            rec, ok = self._try_block("power", state, faults)
+            last = rec["attempts"][-1] if rec.get("attempts") else {}
+            out.append({"accepted": ok, "objective": float(state["objective"]),
+                        "status": str(last.get("status", "")), "solve_time": last.get("solve_time", 0.0)})
+            if not ok or state["objective"] - before < POWER_STEP_TOL * self.tol * max(abs(before), 1e-12):
+                break
+        return out
 
     def remaining(self):
         """Seconds left of ``time_limit`` (None without one)."""
@@ -299,6 +326,8 @@ class BCDDriver:
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
             if self.pblock is not None and not interrupt.requested():
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
+                if accepted["power"] and self.power_steps > 1:
+                    blocks["power"]["repeats"] = self._repeat_power(state, faults)
             self._since_reset += 1
             reset = False
             if self._window_gain_small(state["objective"]):
@@ -348,10 +377,14 @@ class BCDDriver:
         t_start = time.perf_counter()
         t_prev = self.history[-1].get("time", 0.0) if self.history else 0.0
         for _ in range(rounds):
+            rem = self.remaining()
+            if interrupt.requested() or (rem is not None and rem <= 0):
+                break
             q, p, a = state["q"], state["p"], state["a"]
             cur = _true_objective(sc, self.objective, q, p, a)
             faults = []
-            value, res = block.solve(q, p, a)
+            key = TIME_LIMIT_KEYS.get(getattr(block, "own_backend", ""))
+            value, res = block.solve(q, p, a, options=None if rem is None or not key else {key: max(rem, 0.01)})
             accepted = False
             if value is not None:
                 q_new, p_new = value if isinstance(value, tuple) else (value, p)
@@ -376,6 +409,8 @@ class BCDDriver:
             self.history.append(rec.to_dict())
             if not accepted or gain_sched <= 1e-12 * max(abs(state["objective"]), 1.0):
                 break
+        if self.time_limit is not None and self.remaining() <= 0 and self.history[-1].get("phase") == "polish":
+            self.stopped = self.history[-1]["stopped"] = "time_limit"
         return state["q"], state["p"], state["a"], self.history
 
 
@@ -459,7 +494,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None) -> Solution:
+          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=POWER_STEPS) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -517,6 +552,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
+    power_steps : int
+        SCA power steps per BCD iteration (sca, hybrid, circular, static): after the first,
+        more are taken at the same trajectory and schedule while each is accepted and gains at
+        least ``tol``. Default :data:`POWER_STEPS`; 1 is [23]'s BCD. nonconvex solves its power
+        block as an NLP and always takes one.
     threads : int, optional
         sca and hybrid with a start portfolio: members advanced at once while they race
         (threads; Clarabel releases the GIL, HiGHS calls are taken one at a time). The answer
@@ -573,6 +613,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
         raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
+    if not (isinstance(power_steps, (int, np.integer)) and not isinstance(power_steps, bool) and power_steps >= 1):
+        raise OptionsError(f"power_steps: expected a positive integer, got {power_steps!r}")
     if threads is not None and not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool)
                                     and threads >= 1):
         raise OptionsError(f"threads: expected a positive integer or None, got {threads!r}")
@@ -581,7 +623,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
-                  trajectory_bound=trajectory_bound, threads=threads)
+                  trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -621,7 +663,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
                                                    nlp_solver, trajectory_bound),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
-                        callback=callback, label=name if len(builders) > 1 else None)
+                        callback=callback, label=name if len(builders) > 1 else None,
+                        power_steps=1 if base_method == "nonconvex" else power_steps)
         drivers.append(drv.start(q0, p0, t_start=t0))
     if not drivers:
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "

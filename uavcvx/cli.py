@@ -47,6 +47,8 @@ def _parser():
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
+    s.add_argument("--power-steps", type=int, default=None,
+                   help="SCA power steps per BCD iteration (default: uavcvx.bcd.POWER_STEPS)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
@@ -164,7 +166,7 @@ def _run(args) -> int:
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
                     trajectory_bound=args.trajectory_bound,
                     memory_limit=args.memory_limit, threads=args.threads,
-                    callback=progress)
+                    callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:
         progress.close()
     print(sol.summary())

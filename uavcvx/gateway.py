@@ -101,7 +101,6 @@ def _solve_scs(problem, opts):
 
 def silence_highs_banner():
     """HiGHS prints a banner at its first instance in a process: create that one silently."""
-    global _highs_banner_done
     with HIGHS_LOCK:
         _silence_highs_banner()
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import os
+import time
 import sys
 from pathlib import Path
 
@@ -18,7 +19,8 @@ else:  # pragma: no cover
 
 from .errors import OptionsError
 
-__all__ = ["DEFAULT_PROFILES", "TIME_LIMIT_KEYS", "profile", "profiles_path", "check_settings"]
+__all__ = ["DEFAULT_PROFILES", "TIME_LIMIT_KEYS", "profile", "profiles_path", "check_settings",
+           "less_time_spent"]
 
 DEFAULT_PROFILES = {
     "clarabel": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7, "max_iter": 100,
@@ -113,3 +115,16 @@ def _load() -> dict:
 def profile(backend: str) -> dict:
     """A copy of the settings for ``backend`` ("clarabel", "scs", "highs", "osqp", "trust_constr")."""
     return dict(_load().get(backend.replace("-", "_"), {}))
+
+
+def less_time_spent(options, since):
+    """``options`` with any time limit in it (a :data:`TIME_LIMIT_KEYS` value) lowered by the
+    seconds since ``since`` (a ``time.perf_counter()`` value): a block given what is left of
+    the solve's time limit spends part of it building its program before the solver starts."""
+    if not options or since is None:
+        return options
+    keys = set(TIME_LIMIT_KEYS.values()) & set(options)
+    if not keys:
+        return options
+    spent = time.perf_counter() - since
+    return {**options, **{k: max(float(options[k]) - spent, 1e-3) for k in keys}}

@@ -31,7 +31,7 @@ from .. import channel, interrupt
 from ..status import TRUST_CONSTR_STATUS, Status, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
-from ..profiles import profile
+from ..profiles import less_time_spent, profile
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
@@ -406,8 +406,12 @@ class _NonconvexBlock:
         self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
         self._ipopt = None  # the compiled IPOPT model, built at the first call
 
-    def _run_ipopt(self, prob, radius, options):
+    def _run_ipopt(self, prob, radius, options, started=None):
+        """IPOPT on ``prob``; a ``max_wall_time`` in ``options`` counts from ``started``
+        (default: now), so building the model (CasADi, the first call of a run) is inside it."""
         from .ipopt import IpoptModel
+
+        started = time.perf_counter() if started is None else started
 
         options = dict(options or {})
         wall = options.pop("max_wall_time", None)  # a per-call limit: no new model needed
@@ -417,6 +421,8 @@ class _NonconvexBlock:
             if self._ipopt is None:
                 self._ipopt = IpoptModel(prob)
             model = self._ipopt
+        if wall is not None:
+            wall = max(float(wall) - (time.perf_counter() - started), 0.0)
         info = model.solve(prob, radius=radius, time_limit=wall)
         x = info["x"]
         q, p, _ = prob.unpack(x)
@@ -451,10 +457,10 @@ class _NonconvexBlock:
 
         def run():
             if backend == "ipopt":
-                q, p, info = self._run_ipopt(prob, radius, options)
+                q, p, info = self._run_ipopt(prob, radius, options, started=t0)
                 status = info["status"]
             else:
-                q, p, info = prob.solve(initial_radius=radius, **(options or {}))
+                q, p, info = prob.solve(initial_radius=radius, **(less_time_spent(options, t0) or {}))
                 info["raw_status"] = info["status"]
                 status = info["stopped"] or map_status(TRUST_CONSTR_STATUS, info["status"])
             holder.update(q=q, p=p, info=info)

@@ -27,7 +27,9 @@ import scipy.sparse as sp
 
 from ..derivatives import Internal, RateModel
 from ..errors import OptionsError
+from ..status import Status
 from ..gateway import call_backend, solve_cvxpy
+from ..profiles import less_time_spent
 from ..units import LOG2E
 from .base import BlockResult, OSQPWorkspace
 from .cone import ConeProgram, Variables, solve_clarabel
@@ -160,7 +162,7 @@ class SCAPowerBlock:
             def run():
                 prog = power_program(self.objective, gsel, wsig, cp_mat, ck, lo, hi)
                 tb = time.perf_counter()
-                xs, status, iters, raw = solve_clarabel(prog, options)
+                xs, status, iters, raw = solve_clarabel(prog, less_time_spent(options, t0))
                 info.update(raw_status=raw, solve=time.perf_counter() - tb)
                 return (None if xs is None else prog.x.get("p", xs)), status, iters
 
@@ -172,13 +174,16 @@ class SCAPowerBlock:
                 return self._step(xp, trajectory, power, a, "clarabel", att, build,
                                   info.get("solve", att.solve_time), extras)
             direct_status = att.status
+            if att.status in (Status.TIME_LIMIT, Status.INTERRUPTED):  # no CVXPY retry: out of time
+                return None, BlockResult(self.block, "clarabel", att.status, False, build_time=build,
+                                         solve_time=info.get("solve", att.solve_time), extras=extras)
         p = cp.Variable(m * n, name="power")
         lb = wsig @ cp.log(1 + gsel @ p) - cp_mat @ p - ck
         cons = [p >= lo, p <= hi]
         obj, extra = self.objective.cvxpy(lb)
         problem = cp.Problem(obj, cons + extra)
         build = time.perf_counter() - t0
-        att = solve_cvxpy(problem, backend, **(options or {}))
+        att = solve_cvxpy(problem, backend, **(less_time_spent(options, t0) or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
                   "direct": False}
         if direct_status is not None:

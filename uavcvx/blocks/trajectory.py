@@ -28,6 +28,7 @@ import scipy.sparse as sp
 
 from ..derivatives import Internal, RateModel
 from ..errors import OptionsError
+from ..status import Status
 from ..gateway import call_backend
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult, OSQPWorkspace, back_to_feasible
@@ -171,7 +172,7 @@ class SCATrajectoryBlock:
         order = ["direct", "cvxpy"] if (self.model == "direct" and backend == "clarabel") else ["cvxpy"]
         direct_status = None
         for name in order:
-            x, att, extras, t_asm = ASSEMBLERS[name].solve(data, backend, options)
+            x, att, extras, t_asm = ASSEMBLERS[name].solve(data, backend, options, started=t0)
             inside = t_asm if name == "direct" else 0.0  # assembly timed inside the solver call
             build = time.perf_counter() - t0 - att.wall_time + inside
             solve_time = att.solve_time - inside
@@ -180,6 +181,8 @@ class SCATrajectoryBlock:
             if x is not None:
                 return self._step(x, trajectory, power, a, backend, att, build, solve_time, extras)
             direct_status = att.status
+            if att.status in (Status.TIME_LIMIT, Status.INTERRUPTED):
+                break  # out of time, or asked to stop: the CVXPY form would not do better
         return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                  solve_time=solve_time, extras=extras)
 

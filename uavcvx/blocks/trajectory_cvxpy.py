@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..gateway import solve_cvxpy
+from ..profiles import less_time_spent
 from .trajectory_model import FEAS_MARGIN, soc_interference
 
 __all__ = ["formulate", "CvxpyAssembler"]
@@ -84,14 +85,15 @@ class CvxpyAssembler:
     name = "cvxpy"
     backends = ("clarabel", "scs")
 
-    def solve(self, data, backend="clarabel", options=None):
+    def solve(self, data, backend="clarabel", options=None, started=None):
         """Build and solve; ``(x (2 M N,) = (qx, qy) or None, Attempt, extras, build time [s])``.
 
-        ``extras["model_value"]`` is the CVXPY optimum (the surrogate objective)."""
+        ``extras["model_value"]`` is the CVXPY optimum (the surrogate objective). A time limit
+        in ``options`` counts from ``started`` (default: now)."""
         tb = time.perf_counter()
         problem, coords = formulate(data)
         build = time.perf_counter() - tb
-        att = solve_cvxpy(problem, backend, **(options or {}))
+        att = solve_cvxpy(problem, backend, **(less_time_spent(options, started if started is not None else tb) or {}))
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
                   "direct": False}
         if not att.found:

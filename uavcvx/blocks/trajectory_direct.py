@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..gateway import call_backend
+from ..profiles import less_time_spent
 from .cone import ConeProgram, Variables, solve_clarabel
 from .trajectory_model import FEAS_MARGIN, soc_interference
 
@@ -160,15 +161,19 @@ class DirectAssembler:
     name = "direct"
     backends = ("clarabel",)
 
-    def solve(self, data, backend="clarabel", options=None):
-        """Assemble and solve; ``(x (2 M N,) = (qx, qy) or None, Attempt, extras, assembly time [s])``."""
+    def solve(self, data, backend="clarabel", options=None, started=None):
+        """Assemble and solve; ``(x (2 M N,) = (qx, qy) or None, Attempt, extras, assembly time [s])``.
+
+        A time limit in ``options`` counts from ``started`` (a ``time.perf_counter()`` value;
+        default: now), so the assembly is inside it."""
         assembly = {}
+        started = time.perf_counter() if started is None else started
 
         def run():
             tb = time.perf_counter()
             prog = build(data)
             assembly["t"] = time.perf_counter() - tb
-            return solve_program(prog, options, assembly)
+            return solve_program(prog, less_time_spent(options, started), assembly)
 
         xq, att = call_backend("clarabel", run)
         extras = {"raw_status": assembly.get("raw_status", att.raw_status), "error": att.error,
