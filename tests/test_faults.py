@@ -114,6 +114,9 @@ def test_schedule_solver_failure_falls_back(monkeypatch, mode):
         assert all(s["fallback"]["backend"] == "clarabel" for s in sched)
     else:
         assert all("fallback" not in s for s in sched)
+        # no exact schedule at the start: the greedy one serves every user instead of nobody
+        start = sol.history[0]["faults"]
+        assert any(f["backend"] == "greedy" for f in start) and sol.initial_objective > 0
 
 
 def test_schedule_solver_failure_through_cvxpy_falls_back(monkeypatch):

@@ -147,3 +147,27 @@ def test_direct_highs_lp_equals_the_cvxpy_lp(objective, m):
     assert res1.objective == pytest.approx(res2.objective, rel=1e-7)
     assert np.all(a1[r <= 0] == 0)
     assert np.all(a1.sum(axis=1) <= 1 + 1e-9) and np.all(a1.sum(axis=0) <= 1 + 1e-9)
+
+
+@pytest.mark.parametrize("objective", ["min", "weighted-min", "pf", "mean"])
+def test_greedy_schedule_is_feasible_and_near_the_lp(objective):
+    """The LP-free stand-in schedule: feasible; for max-min within 15 % of the exact LP on
+    random layouts; for a linear objective equal to the exact per-slot assignment."""
+    from uavcvx.blocks.scheduling import greedy_schedule, optimize_schedule
+    from uavcvx.init import initial_trajectory
+
+    for seed in (1, 2, 3):
+        sc = uavcvx.Scenario.random(6, 2, 40.0, rng=seed, weights=[1, 2, 1, 1, 2, 1])
+        q = initial_trajectory(sc, "kmeans", np.random.default_rng(0))
+        p = np.full((2, sc.n_slots), sc.p_max)
+        obj = sc.objective(objective)
+        a = greedy_schedule(uavcvx.channel.rates(sc, q, p), obj)
+        assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok
+        exact, _ = optimize_schedule(sc, q, p, objective)
+        got = obj.value(uavcvx.channel.user_rates(sc, q, p, a))
+        best = obj.value(uavcvx.channel.user_rates(sc, q, p, exact))
+        assert got <= best + 1e-9
+        if objective in ("min", "weighted-min"):
+            assert got >= 0.85 * best
+        if objective == "mean":
+            assert got == pytest.approx(best, rel=1e-9)

@@ -40,7 +40,7 @@ _DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "portfolio",
 
 #: Relative decrease of the true objective treated as solver noise: a block whose optimal step
 #: changes the objective by less than this has converged, and is not retried.
-STALL = 1e-8
+STALL = 1e-6
 
 #: Iterations over which the relative gain is measured for the stopping rule.
 STOP_WINDOW = 5
@@ -113,8 +113,11 @@ class BCDDriver:
         self.radius_p_max = 1.0
 
     # ------------------------------------------------------------------ one block, with retries
-    def _try_block(self, kind, state, faults):
-        """Run the trajectory or power block with the retry ladder; returns (record, accepted)."""
+    def _try_block(self, kind, state, faults, retry=True):
+        """Run the trajectory or power block with the retry ladder; returns (record, accepted).
+
+        ``retry=False``: the first attempt only, and a rejected one leaves the trust region as
+        it is (a further power step after an accepted one)."""
         block = self.tblock if kind == "trajectory" else self.pblock
         radius = self.radius_q if kind == "trajectory" else self.radius_p
         # the fixed retry order: the region as it is, a quarter of it, a sixteenth with the
@@ -129,6 +132,8 @@ class BCDDriver:
             alt = self.fallback(kind)
             if alt is not None:
                 ladder.append((alt[0], alt[1], radius / 4, None))
+        if not retry:
+            ladder = ladder[:1]
         q, p, a = state["q"], state["p"], state["a"]
         cur = state["objective"]
         record = {"attempts": []}
@@ -196,6 +201,9 @@ class BCDDriver:
                                "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
             entry["rejected"] = reason
         # every attempt failed or was worse: keep the previous value, shrink the region
+        if not retry:
+            record.update(accepted=False, surrogate=float("nan"))
+            return record, False
         if kind == "trajectory":
             self.radius_q = max(self.radius_q / 4, 1e-3)
         else:
@@ -214,7 +222,7 @@ class BCDDriver:
             if interrupt.requested() or self.halt() or (self.remaining() is not None and self.remaining() <= 0):
                 break
             before = state["objective"]
-            rec, ok = self._try_block("power", state, faults)
+            rec, ok = self._try_block("power", state, faults, retry=False)
             last = rec["attempts"][-1] if rec.get("attempts") else {}
             out.append({"accepted": ok, "objective": float(state["objective"]),
                         "status": str(last.get("status", "")), "solve_time": last.get("solve_time", 0.0)})
@@ -262,8 +270,14 @@ class BCDDriver:
         faults0 = []
         if a0 is None:
             rec, ok = self._schedule_step(state, faults0)
-            if not ok:  # no schedule at all: serve nobody (feasible, objective from that)
-                state["a"] = np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
+            if not ok:  # no exact schedule (e.g. out of time): a greedy one, feasible by construction
+                from .blocks.scheduling import greedy_schedule
+
+                a_g = greedy_schedule(channel.rates(self.sc, state["q"], state["p"]), self.objective)
+                state["a"] = a_g if check(self.sc, trajectory=state["q"], power=state["p"], schedule=a_g).ok \
+                    else np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
+                faults0.append({"block": "schedule", "backend": "greedy", "status": Status.OPTIMAL,
+                                "error": "", "action": "greedy schedule (no exact one)"})
         state["objective"] = _true_objective(self.sc, self.objective, state["q"], state["p"], state["a"])
         self.history = [IterationRecord(iteration=0, objective=state["objective"],
                                         time=time.perf_counter() - self.t_start, radius_q=self.radius_q,

@@ -23,7 +23,7 @@ from ..gateway import solve_cvxpy
 from ..errors import OptionsError
 from .base import BlockResult
 
-__all__ = ["ScheduleBlock", "maxmin_lp", "optimize_schedule", "integer_schedule", "binary_schedule",
+__all__ = ["ScheduleBlock", "maxmin_lp", "greedy_schedule", "optimize_schedule", "integer_schedule", "binary_schedule",
            "subslot_timetable", "clean_schedule"]
 
 _LP_SOLVERS = ("highs", "highs-cvxpy", "clarabel")
@@ -314,6 +314,55 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     a = np.zeros(r.size)
     a[live] = np.clip(x, 0.0, 1.0)
     return a.reshape(r.shape), out
+
+
+def greedy_schedule(r, objective, rounds=60, step=0.5):
+    """A feasible schedule without an LP: the stand-in when the exact schedule cannot be had in
+    time (a large LP cut short by ``time_limit``).
+
+    A linear objective takes its exact per-slot assignment. Otherwise multiplicative weights on
+    the max-min LP's dual: each round gives user k the weight ``y_k / c_k`` (``c_k`` the
+    objective's scales) and takes in every slot a maximum-weight assignment of UAVs to users;
+    the weights of the users that round served well shrink (``y_k *= exp(-step R_k / (c_k w))``,
+    ``w`` the round's largest ``R_k / c_k``). The schedule is the mean of the rounds' assignments,
+    feasible as a mean of feasible ones. Cost: ``rounds`` x N assignments of size M x K.
+
+    Parameters
+    ----------
+    r : ndarray (M, K, N), link rates [bps/Hz], non-negative
+    objective : Objective
+    rounds : int
+    step : float, the weights' learning rate
+
+    Returns
+    -------
+    schedule : ndarray (M, K, N) in [0, 1], per slot at most 1 per UAV and per user
+    """
+    r = np.maximum(np.asarray(r, dtype=float), 0.0)
+    m, k, n = r.shape
+    lin = objective.assignment_weights(k)
+
+    def assign(weights):
+        a = np.zeros_like(r)
+        wr = r * weights[None, :, None]
+        for t in range(n):
+            rows, cols = linear_sum_assignment(wr[:, :, t], maximize=True)
+            keep = r[rows, cols, t] > 0
+            a[rows[keep], cols[keep], t] = 1.0
+        return a
+
+    if lin is not None:
+        return assign(np.asarray(lin, dtype=float))
+    c = np.asarray(objective.scales(k), dtype=float)
+    y = np.ones(k)
+    total = np.zeros_like(r)
+    for _ in range(int(rounds)):
+        a = assign(y / c)
+        total += a
+        got = np.einsum("mkn,mkn->k", a, r) / c
+        y = y * np.exp(-step * got / max(float(got.max()), 1e-300))
+        y /= y.max()
+    return total / int(rounds)
 
 
 def optimize_schedule(scenario, trajectory, power=None, objective="min", solver="auto"):
