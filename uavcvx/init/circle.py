@@ -49,11 +49,35 @@ def _numeric_packing(m, rng, starts=12):
     def unpack(x):
         return x[:-1].reshape(m, 2), x[-1]
 
+    ii, jj = iu
+    npair = len(ii)
+
+    def jac_inside(x):  # d/dx of (1 - t)^2 - |c_i|^2, (m, 2m + 1)
+        c, t = unpack(x)
+        out = np.zeros((m, 2 * m + 1))
+        out[np.arange(m), 2 * np.arange(m)] = -2 * c[:, 0]
+        out[np.arange(m), 2 * np.arange(m) + 1] = -2 * c[:, 1]
+        out[:, -1] = -2 * (1 - t)
+        return out
+
+    def jac_apart(x):  # d/dx of |c_i - c_j|^2 - 4 t^2 over the pairs i < j, (m (m - 1) / 2, 2m + 1)
+        c, t = unpack(x)
+        diff = 2 * (c[ii] - c[jj])
+        out = np.zeros((npair, 2 * m + 1))
+        rows = np.arange(npair)
+        out[rows, 2 * ii], out[rows, 2 * ii + 1] = diff[:, 0], diff[:, 1]
+        out[rows, 2 * jj], out[rows, 2 * jj + 1] = -diff[:, 0], -diff[:, 1]
+        out[:, -1] = -8 * t
+        return out
+
+    last = np.r_[np.zeros(2 * m), -1.0][None, :]
     cons = [
-        {"type": "ineq", "fun": lambda x: (1 - unpack(x)[1]) ** 2 - np.sum(unpack(x)[0] ** 2, axis=1)},
-        {"type": "ineq", "fun": lambda x: 1 - unpack(x)[1] - 0.0},
+        {"type": "ineq", "fun": lambda x: (1 - unpack(x)[1]) ** 2 - np.sum(unpack(x)[0] ** 2, axis=1),
+         "jac": jac_inside},
+        {"type": "ineq", "fun": lambda x: 1 - unpack(x)[1] - 0.0, "jac": lambda x: last},
         {"type": "ineq", "fun": lambda x: (
-            np.sum((unpack(x)[0][:, None] - unpack(x)[0][None]) ** 2, axis=2)[iu] - 4 * unpack(x)[1] ** 2)},
+            np.sum((unpack(x)[0][:, None] - unpack(x)[0][None]) ** 2, axis=2)[iu] - 4 * unpack(x)[1] ** 2),
+         "jac": jac_apart},
     ]
     best_c, best_r = None, -1.0
     for _ in range(starts):

@@ -35,12 +35,14 @@ def tour_length(points, order):
 
 
 def _order_crossover(a, b, rng):
+    """Order crossover: ``a``'s genes i..j in place, the others in ``b``'s order."""
     n = len(a)
     i, j = sorted(rng.choice(n, size=2, replace=False))
     child = -np.ones(n, dtype=int)
     child[i:j + 1] = a[i:j + 1]
-    fill = [g for g in b if g not in set(child[i:j + 1])]
-    child[[k for k in range(n) if child[k] < 0]] = fill
+    taken = np.zeros(n, dtype=bool)
+    taken[a[i:j + 1]] = True
+    child[child < 0] = b[~taken[b]]
     return child
 
 
@@ -62,7 +64,7 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
 
     def length(o):
-        return float(d[o, np.roll(o, -1)].sum())
+        return float(d[o, np.concatenate((o[1:], o[:1]))].sum())
 
     pop = [gen.permutation(n) for _ in range(population)]
     fit = np.array([length(o) for o in pop])
