@@ -1,14 +1,15 @@
 """SCA power steps per BCD iteration (``solve(power_steps=...)``): objective and time, side by side.
 
-    python -m solvers.bench_power_steps [--quick] [--steps 1,3,5] [--layouts 20] [--uavs 2,3]
-                                        [--periods 90] [--init portfolio] [--out CSV]
+    python -m solvers.bench_power_steps [--quick] [--steps 1,3,6] [--layouts 20] [--uavs 2,3]
+                                        [--periods 90] [--init portfolio,circle,kmeans] [--out CSV]
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
 layout index, N = 2T), max-min objective, Clarabel, power control, max_iter 60. For each case
-every setting runs one after the other (so they share the machine's load), from ``--init``
-(default: the start portfolio, the package's default start). Reported per setting against
-``power_steps = 1`` ([23]'s BCD, one power step): the median objective ratio with its range,
-wins / losses / ties (ties within 0.05 %), and the median time ratio.
+every setting runs one after the other (so they share the machine's load), from each start of
+``--init`` in turn (default: the start portfolio, the package's default start). Reported per
+setting against ``power_steps = 1`` ([23]'s BCD, one power step): the median objective ratio
+with its range, wins / losses / ties (ties within 0.05 %), and the median time ratio; and, where
+the circle and kmeans single starts ran too, the portfolio against the better of them.
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 """
@@ -83,14 +84,39 @@ def report(out, steps):
               f"| {its:.0f} | {feas}/{len(pairs)} |")
 
 
+def singles_report(out, steps, within=5e-3):
+    """For each ``power_steps`` value with portfolio, circle and kmeans rows on a case: on how
+    many cases the portfolio is within ``within`` of the better single start or above, its
+    median gain over that better start, and its median time over the slower one."""
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    by = {}
+    for r in rows:
+        by.setdefault((r["layout"], r["M"], r["T"], int(r["power_steps"])), {})[r["init"]] = r
+    print(f"\nthe portfolio against the better of the circle and kmeans single starts (same power_steps):")
+    print("| power_steps | cases | within 0.5 % or above | median gain [min, max] | median time / slower single |")
+    print("|---|---|---|---|---|")
+    for k in steps:
+        cases = [c for key, c in by.items() if key[3] == k and {"portfolio", "circle", "kmeans"} <= set(c)]
+        if not cases:
+            continue
+        best = np.array([max(float(c["circle"]["objective"]), float(c["kmeans"]["objective"])) for c in cases])
+        port = np.array([float(c["portfolio"]["objective"]) for c in cases])
+        slow = np.array([max(float(c["circle"]["time_s"]), float(c["kmeans"]["time_s"])) for c in cases])
+        tp = np.array([float(c["portfolio"]["time_s"]) for c in cases])
+        gain = port / best - 1
+        print(f"| {k} | {len(cases)} | {int(np.sum(gain >= -within))} | {100 * np.median(gain):+.2f} % "
+              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {np.median(tp / slow):.2f} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--steps", default="1,3,5")
+    ap.add_argument("--steps", default="1,3,6")
     ap.add_argument("--layouts", type=int, default=20)
     ap.add_argument("--uavs", default="2,3")
     ap.add_argument("--periods", default="90")
-    ap.add_argument("--init", default="portfolio")
+    ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     steps = [int(x) for x in a.steps.split(",")]
@@ -99,8 +125,10 @@ def main(argv=None):
     else:
         layouts, uavs, periods = a.layouts, [int(x) for x in a.uavs.split(",")], [float(x) for x in a.periods.split(",")]
     out = Path(a.out) if a.out else RESULTS / ("bench_power_steps_quick.csv" if a.quick else "bench_power_steps.csv")
-    run(steps, layouts, uavs, periods, a.init, out)
+    for init in a.init.split(","):
+        run(steps, layouts, uavs, periods, init, out)
     report(out, steps)
+    singles_report(out, steps)
 
 
 if __name__ == "__main__":
