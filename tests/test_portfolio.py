@@ -75,10 +75,12 @@ def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
     """window=1 (stop at the first iteration of small gain, the old rule) stops early here; the
     default window of 5 follows the same path further and ends more than 1 % higher (here 22
     against 44 iterations, +1.5 %; the case was found by a search over seeds once the schedule
-    LP went to HiGHS directly and warm-started, which moved the earlier case's path)."""
+    LP went to HiGHS directly and warm-started, which moved the earlier case's path). With one
+    power step per iteration ([23]'s BCD, ``power_steps=1``), where the slow power gains that
+    stopped the old rule early are; with the default six steps this case ends equal both ways."""
     sc = small(n_users=4, n_uavs=2, period=12.0, seed=5)
-    early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60)
-    full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60)
+    early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1)
+    full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1)
     assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
     assert full.iterations > early.iterations
     for a, b in zip(early.history[:-1], full.history):  # the same path up to the early stop
@@ -235,3 +237,30 @@ def test_race_in_threads_gives_the_serial_answer_and_serial_callbacks():
     assert len(calls) == 3 and stopped.status == "callback" and uavcvx.check(sc, stopped).ok
     with pytest.raises(uavcvx.OptionsError, match="threads"):
         uavcvx.solve(sc, "sca", threads=0)
+
+
+def test_power_steps_repeat_the_power_step_monotonically():
+    """Further power steps: at most power_steps in all, each from the point the one before
+    reached, never lowering the objective; none with power_steps=1 or for nonconvex."""
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    one = uavcvx.solve(sc, "sca", init="kmeans", max_iter=4, power_steps=1)
+    assert all("repeats" not in r["blocks"]["power"] for r in one.history[1:])
+    six = uavcvx.solve(sc, "sca", init="kmeans", max_iter=4, power_steps=6)
+    assert uavcvx.check(sc, six).ok
+    objs = [r["objective"] for r in six.history]
+    assert all(b >= a - 1e-12 for a, b in zip(objs, objs[1:]))
+    took = 0
+    for r in six.history[1:]:
+        reps = r["blocks"]["power"].get("repeats", [])
+        assert len(reps) <= 5
+        took += sum(x["accepted"] for x in reps)
+        vals = [x["objective"] for x in reps]
+        assert all(b >= a - 1e-12 for a, b in zip(vals, vals[1:]))
+        assert all(x["accepted"] for x in reps[:-1])  # it stops at the first rejected one
+        if reps:
+            assert r["objective"] >= vals[-1] - 1e-12
+    assert took > 0
+    nc = uavcvx.solve(sc, "nonconvex", max_iter=2, power_steps=6)
+    assert all("repeats" not in r["blocks"].get("power", {}) for r in nc.history[1:])
+    with pytest.raises(uavcvx.OptionsError, match="power_steps"):
+        uavcvx.solve(sc, "sca", power_steps=0)

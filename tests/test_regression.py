@@ -15,57 +15,62 @@ it is degenerate and HiGHS returns another optimal vertex, so the BCD path diffe
 -0.4 % to +5.7 %; over 20 random sca runs the final objectives tied within 0.1 % on 15, median
 difference +0.002 %). They moved once more (by -1.3 % to +0.002 %) when that LP came to be
 warm-started from the previous solve's basis.
+
+Twenty pins (static, circular, sca and hybrid at M = 2, 3) rose when the default became six SCA
+power steps per BCD iteration (``power_steps``; one before): these cases run two iterations, and
+the power got much nearer its optimum within them (sca max-min +30 % and +21 %, circular up to
++95 %; hybrid pf moved by under 1e-5 relative). Each new value reproduced exactly on two runs.
 """
 import pytest
 
 import uavcvx
 
 PINNED = {
-    ('static', 'min', 1): 1.6571451602656146,
-    ('static', 'min', 2): 1.5515451197319265,
-    ('static', 'min', 3): 2.130523106207582,
+    ('static', 'min', 1): 1.6571451602656142,
+    ('static', 'min', 2): 1.7153187626735236,
+    ('static', 'min', 3): 2.739061662473173,
     ('static', 'mean', 1): 2.1720676149796265,
     ('static', 'mean', 2): 2.4937194159403946,
-    ('static', 'mean', 3): 3.1663431172583536,
+    ('static', 'mean', 3): 3.168173700744739,
     ('static', 'pf', 1): 2.0772915383718855,
-    ('static', 'pf', 2): 3.0466634083701907,
-    ('static', 'pf', 3): 4.227113781073852,
-    ('circular', 'min', 1): 1.7328738668681416,
-    ('circular', 'min', 2): 0.8574720506714281,
-    ('circular', 'min', 3): 0.9935270317054036,
+    ('static', 'pf', 2): 3.168101466410261,
+    ('static', 'pf', 3): 4.268469176129081,
+    ('circular', 'min', 1): 1.7328738668681414,
+    ('circular', 'min', 2): 1.671123942689447,
+    ('circular', 'min', 3): 1.4648634308098145,
     ('circular', 'mean', 1): 2.15073407540282,
-    ('circular', 'mean', 2): 1.2648159221012851,
-    ('circular', 'mean', 3): 1.351146719345733,
+    ('circular', 'mean', 2): 1.7658506310515163,
+    ('circular', 'mean', 3): 1.547146007980139,
     ('circular', 'pf', 1): 2.2539824216033235,
-    ('circular', 'pf', 2): -0.027026419168497184,
-    ('circular', 'pf', 3): 0.8708580939601923,
-    ('sca', 'min', 1): 1.7356457206618099,
-    ('sca', 'min', 2): 1.767512796792331,
-    ('sca', 'min', 3): 2.3924807507453103,
+    ('circular', 'pf', 2): 2.2559198991665683,
+    ('circular', 'pf', 3): 1.534312049547467,
+    ('sca', 'min', 1): 1.7356457206681941,
+    ('sca', 'min', 2): 2.303066184036032,
+    ('sca', 'min', 3): 2.8849728633201046,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
-    ('sca', 'mean', 3): 3.5938670090672376,
+    ('sca', 'mean', 3): 3.5962816981588945,
     ('sca', 'pf', 1): 2.3126139908557803,
-    ('sca', 'pf', 2): 3.3017001183711687,
-    ('sca', 'pf', 3): 4.471061213295553,
-    ('nonconvex', 'min', 1): 1.7335796092494304,
-    ('nonconvex', 'min', 2): 2.1344705412131453,
-    ('nonconvex', 'min', 3): 2.5914282056669147,
+    ('sca', 'pf', 2): 3.406484256443342,
+    ('sca', 'pf', 3): 4.50915079145732,
+    ('nonconvex', 'min', 1): 1.7335796092494302,
+    ('nonconvex', 'min', 2): 2.1344705412131457,
+    ('nonconvex', 'min', 3): 2.5914282056668987,
     ('nonconvex', 'mean', 1): 2.491806564708998,
     ('nonconvex', 'mean', 2): 2.5684442857297247,
     ('nonconvex', 'mean', 3): 3.5975820097747704,
     ('nonconvex', 'pf', 1): 2.3136799367534016,
     ('nonconvex', 'pf', 2): 3.389133881605359,
     ('nonconvex', 'pf', 3): 4.513023276497907,
-    ('hybrid', 'min', 1): 1.7356466199712761,
-    ('hybrid', 'min', 2): 2.2386972083622787,
-    ('hybrid', 'min', 3): 2.617793494836355,
+    ('hybrid', 'min', 1): 1.735646619967169,
+    ('hybrid', 'min', 2): 2.3162661298494918,
+    ('hybrid', 'min', 3): 2.936676453112673,
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446907528192,
-    ('hybrid', 'mean', 3): 3.59763336754855,
+    ('hybrid', 'mean', 3): 3.597633367475912,
     ('hybrid', 'pf', 1): 2.313679726627096,
-    ('hybrid', 'pf', 2): 3.409899035060961,
-    ('hybrid', 'pf', 3): 4.526316686253103,
+    ('hybrid', 'pf', 2): 3.409875927607474,
+    ('hybrid', 'pf', 3): 4.526316859870021,
 }
 
 

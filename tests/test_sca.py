@@ -114,10 +114,16 @@ def test_solve_with_cvxpy_models_matches_default(objective):
 
     To 1e-3 for the first five iterations and 1 % after six: max-min optimisers are not unique,
     so the paths drift apart from the solvers' tolerance on (measured: 1e-5 after five
-    iterations, 2.6e-3 after six for "min")."""
+    iterations, 2.6e-3 after six for "min"). The path is compared with one power step per
+    iteration; with the default six the repeated power steps carry the solvers' differences
+    further (pf: 2e-3 by the fifth iteration), so there only the final objectives are compared."""
     sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
-    ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6)
-    sol = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy")
+    ref6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6)
+    sol6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy")
+    assert uavcvx.check(sc, sol6).ok and _monotone(sol6.history)
+    assert sol6.objective == pytest.approx(ref6.objective, rel=1e-2)
+    ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=1)
+    sol = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy", power_steps=1)
     assert sol.options["trajectory_model"] == "cvxpy" and ref.options["trajectory_model"] == "direct"
     assert uavcvx.check(sc, sol).ok and _monotone(sol.history)
     for s_, direct in ((sol, False), (ref, True)):
@@ -139,7 +145,9 @@ def test_soc_bound_direct_program_equals_cvxpy_model(m, objective, alt):
     optimum, equal to the NumPy soc bound at the returned point; a step never leaves the trust region."""
     kw = {} if alt is None else {"altitude": alt}
     sc = small(n_users=5, n_uavs=m, period=15.0, seed=3, **kw)
-    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=1)
+    # the point after one iteration with one power step (with six, the CVXPY model of one of
+    # these eight cases, 3-D pf with M = 2, ends "inaccurate" there; the direct program solves)
+    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=1, power_steps=1)
     q = np.concatenate([sol.trajectory, sol.altitude[..., None]], -1) if alt else sol.trajectory
     p, a = sol.power.copy(), sol.schedule
     p[1, ::4] = 0.0  # a silent UAV in some slots

@@ -59,8 +59,10 @@ def _not_worse(new, old):
     return new >= old
 
 
-#: Default SCA power steps per BCD iteration (``solve(power_steps=...)``).
-POWER_STEPS = 1
+#: Default SCA power steps per BCD iteration (``solve(power_steps=...)``; 1 is [23]'s BCD).
+#: Chosen on 40 random layouts (``solvers/bench_power_steps.py``): 6 gave a median +0.66 %
+#: over 1 (28 higher, 9 lower) in a median 0.90x the time.
+POWER_STEPS = 6
 #: A further power step is taken only while the one before gained at least this fraction of
 #: ``tol`` (relative).
 POWER_STEP_TOL = 1.0
