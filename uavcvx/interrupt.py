@@ -1,8 +1,9 @@
 """Safe interruption of a solve by Ctrl-C (SIGINT).
 
 While :func:`uavcvx.solve` runs in the main thread, the first SIGINT only sets a flag: the BCD
-driver stops after the block call that is under way (a native solver call cannot be cut short
-from Python; a step it returns is still checked, and kept if it is feasible and not worse) and
+driver stops after the block call that is under way (a Clarabel, HiGHS, OSQP or SCS call cannot
+be cut short from Python; IPOPT and trust-constr check the flag at each of their iterations and
+stop there; a step a call returns is still checked, and kept if it is feasible and not worse) and
 returns the best feasible point so far with ``Solution.status == "interrupted"``. The handler
 that was in place before is then restored, so a second SIGINT acts as it would have without
 uavcvx (a ``KeyboardInterrupt`` in Python; the ``uavcvx`` command makes it end the process at
