@@ -26,6 +26,15 @@ start and over today's default before the portfolio existed (the ``sca (pc)`` ro
 ``studies/results/sca_baselines.csv``: circles, the CVXPY models and the one-iteration
 stopping rule, on the same layouts), and its time against the slower of those two single
 starts (median of the per-case ratios).
+
+**Power steps.** The committed single-start and live rows were made when every start took one
+SCA power step per BCD iteration. The portfolio now takes six by default
+(``uavcvx.bcd.POWER_STEPS``) and a single start still one, so the single starts of this grid
+replay the one-step race, and a new live default run would not match that replay (the live
+check compares like with like only for rows made before the change). Replaying today's
+default race needs single starts with ``power_steps=6``, which this grid does not run; the
+six-step portfolio against the one-step single starts is measured on 40 cases by
+``solvers/bench_power_steps.py``.
 """
 from __future__ import annotations
 

@@ -34,8 +34,10 @@ def test_portfolio_result_never_below_any_member_and_recorded(objective):
             assert m["left_at"] in (None, "pruned") and m["final"] <= sol.objective + 1e-12
         else:
             assert m["left_at"] == len(m["rungs"])
-    # the winner's run is the one it makes alone: racing does not perturb it
-    alone = uavcvx.solve(sc, "sca", objective, init=race["winner"], max_iter=20)
+    # the winner's run is the one it makes alone (with the portfolio's power steps): racing
+    # does not perturb it
+    alone = uavcvx.solve(sc, "sca", objective, init=race["winner"], max_iter=20,
+                         power_steps=sol.options["power_steps"])
     assert len(alone.history) == len(sol.history)
     for a, b in zip(alone.history, sol.history):
         assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
@@ -76,8 +78,9 @@ def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
     default window of 5 follows the same path further and ends more than 1 % higher (here 22
     against 44 iterations, +1.5 %; the case was found by a search over seeds once the schedule
     LP went to HiGHS directly and warm-started, which moved the earlier case's path). With one
-    power step per iteration ([23]'s BCD, ``power_steps=1``), where the slow power gains that
-    stopped the old rule early are; with the default six steps this case ends equal both ways."""
+    power step per iteration ([23]'s BCD, ``power_steps=1``, the default from a single start),
+    where the slow power gains that stopped the old rule early are; with six steps this case
+    ends equal both ways."""
     sc = small(n_users=4, n_uavs=2, period=12.0, seed=5)
     early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1)
     full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1)
@@ -196,8 +199,8 @@ def test_replayed_race_equals_the_live_one():
     sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
     live = uavcvx.solve(sc, "sca", max_iter=20)
     members = []
-    for name in PORTFOLIO:
-        alone = uavcvx.solve(sc, "sca", init=name, max_iter=20)
+    for name in PORTFOLIO:  # each member alone, with the portfolio's power steps
+        alone = uavcvx.solve(sc, "sca", init=name, max_iter=20, power_steps=live.options["power_steps"])
         members.append(Replayed([r.objective for r in alone.records], [r.time for r in alone.records], 20))
     winner, _ = race(members, list(PORTFOLIO))
     assert PORTFOLIO[winner] == live.options["portfolio"]["winner"]
@@ -264,3 +267,14 @@ def test_power_steps_repeat_the_power_step_monotonically():
     assert all("repeats" not in r["blocks"].get("power", {}) for r in nc.history[1:])
     with pytest.raises(uavcvx.OptionsError, match="power_steps"):
         uavcvx.solve(sc, "sca", power_steps=0)
+
+
+def test_power_steps_default_depends_on_the_start():
+    """Six power steps by default with the portfolio, one ([23]'s BCD) from a single start."""
+    from uavcvx.bcd import POWER_STEPS
+
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=3)
+    assert uavcvx.solve(sc, "sca", max_iter=1).options["power_steps"] == POWER_STEPS == 6
+    assert uavcvx.solve(sc, "sca", init="circle", max_iter=1).options["power_steps"] == 1
+    assert uavcvx.solve(sc, "circular", max_iter=1).options["power_steps"] == 1
+    assert uavcvx.solve(sc, "sca", init="circle", max_iter=1, power_steps=3).options["power_steps"] == 3

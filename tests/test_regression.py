@@ -16,10 +16,12 @@ it is degenerate and HiGHS returns another optimal vertex, so the BCD path diffe
 difference +0.002 %). They moved once more (by -1.3 % to +0.002 %) when that LP came to be
 warm-started from the previous solve's basis.
 
-Twenty pins (static, circular, sca and hybrid at M = 2, 3) rose when the default became six SCA
-power steps per BCD iteration (``power_steps``; one before): these cases run two iterations, and
-the power got much nearer its optimum within them (sca max-min +30 % and +21 %, circular up to
-+95 %; hybrid pf moved by under 1e-5 relative). Each new value reproduced exactly on two runs.
+Nine pins (sca and hybrid, whose default start is the portfolio, at M = 2, 3) moved when the
+portfolio's default became six SCA power steps per BCD iteration (``power_steps``; one before,
+and still one from a single start, so the static and circular pins are unchanged): these cases
+run two iterations, and the power got much nearer its optimum within them (sca max-min +30 %
+and +21 %; hybrid pf moved by under 1e-5 relative). Each new value reproduced exactly on two
+runs.
 """
 import pytest
 
@@ -27,23 +29,23 @@ import uavcvx
 
 PINNED = {
     ('static', 'min', 1): 1.6571451602656142,
-    ('static', 'min', 2): 1.7153187626735236,
-    ('static', 'min', 3): 2.739061662473173,
+    ('static', 'min', 2): 1.5515451197319265,
+    ('static', 'min', 3): 2.130523106207582,
     ('static', 'mean', 1): 2.1720676149796265,
     ('static', 'mean', 2): 2.4937194159403946,
-    ('static', 'mean', 3): 3.168173700744739,
+    ('static', 'mean', 3): 3.1663431172583536,
     ('static', 'pf', 1): 2.0772915383718855,
-    ('static', 'pf', 2): 3.168101466410261,
-    ('static', 'pf', 3): 4.268469176129081,
+    ('static', 'pf', 2): 3.0466634083701907,
+    ('static', 'pf', 3): 4.227113781073852,
     ('circular', 'min', 1): 1.7328738668681414,
-    ('circular', 'min', 2): 1.671123942689447,
-    ('circular', 'min', 3): 1.4648634308098145,
+    ('circular', 'min', 2): 0.8574720506714281,
+    ('circular', 'min', 3): 0.9935270317054036,
     ('circular', 'mean', 1): 2.15073407540282,
-    ('circular', 'mean', 2): 1.7658506310515163,
-    ('circular', 'mean', 3): 1.547146007980139,
+    ('circular', 'mean', 2): 1.2648159221012851,
+    ('circular', 'mean', 3): 1.351146719345733,
     ('circular', 'pf', 1): 2.2539824216033235,
-    ('circular', 'pf', 2): 2.2559198991665683,
-    ('circular', 'pf', 3): 1.534312049547467,
+    ('circular', 'pf', 2): -0.027026419168497184,
+    ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206681941,
     ('sca', 'min', 2): 2.303066184036032,
     ('sca', 'min', 3): 2.8849728633201046,

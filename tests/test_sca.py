@@ -115,11 +115,12 @@ def test_solve_with_cvxpy_models_matches_default(objective):
     To 1e-3 for the first five iterations and 1 % after six: max-min optimisers are not unique,
     so the paths drift apart from the solvers' tolerance on (measured: 1e-5 after five
     iterations, 2.6e-3 after six for "min"). The path is compared with one power step per
-    iteration; with the default six the repeated power steps carry the solvers' differences
-    further (pf: 2e-3 by the fifth iteration), so there only the final objectives are compared."""
+    iteration (the default from a single start); with six the repeated power steps carry the
+    solvers' differences further (pf: 2e-3 by the fifth iteration), so there only the final
+    objectives are compared."""
     sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
-    ref6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6)
-    sol6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy")
+    ref6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=6)
+    sol6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy", power_steps=6)
     assert uavcvx.check(sc, sol6).ok and _monotone(sol6.history)
     assert sol6.objective == pytest.approx(ref6.objective, rel=1e-2)
     ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=1)

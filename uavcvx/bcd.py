@@ -59,9 +59,11 @@ def _not_worse(new, old):
     return new >= old
 
 
-#: Default SCA power steps per BCD iteration (``solve(power_steps=...)``; 1 is [23]'s BCD).
-#: Chosen on 40 random layouts (``solvers/bench_power_steps.py``): 6 gave a median +0.66 %
-#: over 1 (28 higher, 9 lower) in a median 0.90x the time.
+#: SCA power steps per BCD iteration by default with the start portfolio (``solve(power_steps=
+#: None)``); a single start takes 1, [23]'s BCD. Measured on 40 random layouts
+#: (``solvers/bench_power_steps.py``): from the portfolio 6 gave a median +0.66 % over 1 (28
+#: higher, 9 lower) in 0.90x the time; from [23]'s circles a median -2.7 % (30 of 40 lower);
+#: from K-means + GA +0.1 % (23 / 16).
 POWER_STEPS = 6
 #: A further power step is taken only while the one before gained at least this fraction of
 #: ``tol`` (relative).
@@ -510,7 +512,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=POWER_STEPS) -> Solution:
+          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -568,11 +570,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
-    power_steps : int
+    power_steps : int, optional
         SCA power steps per BCD iteration (sca, hybrid, circular, static): after the first,
         more are taken at the same trajectory and schedule while each is accepted and gains at
-        least ``tol``. Default :data:`POWER_STEPS`; 1 is [23]'s BCD. nonconvex solves its power
-        block as an NLP and always takes one.
+        least ``tol``. Default: :data:`POWER_STEPS` (6) with the start portfolio, where it was
+        measured best, and 1 ([23]'s BCD) from a single start, where more lower the circle
+        start's result. nonconvex solves its power block as an NLP and always takes one.
     threads : int, optional
         sca and hybrid with a start portfolio: members advanced at once while they race
         (threads; Clarabel releases the GIL, HiGHS calls are taken one at a time). The answer
@@ -629,13 +632,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
         raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
-    if not (isinstance(power_steps, (int, np.integer)) and not isinstance(power_steps, bool) and power_steps >= 1):
-        raise OptionsError(f"power_steps: expected a positive integer, got {power_steps!r}")
+    if power_steps is not None and not (isinstance(power_steps, (int, np.integer))
+                                        and not isinstance(power_steps, bool) and power_steps >= 1):
+        raise OptionsError(f"power_steps: expected a positive integer or None, got {power_steps!r}")
     if threads is not None and not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool)
                                     and threads >= 1):
         raise OptionsError(f"threads: expected a positive integer or None, got {threads!r}")
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
+    if power_steps is None:
+        power_steps = POWER_STEPS if isinstance(init, str) and init == "portfolio" else 1
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,

@@ -48,7 +48,7 @@ def _parser():
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
     s.add_argument("--power-steps", type=int, default=None,
-                   help="SCA power steps per BCD iteration (default: uavcvx.bcd.POWER_STEPS)")
+                   help="SCA power steps per BCD iteration (default: 6 with the start portfolio, 1 from a single start)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
