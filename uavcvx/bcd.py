@@ -65,9 +65,6 @@ def _not_worse(new, old):
 #: higher, 9 lower) in 0.90x the time; from [23]'s circles a median -2.7 % (30 of 40 lower);
 #: from K-means + GA +0.1 % (23 / 16).
 POWER_STEPS = 6
-#: A further power step is taken only while the one before gained at least this fraction of
-#: ``tol`` (relative).
-POWER_STEP_TOL = 1.0
 
 
 class BCDDriver:
@@ -230,7 +227,7 @@ class BCDDriver:
             last = rec["attempts"][-1] if rec.get("attempts") else {}
             out.append({"accepted": ok, "objective": float(state["objective"]),
                         "status": str(last.get("status", "")), "solve_time": last.get("solve_time", 0.0)})
-            if not ok or state["objective"] - before < POWER_STEP_TOL * self.tol * max(abs(before), 1e-12):
+            if not ok or state["objective"] - before < self.tol * max(abs(before), 1e-12):
                 break
         return out
 
@@ -608,8 +605,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"tol: expected a non-negative number, got {tol!r}")
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
         raise OptionsError(f"max_iter: expected a non-negative integer, got {max_iter!r}")
-    if not (isinstance(window, (int, np.integer)) and not isinstance(window, bool) and window >= 1):
-        raise OptionsError(f"window: expected a positive integer, got {window!r}")
+    _check_positive_int("window", window)
     if time_limit is not None and not (isinstance(time_limit, (int, float)) and not isinstance(time_limit, bool)
                                        and time_limit > 0 and not np.isnan(time_limit)):
         raise OptionsError(f"time_limit: expected a positive number of seconds or None, got {time_limit!r}")
@@ -632,12 +628,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
         raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
-    if power_steps is not None and not (isinstance(power_steps, (int, np.integer))
-                                        and not isinstance(power_steps, bool) and power_steps >= 1):
-        raise OptionsError(f"power_steps: expected a positive integer or None, got {power_steps!r}")
-    if threads is not None and not (isinstance(threads, (int, np.integer)) and not isinstance(threads, bool)
-                                    and threads >= 1):
-        raise OptionsError(f"threads: expected a positive integer or None, got {threads!r}")
+    _check_positive_int("power_steps", power_steps, allow_none=True)
+    _check_positive_int("threads", threads, allow_none=True)
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     if power_steps is None:
@@ -724,6 +716,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+def _check_positive_int(name, value, allow_none=False):
+    """Refuse (OptionsError) a ``value`` that is not a positive integer (or None if allowed)."""
+    if allow_none and value is None:
+        return
+    if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= 1):
+        raise OptionsError(f"{name}: expected a positive integer{' or None' if allow_none else ''}, got {value!r}")
 
 
 def _serialised(callback):

@@ -114,6 +114,9 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     user_stop = lambda: any(d.stopped in ("callback", "interrupted") for d in drivers)  # noqa: E731
     halt = lambda: any(d.stopped in ("time_limit", "callback", "interrupted") for d in drivers)  # noqa: E731
     pool = ThreadPoolExecutor(max_workers=int(threads)) if int(threads) > 1 else None
+    if pool is not None:
+        for d in drivers:  # a callback stop in one member halts the others mid-rung
+            d.halt = user_stop
     try:
         def advance(jobs, stop=user_stop):
             """Advance ``(index, iterations or None)`` pairs, at once when there is a pool;
@@ -126,8 +129,6 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
                 return
             if stop():
                 return
-            for d in drivers:  # a callback stop in one member halts the others mid-rung
-                d.halt = user_stop
             for fut in [pool.submit(drivers[i].advance, k) for i, k in jobs]:
                 fut.result()
 

@@ -40,10 +40,9 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from .. import interrupt
 from ..profiles import profile
-from .nonconvex import NLP_MARGIN, SLACK_UNIT
-from ..status import IPOPT_STATUS, Status, map_status
+from .nonconvex import NLP_MARGIN, SLACK_UNIT, stop_reason
+from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
 
 __all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT"]
@@ -114,10 +113,7 @@ def _stop_check_class():
             return ca.Sparsity(0, 0)
 
         def eval(self, arg):
-            if interrupt.requested():
-                self.why = Status.INTERRUPTED
-            elif time.perf_counter() > self.deadline:
-                self.why = Status.TIME_LIMIT
+            self.why = stop_reason(self.deadline)
             return [1 if self.why is not None else 0]
 
     return _StopCheck

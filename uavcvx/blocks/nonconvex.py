@@ -75,6 +75,16 @@ def _squared_norms(dmat, lo, hi, comps=2):
     return NonlinearConstraint(fun, lo, hi, jac=jac, hess=hess)
 
 
+
+def stop_reason(deadline):
+    """Why an NLP solver should stop at this iteration: Status.INTERRUPTED after Ctrl-C,
+    Status.TIME_LIMIT once ``deadline`` (a ``time.perf_counter()`` value) has passed, else None."""
+    if interrupt.requested():
+        return Status.INTERRUPTED
+    if time.perf_counter() > deadline:
+        return Status.TIME_LIMIT
+    return None
+
 class NonconvexProblem:
     """The exact-rate NLP over the trajectory and/or the power, for a fixed schedule.
 
@@ -320,11 +330,10 @@ class NonconvexProblem:
         stopped = []
 
         def stop_check(xk, state):  # True ends trust-constr (its status 3)
-            if interrupt.requested():
-                stopped.append(Status.INTERRUPTED)
-            elif time.perf_counter() > deadline:
-                stopped.append(Status.TIME_LIMIT)
-            return bool(stopped)
+            why = stop_reason(deadline)
+            if why is not None:
+                stopped.append(why)
+            return why is not None
         if initial_radius is not None:
             opts["initial_tr_radius"] = float(initial_radius)
         dm = sp.diags(d)
