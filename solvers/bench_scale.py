@@ -2,6 +2,7 @@
 
     python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
                                   [--bounds exp,soc] [--sizes 5x20x400] [--out solvers/results/bench_scale.csv]
+                                  [--timeout 3600]
 
 ``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
 N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027). Each solve runs
@@ -63,9 +64,12 @@ print(json.dumps({"objective": sol.objective, "time_s": dt, "init_s": sol.histor
 """
 
 
-def _run(m, k, n, method, init, max_iter, timeout=3600):
-    proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps([m, k, n, method, init, max_iter])],
-                          capture_output=True, text=True, timeout=timeout)
+def _run(m, k, n, method, init, max_iter, timeout=3600.0):
+    try:
+        proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps([m, k, n, method, init, max_iter])],
+                              capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"error": f"stopped unfinished after the {timeout:.0f} s timeout"}
     if proc.returncode != 0:
         return {"error": (proc.stderr.strip().splitlines() or ["exit %d" % proc.returncode])[-1]}
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -83,11 +87,11 @@ def _append(path, row):
     append_row(path, FIELDS, row)
 
 
-def _case(path, part, m, k, n, method, init, max_iter, extra=None):
+def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.0):
     key = (part, m, k, n, method, init, max_iter)
     if key in _done(path):
         return
-    res = _run(m, k, n, method, init, max_iter)
+    res = _run(m, k, n, method, init, max_iter, timeout)
     row = {"part": part, "M": m, "K": k, "N": n, "method": method, "init": init, "max_iter": max_iter,
            **{f: res.get(f, "") for f in FIELDS if f in res}, **(extra or {})}
     if isinstance(row.get("blocks_s"), dict):
@@ -99,14 +103,14 @@ def _case(path, part, m, k, n, method, init, max_iter, extra=None):
                                    "feasible", "error") if f in res}, flush=True)
 
 
-def run(parts, quick, init, out, bounds=("exp",), targets=None):
+def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0):
     targets = targets or (QUICK_TARGETS if quick else TARGETS)
     sweeps = QUICK_SWEEPS if quick else SWEEPS
     if "targets" in parts:
         for (m, k, n) in targets:
-            _case(out, "targets", m, k, n, "static", "static", 60)
+            _case(out, "targets", m, k, n, "static", "static", 60, timeout=timeout)
             for b in bounds:
-                _case(out, "targets", m, k, n, "sca" if b == "exp" else f"sca-{b}", init, 60)
+                _case(out, "targets", m, k, n, "sca" if b == "exp" else f"sca-{b}", init, 60, timeout=timeout)
     if "slopes" in parts:
         for var, values in sweeps.items():
             for v in values:
@@ -162,11 +166,13 @@ def main(argv=None):
                     help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV)")
     ap.add_argument("--sizes", default=None, help="target sizes MxKxN,... (default: the three targets)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--timeout", type=float, default=3600.0,
+                    help="seconds one solve's process may run before it is stopped and recorded unfinished")
     args = ap.parse_args(argv)
     sizes = [tuple(int(v) for v in s_.split("x")) for s_ in args.sizes.split(",")] if args.sizes else None
     out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes)
+    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout)
     report(out)
     print(f"wrote {out}, {out.with_suffix('.png')}")
 
