@@ -1,7 +1,9 @@
-"""The non-convex blocks' NLP solvers side by side: IPOPT (CasADi, automatic derivatives)
-against SciPy trust-constr (the project's analytic derivatives), on the same block problems.
+"""The non-convex blocks' NLP solvers side by side: IPOPT (CasADi, automatic derivatives), IPOPT
+with the project's analytic rate derivatives as CasADi callbacks (``ipopt-analytic``), and SciPy
+trust-constr (the analytic derivatives), on the same block problems.
 
     python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
+                                (rows are appended as they finish; a rerun skips those there)
     python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3]
 
 ``--end-to-end``: whole solves side by side, per layout one after the other in one process
@@ -31,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import uavcvx
+from solvers._csv import append_row
 from uavcvx.blocks.nonconvex import (NonconvexJointBlock, NonconvexPowerBlock, NonconvexProblem,
                                      NonconvexTrajectoryBlock)
 
@@ -39,6 +42,9 @@ GRID = [(2, 6, 180), (3, 6, 180), (3, 10, 400)]
 QUICK_GRID = [(2, 4, 40)]
 FIELDS = ["M", "K", "N", "layout", "block", "solver", "build_s", "solve_s", "iterations", "status",
           "objective_start", "objective", "ad_eval_s", "analytic_eval_s"]
+#: IPOPT with CasADi's automatic derivatives, IPOPT with the analytic ones as callbacks
+#: (``ipopt_derivatives="analytic"``), and trust-constr
+SOLVERS = ("ipopt", "ipopt-analytic", "trust-constr")
 BLOCKS = (("trajectory", NonconvexTrajectoryBlock, ("q",)), ("power", NonconvexPowerBlock, ("p",)),
           ("joint", NonconvexJointBlock, ("q", "p")))
 
@@ -74,37 +80,60 @@ def _eval_times(sc, q, p, a, variables, repeats=5):
     return ad, analytic
 
 
+def _key(r):
+    return (int(r["M"]), int(r["K"]), int(r["N"]), int(r["layout"]), r["block"], r["solver"])
+
+
+def _read(out):
+    """The rows already in ``out`` (numbers parsed), [] without it."""
+    if not out.exists():
+        return []
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for f in ("build_s", "solve_s", "objective_start", "objective", "ad_eval_s", "analytic_eval_s"):
+            r[f] = float(r[f])
+        r["iterations"] = int(r["iterations"])
+    return rows
+
+
 def run(grid, layouts, out):
-    rows = []
+    """Solve every block problem with every solver; each row is appended to ``out`` as it
+    finishes, and a rerun skips the rows already there (a layout whose rows are all there is
+    not even started)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rows = _read(out)
+    done = {_key(r) for r in rows}
     for (m, k, n) in grid:
         for lay in range(layouts):
+            todo = [(name, cls, variables, solver) for name, cls, variables in BLOCKS for solver in SOLVERS
+                    if not (m == 1 and name != "trajectory") and (m, k, n, lay, name, solver) not in done]
+            if not todo:
+                continue
             sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=lay)
             start = uavcvx.solve(sc, "sca", init="kmeans", max_iter=3)
             q, p, a = start.trajectory, start.power, start.schedule
-            for name, cls, variables in BLOCKS:
-                if m == 1 and name != "trajectory":
-                    continue
-                ad, analytic = _eval_times(sc, q, p, a, variables)
-                for solver in ("ipopt", "trust-constr"):
-                    blk = cls(sc, "min", solver)
-                    t0 = time.perf_counter()
-                    value, res = blk.solve(q, p, a)
-                    total = time.perf_counter() - t0
-                    build = getattr(blk._ipopt, "build_time", 0.0) if solver == "ipopt" else res.build_time
-                    row = {"M": m, "K": k, "N": n, "layout": lay, "block": name, "solver": solver,
-                           "build_s": round(build, 4), "solve_s": round(total - build, 4),
-                           "iterations": res.iterations, "status": str(res.status),
-                           "objective_start": start.objective, "objective": res.objective,
-                           "ad_eval_s": ad, "analytic_eval_s": analytic}
-                    rows.append(row)
-                    print(f"M={m} K={k} N={n} layout {lay} {name:10s} {solver:12s} build {build:6.2f} s "
-                          f"solve {total - build:7.2f} s  it {res.iterations:4d} {str(res.status):15s} "
-                          f"{start.objective:.5f} -> {res.objective:.5f}", flush=True)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        w.writeheader()
-        w.writerows(rows)
+            evals = {}
+            for name, cls, variables, solver in todo:
+                if name not in evals:
+                    evals[name] = _eval_times(sc, q, p, a, variables)
+                ad, analytic = evals[name]
+                nlp, _, der = solver.partition("-analytic")
+                blk = cls(sc, "min", nlp, ipopt_derivatives="analytic" if solver != nlp else "ad")
+                t0 = time.perf_counter()
+                value, res = blk.solve(q, p, a)
+                total = time.perf_counter() - t0
+                build = getattr(blk._ipopt, "build_time", 0.0) if nlp == "ipopt" else res.build_time
+                row = {"M": m, "K": k, "N": n, "layout": lay, "block": name, "solver": solver,
+                       "build_s": round(build, 4), "solve_s": round(total - build, 4),
+                       "iterations": res.iterations, "status": str(res.status),
+                       "objective_start": start.objective, "objective": res.objective,
+                       "ad_eval_s": ad, "analytic_eval_s": analytic}
+                append_row(out, FIELDS, row)
+                rows.append(row)
+                print(f"M={m} K={k} N={n} layout {lay} {name:10s} {solver:14s} build {build:6.2f} s "
+                      f"solve {total - build:7.2f} s  it {res.iterations:4d} {str(res.status):15s} "
+                      f"{start.objective:.5f} -> {res.objective:.5f}", flush=True)
     return rows
 
 
@@ -128,6 +157,22 @@ def report(rows):
         print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(ip)} | {ti:.3f} | {tt:.3f} | {tt / ti:.1f} "
               f"| {np.median([r['build_s'] for r in ip]):.2f} | {hi} / {lo} / {len(ip) - hi - lo} | {ok}/{len(ip)} "
               f"| {ev:.2f} |")
+    print("\n| M | K | N | block | calls | AD solve [s] | analytic solve [s] | analytic / AD | AD build [s] "
+          "| analytic build [s] | AD iterations | analytic iterations | analytic higher / lower / tie |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for key, rs in g.items():
+        ad = [r for r in rs if r["solver"] == "ipopt"]
+        an = [r for r in rs if r["solver"] == "ipopt-analytic"]
+        if not an:
+            continue
+        ta, tn = np.median([r["solve_s"] for r in ad]), np.median([r["solve_s"] for r in an])
+        hi = sum(b["objective"] > a["objective"] * (1 + 1e-6) for a, b in zip(ad, an))
+        lo = sum(b["objective"] < a["objective"] * (1 - 1e-6) for a, b in zip(ad, an))
+        print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(an)} | {ta:.3f} | {tn:.3f} "
+              f"| {np.median([b['solve_s'] / a['solve_s'] for a, b in zip(ad, an)]):.2f} "
+              f"| {np.median([r['build_s'] for r in ad]):.2f} | {np.median([r['build_s'] for r in an]):.2f} "
+              f"| {np.median([r['iterations'] for r in ad]):.0f} | {np.median([r['iterations'] for r in an]):.0f} "
+              f"| {hi} / {lo} / {len(an) - hi - lo} |")
 
 
 E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps"]

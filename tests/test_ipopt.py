@@ -215,3 +215,65 @@ def test_nlp_solvers_stop_at_a_spent_time_limit_and_at_ctrl_c():
     # the block reports it, and the solve keeps its best point
     again = model.solve(prob, radius=None)
     assert again["status"] is Status.OPTIMAL
+
+
+@pytest.mark.parametrize("variables", [("q",), ("p",), ("q", "p")])
+@pytest.mark.parametrize("objective", ["min", "mean", "pf"])
+@pytest.mark.parametrize("setting", ["free-space", "urban-3d"])
+def test_analytic_callbacks_give_ipopt_the_automatic_derivatives(variables, objective, setting):
+    """IPOPT's objective gradient, constraint Jacobian and Lagrangian Hessian from the analytic
+    callbacks equal CasADi's automatic ones at a random point and random multipliers; in the
+    joint block the rates' position-power cross terms are the only difference (left out; pf's
+    own curvature term, J' diag(1/R^2) J, is kept in full)."""
+    kw = {} if setting == "free-space" else {"altitude": (60.0, 400.0), "channel": "urban"}
+    sc, prob = _problem(variables, objective=objective, **kw)
+    ad = IpoptModel(prob, derivatives="ad")
+    an = IpoptModel(prob, derivatives="analytic")
+    z = prob.pack(eta=0.3) / ad.d
+    par = ad.parameters(prob)
+    lam_g = np.random.default_rng(0).normal(size=ad.n_g)
+    assert an.n_g == ad.n_g
+    np.testing.assert_array_equal(an.lbg, ad.lbg)
+    np.testing.assert_array_equal(an.ubg, ad.ubg)
+    for name, args in (("nlp_grad_f", (z, par)), ("nlp_jac_g", (z, par))):
+        for a, b in zip(ad.solver.get_function(name)(*args), an.solver.get_function(name)(*args)):
+            np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-10, atol=1e-12)
+    h_ad = np.triu(np.array(ad.solver.get_function("nlp_hess_l")(z, par, 0.7, lam_g)))
+    h_an = np.triu(np.array(an.solver.get_function("nlp_hess_l")(z, par, 0.7, lam_g)))
+    if variables == ("q", "p"):
+        cross = np.zeros_like(h_ad, dtype=bool)
+        cross[:prob.nq, prob.nq:prob.nq + prob.np_] = True
+        if objective != "pf":
+            assert np.all(h_an[cross] == 0.0)
+        assert np.max(np.abs(h_ad[cross] - h_an[cross])) > 0.0  # the terms left out do exist
+        h_ad[cross] = h_an[cross] = 0.0
+    np.testing.assert_allclose(h_an, h_ad, rtol=1e-9, atol=1e-9 * np.max(np.abs(h_ad)))
+    x = prob.pack(eta=0.3)
+    np.testing.assert_allclose(model_rates(an, prob, x), prob.rates(x), rtol=1e-12, atol=1e-14)
+
+
+def test_analytic_callbacks_reach_the_same_ipopt_solution_on_the_power_block():
+    """With exact Hessians both ways, IPOPT takes the same steps: same status, iterations and
+    point (power block, max-min)."""
+    sc, prob = _problem(("p",))
+    out = [IpoptModel(prob, derivatives=d).solve(prob) for d in ("ad", "analytic")]
+    assert out[0]["raw_status"] == out[1]["raw_status"] == "Solve_Succeeded"
+    assert out[0]["nit"] == out[1]["nit"]
+    np.testing.assert_allclose(out[1]["x"], out[0]["x"], rtol=1e-7, atol=1e-9)
+
+
+def test_block_with_analytic_derivatives_improves_and_is_feasible():
+    from uavcvx.blocks.nonconvex import NonconvexTrajectoryBlock
+
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=3, d_min=50.0)
+    sol = uavcvx.solve(sc, "sca", init="kmeans", max_iter=2)
+    blk = NonconvexTrajectoryBlock(sc, "min", "ipopt", ipopt_derivatives="analytic")
+    q, res = blk.solve(sol.trajectory, sol.power, sol.schedule)
+    assert res.found and res.backend == "ipopt"
+    assert res.status in ("optimal", "inaccurate"), res
+    assert res.objective >= sol.objective - 1e-9
+    assert res.objective > sol.objective * (1 + 1e-4)  # it moved the trajectory up
+    assert blk._ipopt.derivatives == "analytic"
+    assert uavcvx.check(sc, trajectory=q, power=sol.power, schedule=sol.schedule).ok
+    with pytest.raises(OptionsError, match="ipopt_derivatives"):
+        NonconvexTrajectoryBlock(sc, "min", "ipopt", ipopt_derivatives="symbolic")

@@ -45,7 +45,11 @@ from .nonconvex import NLP_MARGIN, SLACK_UNIT, stop_reason
 from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
 
-__all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT"]
+__all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT", "DERIVATIVES"]
+
+#: Where the IPOPT model's rate derivatives come from (:class:`IpoptModel`'s ``derivatives``):
+#: CasADi's automatic differentiation, or the analytic ones as NumPy callbacks.
+DERIVATIVES = ("ad", "analytic")
 
 #: One unit of constraint value, as a fraction of the constraint's natural size (the squared
 #: step limit, the squared separation, the largest climb, the starting minimum rate). Unlike
@@ -119,6 +123,96 @@ def _stop_check_class():
     return _StopCheck
 
 
+def _rates_sx(prob, x, par, sizes):
+    """``R_k`` [bps/Hz] of ``prob`` as a CasADi expression of the unscaled variables ``x`` and the
+    parameters ``par`` (schedule, fixed positions, fixed powers, rate scale), shape (K, 1)."""
+    import casadi as ca
+
+    sc, iu = prob.sc, prob.iu
+    m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+    dim = prob.dim
+    n_a, n_q, n_p = sizes
+    a = par[:n_a]
+    qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
+    pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
+    # link SNRs s_mkn in the order (m, k, n): positions (M, N, dim) are stored row-major
+    mm, kk, nn = np.meshgrid(np.arange(m), np.arange(k), np.arange(n), indexing="ij")
+    mm, kk, nn = mm.ravel(), kk.ravel(), nn.ravel()
+    base = (mm * n + nn) * dim
+    xs, ys = qv[base.tolist()], qv[(base + 1).tolist()]
+    w = iu.users
+    u = (xs - ca.DM(w[kk, 0])) ** 2 + (ys - ca.DM(w[kk, 1])) ** 2          # [km^2]
+    h = qv[(base + 2).tolist()] * LENGTH_SCALE if dim == 3 else iu.altitude  # [m]
+    g = iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
+    s = pv[(mm * n + nn).tolist()] * g
+    # D_kn = 1 + sum_m s_mkn; D_mkn without UAV m; rates per link in bps/Hz
+    s_mat = ca.reshape(s, k * n, m)  # column j: UAV j's links over (k, n)
+    total = 1.0 + ca.sum2(s_mat)
+    r = ca.vertcat(*[(ca.log(total) - ca.log(total - s_mat[:, j])) for j in range(m)]) / np.log(2.0)
+    # R_k = (1/N) sum_{m,n} a_mkn r_mkn
+    pick = sp.csr_matrix((np.ones(m * k * n), (kk, np.arange(m * k * n))), shape=(k, m * k * n))
+    return ca.mtimes(ca.DM(pick), a * r) / n
+
+
+def _objective(prob, rates, x, par):
+    """The objective (to minimise) and the rate constraints of ``prob`` in terms of the rate
+    expression ``rates`` (K, 1): ``(f, [g], [lbg], [ubg])``; the epigraph kinds take
+    ``f = -eta`` and ``F (R_k - c_k eta) >= 0`` with ``F = par[-1]``."""
+    import casadi as ca
+
+    obj = prob.objective
+    k = prob.sc.n_users
+    if prob.epi:
+        eta = x[prob.size - 1]
+        return -eta, [par[-1] * (rates - ca.DM(obj.scales(k)) * eta)], [np.zeros(k)], [np.full(k, np.inf)]
+    if obj.kind == "log":
+        return -ca.sum1(ca.log(rates)), [], [], []
+    return -ca.dot(ca.DM(obj.scales(k)), rates), [], [], []
+
+
+def _geometry(prob, qv):
+    """The speed, periodicity, climb and collision constraints (the table above, after the rate
+    rows) on the position expression ``qv`` (M*N*dim, internal units): ``([g], [lbg], [ubg])``,
+    empty without position variables."""
+    import casadi as ca
+
+    if not prob.use_q:
+        return [], [], []
+    iu = prob.iu
+    m, n, dim = prob.sc.n_uavs, prob.sc.n_slots, prob.dim
+    unit = CONSTRAINT_UNIT
+    cons, lbg, ubg = [], [], []
+    qq = ca.reshape(qv, dim, m * n).T  # row (j * n + t), columns x, y[, h]
+    rows_a = np.array([j * n + t for j in range(m) for t in range(n - 1)], dtype=int)
+    step = qq[(rows_a + 1).tolist(), :2] - qq[rows_a.tolist(), :2]
+    s2 = (iu.max_step * (1 - NLP_MARGIN)) ** 2
+    scale = unit * s2
+    cons.append(ca.sum2(step**2) / scale)
+    lbg.append(np.full(len(rows_a), -np.inf))
+    ubg.append(np.full(len(rows_a), s2 / scale))
+    first = np.arange(m) * n
+    cons.append(ca.reshape((qq[first.tolist(), :] - qq[(first + n - 1).tolist(), :]).T, dim * m, 1))
+    lbg.append(np.zeros(dim * m))
+    ubg.append(np.zeros(dim * m))
+    if dim == 3:
+        climb = iu.max_climb * (1 - NLP_MARGIN)
+        fc = 1.0 / (unit * climb)
+        cons.append(fc * (qq[(rows_a + 1).tolist(), 2] - qq[rows_a.tolist(), 2]))
+        lbg.append(np.full(len(rows_a), -climb * fc))
+        ubg.append(np.full(len(rows_a), climb * fc))
+    pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
+    if pairs and iu.d_min > 0:
+        ri = np.concatenate([i * n + np.arange(n) for i, _ in pairs])
+        rj = np.concatenate([j * n + np.arange(n) for _, j in pairs])
+        d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
+        scale = unit * d2
+        sep = qq[ri.tolist(), :] - qq[rj.tolist(), :]
+        cons.append(ca.sum2(sep**2) / scale)
+        lbg.append(np.full(len(ri), d2 / scale))
+        ubg.append(np.full(len(ri), np.inf))
+    return cons, lbg, ubg
+
+
 class IpoptModel:
     """The CasADi/IPOPT form of a :class:`~uavcvx.blocks.nonconvex.NonconvexProblem`'s structure.
 
@@ -129,106 +223,62 @@ class IpoptModel:
     ----------
     prob : NonconvexProblem, any problem of the structure (its data is not kept)
     options : dict, IPOPT settings (the ``[ipopt]`` profile by default)
+    derivatives : {"ad", "analytic"}
+        Where IPOPT's derivatives of the rates come from (:data:`DERIVATIVES`): CasADi's
+        automatic differentiation of the rate expression ("ad", the default), or the project's
+        analytic rate Jacobian and Hessian (:class:`uavcvx.derivatives.RateModel`) evaluated in
+        NumPy as CasADi callbacks (:mod:`uavcvx.blocks.ipopt_analytic`). The speed, periodicity,
+        climb and collision constraints are differentiated by CasADi in both.
     """
 
-    def __init__(self, prob, options=None):
+    def __init__(self, prob, options=None, derivatives="ad"):
         import casadi as ca
 
+        if derivatives not in DERIVATIVES:
+            from ..errors import OptionsError
+
+            raise OptionsError(f"derivatives: expected one of {', '.join(DERIVATIVES)}, got {derivatives!r}")
         _numpy_mode()
         t0 = time.perf_counter()
         sc, iu = prob.sc, prob.iu
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
         dim = prob.dim
         self.structure = (prob.use_q, prob.use_p, prob.epi, dim)
+        self.derivatives = derivatives
         d = prob.variable_scale()
         z = ca.SX.sym("z", prob.size)
         x = z * ca.DM(d)
         # parameters: schedule (M*K*N), fixed positions (M*N*dim), fixed powers (M*N), rate scale
         n_a, n_q, n_p = m * k * n, m * n * dim, m * n
         par = ca.SX.sym("par", n_a + n_q + n_p + 1)
-        a = par[:n_a]
         qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
-        pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
-        f_rate = par[-1]
-        eta = x[prob.size - 1] if prob.epi else None
-
-        # link SNRs s_mkn in the order (m, k, n): positions (M, N, dim) are stored row-major
-        mm, kk, nn = np.meshgrid(np.arange(m), np.arange(k), np.arange(n), indexing="ij")
-        mm, kk, nn = mm.ravel(), kk.ravel(), nn.ravel()
-        base = (mm * n + nn) * dim
-        xs, ys = qv[base.tolist()], qv[(base + 1).tolist()]
-        w = iu.users
-        u = (xs - ca.DM(w[kk, 0])) ** 2 + (ys - ca.DM(w[kk, 1])) ** 2          # [km^2]
-        h = qv[(base + 2).tolist()] * LENGTH_SCALE if dim == 3 else iu.altitude  # [m]
-        g = iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
-        s = pv[(mm * n + nn).tolist()] * g
-        # D_kn = 1 + sum_m s_mkn; D_mkn without UAV m; rates per link in bps/Hz
-        s_mat = ca.reshape(s, k * n, m)  # column j: UAV j's links over (k, n)
-        total = 1.0 + ca.sum2(s_mat)
-        r = ca.vertcat(*[(ca.log(total) - ca.log(total - s_mat[:, j])) for j in range(m)]) / np.log(2.0)
-        # R_k = (1/N) sum_{m,n} a_mkn r_mkn
-        pick = sp.csr_matrix((np.ones(m * k * n), (kk, np.arange(m * k * n))), shape=(k, m * k * n))
-        rates = ca.mtimes(ca.DM(pick), a * r) / n
-        self.rates_fn = ca.Function("rates", [z, par], [rates])
-
-        obj = prob.objective
-        if prob.epi:
-            fobj = -eta
-            cons = [f_rate * (rates - ca.DM(obj.scales(k)) * eta)]
-            lbg, ubg = [np.zeros(k)], [np.full(k, np.inf)]
-        elif obj.kind == "log":
-            fobj = -ca.sum1(ca.log(rates))
-            cons, lbg, ubg = [], [], []
+        geo, lbg_geo, ubg_geo = _geometry(prob, qv)
+        self.sizes = (n_a, n_q, n_p)
+        self.d = d
+        if derivatives == "ad":
+            rates = _rates_sx(prob, x, par, self.sizes)
+            self.rates_fn = ca.Function("rates", [z, par], [rates])
+            fobj, cons, lbg, ubg = _objective(prob, rates, x, par)
+            gexpr = ca.vertcat(*(cons + geo)) if cons + geo else ca.SX(0, 1)
+            nlp, extra = {"x": z, "p": par, "f": fobj, "g": gexpr}, {}
         else:
-            fobj = -ca.dot(ca.DM(obj.scales(k)), rates)
-            cons, lbg, ubg = [], [], []
-        unit = CONSTRAINT_UNIT
+            from .ipopt_analytic import analytic_nlp
 
-        if prob.use_q:
-            qq = ca.reshape(qv, dim, m * n).T  # row (j * n + t), columns x, y[, h]
-            rows_a = np.array([j * n + t for j in range(m) for t in range(n - 1)], dtype=int)
-            step = qq[(rows_a + 1).tolist(), :2] - qq[rows_a.tolist(), :2]
-            s2 = (iu.max_step * (1 - NLP_MARGIN)) ** 2
-            scale = unit * s2
-            cons.append(ca.sum2(step**2) / scale)
-            lbg.append(np.full(len(rows_a), -np.inf))
-            ubg.append(np.full(len(rows_a), s2 / scale))
-            first = np.arange(m) * n
-            cons.append(ca.reshape((qq[first.tolist(), :] - qq[(first + n - 1).tolist(), :]).T, dim * m, 1))
-            lbg.append(np.zeros(dim * m))
-            ubg.append(np.zeros(dim * m))
-            if dim == 3:
-                climb = iu.max_climb * (1 - NLP_MARGIN)
-                fc = 1.0 / (unit * climb)
-                cons.append(fc * (qq[(rows_a + 1).tolist(), 2] - qq[rows_a.tolist(), 2]))
-                lbg.append(np.full(len(rows_a), -climb * fc))
-                ubg.append(np.full(len(rows_a), climb * fc))
-            pairs = [(i, j) for i in range(m) for j in range(i + 1, m)]
-            if pairs and iu.d_min > 0:
-                ri = np.concatenate([i * n + np.arange(n) for i, _ in pairs])
-                rj = np.concatenate([j * n + np.arange(n) for _, j in pairs])
-                d2 = (iu.d_min * (1 + NLP_MARGIN)) ** 2
-                scale = unit * d2
-                sep = qq[ri.tolist(), :] - qq[rj.tolist(), :]
-                cons.append(ca.sum2(sep**2) / scale)
-                lbg.append(np.full(len(ri), d2 / scale))
-                ubg.append(np.full(len(ri), np.inf))
-        gexpr = ca.vertcat(*cons) if cons else ca.SX(0, 1)
-        self.lbg = np.concatenate(lbg) if lbg else np.zeros(0)
-        self.ubg = np.concatenate(ubg) if ubg else np.zeros(0)
+            nlp, extra, self.rates_fn, lbg, ubg, self._callbacks = analytic_nlp(prob, d, self.sizes, z, par, geo)
+            gexpr = nlp["g"]
+        self.lbg = np.concatenate(lbg + lbg_geo) if lbg + lbg_geo else np.zeros(0)
+        self.ubg = np.concatenate(ubg + ubg_geo) if ubg + ubg_geo else np.zeros(0)
         self.n_g = int(gexpr.shape[0])
         #: the objective and constraints as functions of (z, parameters), for checks
-        self.f_fn = ca.Function("f", [z, par], [fobj])
-        self.g_fn = ca.Function("g", [z, par], [gexpr])
+        self.f_fn = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"]])
+        self.g_fn = ca.Function("g", [nlp["x"], nlp["p"]], [gexpr])
         opts = dict(profile("ipopt"))
         opts.update(options or {})
         self.options = opts
         self._stop = _stop_check_class()(prob.size, self.n_g)
-        self.solver = ca.nlpsol("uavcvx_block", "ipopt", {"x": z, "p": par, "f": fobj, "g": gexpr},
+        self.solver = ca.nlpsol("uavcvx_block", "ipopt", nlp,
                                 {"ipopt": {**_QUIET, **opts}, "print_time": False, "error_on_fail": False,
-                                 "iteration_callback": self._stop})
-        self.sizes = (n_a, n_q, n_p)
-        self.d = d
+                                 "iteration_callback": self._stop, **extra})
         self.build_time = time.perf_counter() - t0
 
     def parameters(self, prob):

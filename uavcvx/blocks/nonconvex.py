@@ -408,11 +408,21 @@ class _NonconvexBlock:
     #: same run; a failing call falls back to the other NLP solver instead
     shrink_retries = 0
 
-    def __init__(self, scenario, objective="min", nlp_solver=DEFAULT_NLP_SOLVER):
+    def __init__(self, scenario, objective="min", nlp_solver=DEFAULT_NLP_SOLVER, ipopt_derivatives="ad"):
         self.scenario = scenario
         self.objective = scenario.objective(objective)
         #: the driver passes this block its own solver (never the SCA backend)
         self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
+        #: IPOPT's rate derivatives: CasADi's automatic ones ("ad") or the analytic ones as
+        #: callbacks ("analytic"; :data:`uavcvx.blocks.ipopt.DERIVATIVES`)
+        self.ipopt_derivatives = ipopt_derivatives
+        from .ipopt import DERIVATIVES  # (ipopt imports this module)
+
+        if ipopt_derivatives not in DERIVATIVES:
+            from ..errors import OptionsError
+
+            raise OptionsError(f"ipopt_derivatives: expected one of {', '.join(DERIVATIVES)}, "
+                               f"got {ipopt_derivatives!r}")
         self._ipopt = None  # the compiled IPOPT model, built at the first call
 
     def _run_ipopt(self, prob, radius, options, started=None):
@@ -425,10 +435,10 @@ class _NonconvexBlock:
         options = dict(options or {})
         wall = options.pop("max_wall_time", None)  # a per-call limit: no new model needed
         if options:  # a one-off model with other settings; the cached one stays as it is
-            model = IpoptModel(prob, options)
+            model = IpoptModel(prob, options, derivatives=self.ipopt_derivatives)
         else:
             if self._ipopt is None:
-                self._ipopt = IpoptModel(prob)
+                self._ipopt = IpoptModel(prob, derivatives=self.ipopt_derivatives)
             model = self._ipopt
         if wall is not None:
             wall = max(float(wall) - (time.perf_counter() - started), 0.0)
