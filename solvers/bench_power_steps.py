@@ -1,6 +1,6 @@
 """SCA power steps per BCD iteration (``solve(power_steps=...)``): objective and time, side by side.
 
-    python -m solvers.bench_power_steps [--quick] [--steps 1,3,6] [--layouts 20] [--uavs 2,3]
+    python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans] [--out CSV]
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
@@ -35,7 +35,7 @@ def run(steps, layouts, uavs, periods, init, out):
     done = set()
     if out.exists():
         with out.open() as fh:
-            done = {(int(r["layout"]), int(r["M"]), float(r["T"]), r["init"], int(r["power_steps"]))
+            done = {(int(r["layout"]), int(r["M"]), float(r["T"]), r["init"], r["power_steps"])
                     for r in csv.DictReader(fh)}
     for t in periods:
         for m in uavs:
@@ -45,7 +45,7 @@ def run(steps, layouts, uavs, periods, init, out):
                     if (lay, m, float(t), init, k) in done:
                         continue
                     t0 = time.perf_counter()
-                    sol = uavcvx.solve(sc, "sca", init=init, power_steps=k)
+                    sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k))
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
@@ -55,7 +55,7 @@ def run(steps, layouts, uavs, periods, init, out):
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,
                            "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok)}
                     append_row(out, FIELDS, row)
-                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:2d}  {sol.objective:.4f}  {wall:6.1f} s  "
+                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s}  {sol.objective:.4f}  {wall:6.1f} s  "
                           f"{sol.iterations:2d} it  {row['winner']}", flush=True)
 
 
@@ -64,8 +64,8 @@ def report(out, steps):
         rows = list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        by.setdefault((r["layout"], r["M"], r["T"], r["init"]), {})[int(r["power_steps"])] = r
-    base = min(steps)
+        by.setdefault((r["layout"], r["M"], r["T"], r["init"]), {})[r["power_steps"]] = r
+    base = "1"
     print(f"\nagainst power_steps = {base} (cases with both):")
     print("| power_steps | cases | median objective ratio [min, max] | wins / losses / ties | median time ratio "
           "[min, max] | median iterations | feasible |")
@@ -85,25 +85,28 @@ def report(out, steps):
 
 
 def singles_report(out, steps, within=5e-3):
-    """For each ``power_steps`` value with portfolio, circle and kmeans rows on a case: on how
-    many cases the portfolio is within ``within`` of the better single start or above, its
-    median gain over that better start, and its median time over the slower one."""
+    """For each ``power_steps`` value of the portfolio: on how many cases it is within
+    ``within`` of the better of the circle and kmeans single starts at their default (one
+    power step) or above (issue 14's race target), its median gain over that better start, and
+    its median time over the slower one."""
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        by.setdefault((r["layout"], r["M"], r["T"], int(r["power_steps"])), {})[r["init"]] = r
-    print(f"\nthe portfolio against the better of the circle and kmeans single starts (same power_steps):")
+        by.setdefault((r["layout"], r["M"], r["T"]), {})[(r["init"], r["power_steps"])] = r
+    print("\nthe portfolio against the better of the circle and kmeans single starts (one power step):")
     print("| power_steps | cases | within 0.5 % or above | median gain [min, max] | median time / slower single |")
     print("|---|---|---|---|---|")
     for k in steps:
-        cases = [c for key, c in by.items() if key[3] == k and {"portfolio", "circle", "kmeans"} <= set(c)]
+        need = {("portfolio", k), ("circle", "1"), ("kmeans", "1")}
+        cases = [c for c in by.values() if need <= set(c)]
         if not cases:
             continue
-        best = np.array([max(float(c["circle"]["objective"]), float(c["kmeans"]["objective"])) for c in cases])
-        port = np.array([float(c["portfolio"]["objective"]) for c in cases])
-        slow = np.array([max(float(c["circle"]["time_s"]), float(c["kmeans"]["time_s"])) for c in cases])
-        tp = np.array([float(c["portfolio"]["time_s"]) for c in cases])
+        ci, km, po = ("circle", "1"), ("kmeans", "1"), ("portfolio", k)
+        best = np.array([max(float(c[ci]["objective"]), float(c[km]["objective"])) for c in cases])
+        port = np.array([float(c[po]["objective"]) for c in cases])
+        slow = np.array([max(float(c[ci]["time_s"]), float(c[km]["time_s"])) for c in cases])
+        tp = np.array([float(c[po]["time_s"]) for c in cases])
         gain = port / best - 1
         print(f"| {k} | {len(cases)} | {int(np.sum(gain >= -within))} | {100 * np.median(gain):+.2f} % "
               f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {np.median(tp / slow):.2f} |")
@@ -112,14 +115,15 @@ def singles_report(out, steps, within=5e-3):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--steps", default="1,3,6")
+    ap.add_argument("--steps", default="1,3,6", help="power_steps values, comma-separated; 'default' "
+                    "runs solve's default (with the portfolio: one step in the race, six after)")
     ap.add_argument("--layouts", type=int, default=20)
     ap.add_argument("--uavs", default="2,3")
     ap.add_argument("--periods", default="90")
     ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
-    steps = [int(x) for x in a.steps.split(",")]
+    steps = a.steps.split(",")  # integers, or "default" (power_steps=None)
     if a.quick:
         layouts, uavs, periods = 1, [2], [20.0]
     else:
