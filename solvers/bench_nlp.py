@@ -168,6 +168,7 @@ def report(rows):
         ta, tn = np.median([r["solve_s"] for r in ad]), np.median([r["solve_s"] for r in an])
         hi = sum(b["objective"] > a["objective"] * (1 + 1e-6) for a, b in zip(ad, an))
         lo = sum(b["objective"] < a["objective"] * (1 - 1e-6) for a, b in zip(ad, an))
+        # a call that returned no point (objective nan) compares as neither higher nor lower
         print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(an)} | {ta:.3f} | {tn:.3f} "
               f"| {np.median([b['solve_s'] / a['solve_s'] for a, b in zip(ad, an)]):.2f} "
               f"| {np.median([r['build_s'] for r in ad]):.2f} | {np.median([r['build_s'] for r in an]):.2f} "

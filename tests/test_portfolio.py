@@ -34,14 +34,15 @@ def test_portfolio_result_never_below_any_member_and_recorded(objective):
             assert m["left_at"] in (None, "pruned") and m["final"] <= sol.objective + 1e-12
         else:
             assert m["left_at"] == len(m["rungs"])
-    # the winner's run is the one it makes alone (with the portfolio's power steps): racing
-    # does not perturb it
-    alone = uavcvx.solve(sc, "sca", objective, init=race["winner"], max_iter=20,
-                         power_steps=sol.options["power_steps"])
-    assert len(alone.history) == len(sol.history)
-    for a, b in zip(alone.history, sol.history):
-        assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
     assert uavcvx.check(sc, sol).ok
+    # with one power-step setting throughout (by default the race takes 1 and the survivor 6
+    # after it), the winner's run is the one it makes alone: racing does not perturb it
+    live = uavcvx.solve(sc, "sca", objective, max_iter=20, power_steps=1)
+    alone = uavcvx.solve(sc, "sca", objective, init=live.options["portfolio"]["winner"], max_iter=20,
+                         power_steps=1)
+    assert len(alone.history) == len(live.history)
+    for a, b in zip(alone.history, live.history):
+        assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
     assert "won by " + race["winner"] in sol.summary()
 
 
@@ -191,13 +192,41 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
     assert rec["winner"] == "climb"
 
 
+def test_race_sets_the_final_power_steps_on_the_survivor_only():
+    """``final_power_steps`` reaches the run to the end, and only the survivors' drivers."""
+    from uavcvx.portfolio import race
+
+    flat = [1.0, 1.5, 1.6] + [1.6] * 57
+    climb = [1.0, 1.2, 1.3] + [1.3 + 0.02 * i for i in range(1, 58)]
+    drivers = [_Fake(p) for p in (flat, climb, [0.5] * 60, [0.1] * 60)]
+    for d in drivers:
+        d.power_steps = 1
+    _, rec = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2, final_power_steps=6)
+    assert rec["winner"] == "climb"
+    assert [d.power_steps for d in drivers] == [1, 6, 1, 1]
+
+
+def test_default_portfolio_races_at_one_power_step_and_runs_on_at_six():
+    from uavcvx.bcd import POWER_STEPS, RACE_POWER_STEPS
+
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    sol = uavcvx.solve(sc, "sca", max_iter=20)
+    assert sol.options["power_steps"] == POWER_STEPS and sol.options["portfolio"]["race_power_steps"] == RACE_POWER_STEPS == 1
+    rungs = sol.options["portfolio"]["rungs"]
+    raced = sol.history[1:rungs[-1]["iterations"] + 1]  # the halving rungs: one power step each
+    assert raced and all(not r["blocks"]["power"].get("repeats") for r in raced)
+    # an explicit power_steps holds throughout
+    six = uavcvx.solve(sc, "sca", max_iter=4, power_steps=6)
+    assert six.options["portfolio"]["race_power_steps"] == 6
+
+
 def test_replayed_race_equals_the_live_one():
     """The benchmark's replay of a race from single-start histories gives the live result."""
     from solvers.bench_portfolio import Replayed
     from uavcvx.portfolio import race
 
     sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
-    live = uavcvx.solve(sc, "sca", max_iter=20)
+    live = uavcvx.solve(sc, "sca", max_iter=20, power_steps=1)  # one setting throughout
     members = []
     for name in PORTFOLIO:  # each member alone, with the portfolio's power steps
         alone = uavcvx.solve(sc, "sca", init=name, max_iter=20, power_steps=live.options["power_steps"])

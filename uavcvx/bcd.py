@@ -66,6 +66,10 @@ def _not_worse(new, old):
 #: from K-means + GA +0.1 % (23 / 16).
 POWER_STEPS = 6
 
+#: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
+#: members race; the survivor then runs on with :data:`POWER_STEPS`.
+RACE_POWER_STEPS = 1
+
 
 class BCDDriver:
     """Alternates schedule / trajectory / power blocks with the acceptance rule above.
@@ -632,8 +636,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     _check_positive_int("threads", threads, allow_none=True)
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
+    portfolio = isinstance(init, str) and init == "portfolio"
+    race_steps = power_steps
     if power_steps is None:
-        power_steps = POWER_STEPS if isinstance(init, str) and init == "portfolio" else 1
+        power_steps = POWER_STEPS if portfolio else 1
+        race_steps = RACE_POWER_STEPS if portfolio else 1
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
@@ -678,7 +685,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                                                    nlp_solver, trajectory_bound),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
-                        power_steps=1 if base_method == "nonconvex" else power_steps)
+                        power_steps=1 if base_method == "nonconvex" else race_steps)
         drivers.append(drv.start(q0, p0, t_start=t0))
     if not drivers:
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
@@ -691,7 +698,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             shared = _serialised(callback)
             for d in drivers:
                 d.callback = shared
-        winner, record = race(drivers, [n for n, _ in starts], threads=n_threads)
+        winner, record = race(drivers, [n for n, _ in starts], threads=n_threads,
+                              final_power_steps=None if base_method == "nonconvex" else power_steps)
+        record["race_power_steps"] = 1 if base_method == "nonconvex" else race_steps
         record["threads"] = n_threads
         record["not_started"] = skipped
         options["portfolio"] = record

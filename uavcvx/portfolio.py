@@ -84,7 +84,8 @@ def available_cpus():
         return max(os.cpu_count() or 1, 1)
 
 
-def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1):
+def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1,
+         final_power_steps=None):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -99,6 +100,10 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
         a trailing finalist once even its optimistic projection (its current objective plus its
         gain per iteration over the last ``rung`` iterations, times the iterations it has left
         before ``max_iter``) is below the leader's current objective, or once it has stopped
+    threads : int, members advanced at once (the answer does not depend on it)
+    final_power_steps : int, optional, the power steps per iteration
+        (:attr:`~uavcvx.bcd.BCDDriver.power_steps`) of the survivors' run to their end, once the
+        halving and pruning are over; None: each driver keeps its own
 
     Returns
     -------
@@ -161,6 +166,9 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
                 alive = keep
                 break
             alive = keep
+        if final_power_steps is not None:
+            for i in alive:
+                drivers[i].power_steps = int(final_power_steps)
         advance([(i, None) for i in alive])  # the finalists, each run to its end
     finally:
         if pool is not None:
