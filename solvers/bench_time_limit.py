@@ -3,7 +3,7 @@
     python -m solvers.bench_time_limit [--quick] [--out solvers/results/bench_time_limit.csv]
 
 Cases: the default scenario (M = 3, K = 6, T = 90 s) with sca from the start portfolio,
-nonconvex with IPOPT and with trust-constr, and hybrid; M = 5, K = 20, N = 400 and
+nonconvex with IPOPT (automatic, and analytic derivatives) and with trust-constr, and hybrid; M = 5, K = 20, N = 400 and
 M = 10, K = 50, N = 400 (T = 200 s, users in a 2 km square, seed 2027) with sca from the
 portfolio and from K-means + GA. Each limit is below the case's unlimited run time, so every
 case has to be cut short. The wall time is that of the whole ``uavcvx.solve`` call (after one
@@ -42,6 +42,8 @@ def cases(quick):
     return [
         ("default sca", d, {"method": "sca"}, [2.0, 5.0]),
         ("default nonconvex ipopt", d, {"method": "nonconvex", "nlp_solver": "ipopt"}, [2.0, 5.0]),
+        ("default nonconvex ipopt analytic", d, {"method": "nonconvex", "nlp_solver": "ipopt",
+                                                 "ipopt_derivatives": "analytic"}, [2.0, 5.0]),
         ("default nonconvex trust-constr", d, {"method": "nonconvex", "nlp_solver": "trust-constr"}, [5.0, 20.0]),
         ("default hybrid", d, {"method": "hybrid"}, [5.0, 10.0]),
         ("5x20x400 sca", mid, {"method": "sca"}, [10.0, 30.0]),

@@ -40,8 +40,20 @@ def test_cli_nonconvex_with_each_nlp_solver(nlp, tmp_path, capsys):
     assert sol.options["nlp_solver"] == nlp and uavcvx.check(sol.scenario, sol).ok
 
 
+def test_cli_ipopt_analytic_derivatives(tmp_path):
+    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    out = tmp_path / "r.json"
+    assert main(["solve", str(path), "--method", "nonconvex", "--ipopt-derivatives", "analytic",
+                 "--max-iter", "2", "--out", str(out)]) == 0
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["ipopt_derivatives"] == "analytic" and uavcvx.check(sol.scenario, sol).ok
+
+
 @pytest.mark.parametrize("args,needle", [
     (["solve", "--nlp-solver", "fmincon"], "invalid choice"),
+    (["solve", "--ipopt-derivatives", "symbolic"], "invalid choice"),
     (["solve", "--memory-limit", "0.01"], "too large"),
     (["solve", "missing.toml"], "does not exist"),
     (["solve", "--method", "nope"], "invalid choice"),

@@ -277,3 +277,25 @@ def test_block_with_analytic_derivatives_improves_and_is_feasible():
     assert uavcvx.check(sc, trajectory=q, power=sol.power, schedule=sol.schedule).ok
     with pytest.raises(OptionsError, match="ipopt_derivatives"):
         NonconvexTrajectoryBlock(sc, "min", "ipopt", ipopt_derivatives="symbolic")
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_nonconvex_with_analytic_derivatives_follows_the_automatic_run(m):
+    """solve(ipopt_derivatives="analytic"): the trajectory and power blocks get the same exact
+    derivatives, so the BCD path is the automatic-derivative one to IPOPT's tolerance; the run
+    is feasible and takes only IPOPT steps."""
+    sc = uavcvx.Scenario.random(5, m, 12.0, side=1000.0, rng=4)
+    ad = uavcvx.solve(sc, "nonconvex", max_iter=3)
+    an = uavcvx.solve(sc, "nonconvex", max_iter=3, ipopt_derivatives="analytic")
+    assert an.options["ipopt_derivatives"] == "analytic" and ad.options["ipopt_derivatives"] == "ad"
+    assert len(an.history) == len(ad.history)
+    for a, b in zip(ad.history, an.history):
+        assert b["objective"] == pytest.approx(a["objective"], rel=1e-6)
+    for h in an.history[1:]:
+        for kind in ("trajectory", "power"):
+            b = h["blocks"].get(kind)
+            if b and b.get("accepted"):
+                assert b["accepted_backend"] == "ipopt"
+    assert uavcvx.check(sc, an).ok
+    with pytest.raises(OptionsError, match="ipopt_derivatives"):
+        uavcvx.solve(sc, "nonconvex", max_iter=1, ipopt_derivatives="symbolic")

@@ -447,7 +447,7 @@ def _validate(scenario, method, objective, backend, init):
 
 
 def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct",
-            nlp_solver=None, trajectory_bound="exp"):
+            nlp_solver=None, trajectory_bound="exp", ipopt_derivatives="ad"):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -455,7 +455,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif method == "nonconvex":
         from .blocks.nonconvex import NonconvexTrajectoryBlock
 
-        tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver)
+        tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver, ipopt_derivatives)
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
     else:
@@ -465,7 +465,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif method == "nonconvex":
         from .blocks.nonconvex import NonconvexPowerBlock
 
-        pb = NonconvexPowerBlock(scenario, objective, nlp_solver)
+        pb = NonconvexPowerBlock(scenario, objective, nlp_solver, ipopt_derivatives)
     elif backend == "osqp":
         pb = QPPowerBlock(scenario, objective)
     else:
@@ -483,7 +483,8 @@ def sca_bound_applies(scenario):
     return scenario.channel.inverse_square is not None
 
 
-def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None, bound="exp"):
+def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None, bound="exp",
+                      ipopt_derivatives="ad"):
     """The alternative for a failing block. sca and hybrid: the SCA block on another backend.
     nonconvex: the same non-convex block on the other NLP solver, never an SCA step (the
     method stays the seed's direct approach)."""
@@ -497,7 +498,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 
                 alt = other_nlp_solver(nlp_solver)
                 cls = NonconvexTrajectoryBlock if kind == "trajectory" else NonconvexPowerBlock
-                cache[kind] = None if alt is None else (cls(scenario, objective, alt), alt)
+                cache[kind] = None if alt is None else (cls(scenario, objective, alt, ipopt_derivatives), alt)
             elif kind == "trajectory" and not sca_bound_applies(scenario):
                 cache[kind] = None  # [23]'s trajectory bound holds for free space only
             else:
@@ -513,7 +514,8 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None) -> Solution:
+          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
+          ipopt_derivatives="ad") -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -568,6 +570,13 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
+    ipopt_derivatives : {"ad", "analytic"}
+        Where IPOPT's rate derivatives come from: CasADi's automatic differentiation (default)
+        or the package's analytic ones as CasADi callbacks (:mod:`uavcvx.blocks.ipopt_analytic`;
+        the same steps in the trajectory and power blocks, the joint block's Hessian without
+        the position-power cross terms). The analytic model builds 10-90 times faster and
+        solves 1.1-2 times slower (``solvers/README.md``): the choice for a tight ``time_limit``,
+        since the model build is the one phase the limit does not bound.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -620,6 +629,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
 
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
+    from .blocks.ipopt import DERIVATIVES
+
+    if ipopt_derivatives not in DERIVATIVES:
+        raise OptionsError(f"ipopt_derivatives: expected one of {', '.join(DERIVATIVES)}, got {ipopt_derivatives!r}")
     from .sizing import check_size
 
     n_starts = 1
@@ -644,7 +657,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     common = dict(backend=backend, power_control=power_control, tol=tol, max_iter=max_iter, seed=seed,
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
-                  trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps)
+                  trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
+                  ipopt_derivatives=ipopt_derivatives)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -679,10 +693,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             continue
         starts.append((name, q0))
         tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model,
-                         nlp_solver, trajectory_bound)
+                         nlp_solver, trajectory_bound, ipopt_derivatives)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
-                                                   nlp_solver, trajectory_bound),
+                                                   nlp_solver, trajectory_bound, ipopt_derivatives),
                         tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps)
@@ -718,7 +732,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
 
         joint = power_control and scenario.n_uavs > 1
-        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver)
+        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver,
+                                                                           ipopt_derivatives)
         q, p, a, history = driver.polish(blk, rounds=polish_rounds)
     rates = channel.user_rates(scenario, q, p, a)
     return Solution(scenario=scenario, trajectory=q, power=p, schedule=a, user_rates=rates,

@@ -7,6 +7,7 @@ import sys
 from .bcd import BACKENDS, METHODS
 from .objectives import objective_names
 from .errors import UavcvxError
+from .blocks.ipopt import DERIVATIVES
 from .blocks.nonconvex import NLP_SOLVERS
 from .blocks.trajectory_model import BOUNDS, MODELS
 from .init import START_CHOICES
@@ -43,6 +44,9 @@ def _parser():
                         "(looser, second-order cones only; cheaper at scale)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
+    s.add_argument("--ipopt-derivatives", default="ad", choices=DERIVATIVES,
+                   help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation, default) or "
+                        "analytic (the package's, as callbacks: a 10-90x cheaper model build, for tight time limits)")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)
@@ -164,6 +168,7 @@ def _run(args) -> int:
                     backend=args.backend, power_control=not args.no_power_control,
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
+                    ipopt_derivatives=args.ipopt_derivatives,
                     trajectory_bound=args.trajectory_bound,
                     memory_limit=args.memory_limit, threads=args.threads,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
