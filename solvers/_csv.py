@@ -9,7 +9,7 @@ def append_row(path, fields, row):
     writing the header first when the file is new."""
     new = not path.exists()
     with path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields)
+        w = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
         if new:
             w.writeheader()
         w.writerow(row)
