@@ -192,8 +192,9 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
     assert rec["winner"] == "climb"
 
 
-def test_race_sets_the_final_power_steps_on_the_survivor_only():
-    """``final_power_steps`` reaches the run to the end, and only the survivors' drivers."""
+def test_race_sets_the_final_power_steps_on_the_finalists_only():
+    """``final_power_steps`` reaches the finalists (pruned or not) once the halving is over,
+    and no member halved away before."""
     from uavcvx.portfolio import race
 
     flat = [1.0, 1.5, 1.6] + [1.6] * 57
@@ -203,10 +204,12 @@ def test_race_sets_the_final_power_steps_on_the_survivor_only():
         d.power_steps = 1
     _, rec = race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2, final_power_steps=6)
     assert rec["winner"] == "climb"
-    assert [d.power_steps for d in drivers] == [1, 6, 1, 1]
+    by = {m["name"]: m for m in rec["members"]}
+    assert by["flat"]["left_at"] == "pruned"
+    assert [d.power_steps for d in drivers] == [6, 6, 1, 1]
 
 
-def test_default_portfolio_races_at_one_power_step_and_runs_on_at_six():
+def test_default_portfolio_halves_at_one_power_step_and_the_finalists_run_on_at_six():
     from uavcvx.bcd import POWER_STEPS, RACE_POWER_STEPS
 
     sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)

@@ -67,7 +67,8 @@ def _not_worse(new, old):
 POWER_STEPS = 6
 
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
-#: members race; the survivor then runs on with :data:`POWER_STEPS`.
+#: members are halved; the finalists then run on with :data:`POWER_STEPS`
+#: (:func:`uavcvx.portfolio.race`'s ``final_power_steps``).
 RACE_POWER_STEPS = 1
 
 

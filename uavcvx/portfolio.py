@@ -102,8 +102,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
         before ``max_iter``) is below the leader's current objective, or once it has stopped
     threads : int, members advanced at once (the answer does not depend on it)
     final_power_steps : int, optional, the power steps per iteration
-        (:attr:`~uavcvx.bcd.BCDDriver.power_steps`) of the survivors' run to their end, once the
-        halving and pruning are over; None: each driver keeps its own
+        (:attr:`~uavcvx.bcd.BCDDriver.power_steps`) of the finalists from the end of the
+        halving on (through the pruning and the run to the end); None: each driver keeps its own
 
     Returns
     -------
@@ -153,6 +153,9 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
             if halt():
                 break
             budget *= growth
+        if final_power_steps is not None:  # the finalists run on with their own power steps
+            for i in alive:
+                drivers[i].power_steps = int(final_power_steps)
         while prune and len(alive) > 1 and not halt():
             advance([(i, rung) for i in alive if drivers[i].stopped is None], stop=halt)
             lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
@@ -166,9 +169,6 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
                 alive = keep
                 break
             alive = keep
-        if final_power_steps is not None:
-            for i in alive:
-                drivers[i].power_steps = int(final_power_steps)
         advance([(i, None) for i in alive])  # the finalists, each run to its end
     finally:
         if pool is not None:
