@@ -2,6 +2,7 @@
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans] [--out CSV]
+    python -m solvers.bench_power_steps --race-report CSV [CSV ...]
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
 layout index, N = 2T), max-min objective, Clarabel, power control, max_iter 60. For each case
@@ -112,6 +113,47 @@ def singles_report(out, steps, within=5e-3):
               f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {np.median(tp / slow):.2f} |")
 
 
+def race_report(paths, within=5e-3):
+    """The portfolio rows of the CSVs ``paths`` against the 120-case single-start grid of
+    ``bench_portfolio`` (``results/bench_race.csv``: every member alone, one power step): per
+    ``power_steps`` setting and period, on how many cases the portfolio is within ``within`` of
+    the better of the circle and kmeans single starts or above (issue 14's race target), its
+    median gain over that better start, and its result against the one-step race replayed from
+    those single starts (the earlier default). The single starts ran at another commit
+    (``11a7c11``) and time, so no time ratio is given."""
+    from solvers.bench_portfolio import RESULTS as PRESULTS, _group, replay
+    from uavcvx.portfolio import RACE_POLICIES
+    from uavcvx.sweep import read_rows
+
+    singles = _group(read_rows(PRESULTS / "bench_race.csv"))
+    policy = next(iter(RACE_POLICIES.values()))
+    rows = []
+    for path in paths:
+        with Path(path).open() as fh:
+            rows += [r for r in csv.DictReader(fh) if r["init"] == "portfolio"]
+    by = {}
+    for r in rows:
+        key = (int(r["layout"]), int(r["M"]), float(r["T"]))
+        if key in singles:
+            by.setdefault(r["power_steps"], {})[key] = float(r["objective"])
+    print("\nthe portfolio against the one-step single starts and the one-step race (results/bench_race.csv):")
+    print("| power_steps | T [s] | cases | within 0.5 % of the better of circle, kmeans or above "
+          "| gain over it, median [min, max] | against the one-step race: median ratio [min, max] "
+          "| higher / lower / tied (0.05 %) |")
+    print("|---|---|---|---|---|---|---|")
+    for k, cases in by.items():
+        for t in sorted({key[2] for key in cases}) + [None]:
+            keys = sorted(key for key in cases if t is None or key[2] == t)
+            best = np.array([max(float(singles[key][i]["objective"]) for i in ("circle", "kmeans")) for key in keys])
+            port = np.array([cases[key] for key in keys])
+            raced = np.array([replay(singles[key], **policy)[0] for key in keys])
+            gain, ratio = port / best - 1, port / raced
+            hi, lo = int(np.sum(ratio > 1 + TIE)), int(np.sum(ratio < 1 - TIE))
+            print(f"| {k} | {'all' if t is None else f'{t:g}'} | {len(keys)} | {int(np.sum(gain >= -within))} "
+                  f"| {100 * np.median(gain):+.2f} % [{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] "
+                  f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} / {len(keys) - hi - lo} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -122,7 +164,12 @@ def main(argv=None):
     ap.add_argument("--periods", default="90")
     ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
+                    help="only report: the portfolio rows of these CSVs against results/bench_race.csv")
     a = ap.parse_args(argv)
+    if a.race_report:
+        race_report(a.race_report)
+        return
     steps = a.steps.split(",")  # integers, or "default" (power_steps=None)
     if a.quick:
         layouts, uavs, periods = 1, [2], [20.0]
