@@ -28,13 +28,11 @@ stopping rule, on the same layouts), and its time against the slower of those tw
 starts (median of the per-case ratios).
 
 **Power steps.** The committed single-start and live rows were made when every start took one
-SCA power step per BCD iteration. The portfolio now takes six by default
-(``uavcvx.bcd.POWER_STEPS``) and a single start still one, so the single starts of this grid
-replay the one-step race, and a new live default run would not match that replay (the live
-check compares like with like only for rows made before the change). Replaying today's
-default race needs single starts with ``power_steps=6``, which this grid does not run; the
-six-step portfolio against the one-step single starts is measured on 40 cases by
-``solvers/bench_power_steps.py``.
+SCA power step per BCD iteration. By default the portfolio still halves its members at one
+step (``uavcvx.bcd.RACE_POWER_STEPS``), but its finalists then take six
+(``uavcvx.bcd.POWER_STEPS``), so the replay here is the one-step race (``power_steps=1``), not
+today's default; today's default against these single starts and this replay is reported by
+``python -m solvers.bench_power_steps --race-report`` (its own live portfolio rows).
 """
 from __future__ import annotations
 

@@ -59,11 +59,12 @@ def _not_worse(new, old):
     return new >= old
 
 
-#: SCA power steps per BCD iteration by default with the start portfolio (``solve(power_steps=
-#: None)``); a single start takes 1, [23]'s BCD. Measured on 40 random layouts
-#: (``solvers/bench_power_steps.py``): from the portfolio 6 gave a median +0.66 % over 1 (28
-#: higher, 9 lower) in 0.90x the time; from [23]'s circles a median -2.7 % (30 of 40 lower);
-#: from K-means + GA +0.1 % (23 / 16).
+#: SCA power steps per BCD iteration of the start portfolio's finalists by default
+#: (``solve(power_steps=None)``; the members are halved at :data:`RACE_POWER_STEPS`); a single
+#: start takes 1, [23]'s BCD. Measured (``solvers/bench_power_steps.py``, ``solvers/README.md``):
+#: six steps for the finalists gave a median +0.18 % over one step on 40 layouts, with all 40
+#: within 0.5 % of the better single start; six throughout gave +0.66 % but 3 of 40 more than
+#: 0.5 % below it; from [23]'s circles alone six steps gave -2.7 %.
 POWER_STEPS = 6
 
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
@@ -584,9 +585,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     power_steps : int, optional
         SCA power steps per BCD iteration (sca, hybrid, circular, static): after the first,
         more are taken at the same trajectory and schedule while each is accepted and gains at
-        least ``tol``. Default: :data:`POWER_STEPS` (6) with the start portfolio, where it was
-        measured best, and 1 ([23]'s BCD) from a single start, where more lower the circle
-        start's result. nonconvex solves its power block as an NLP and always takes one.
+        least ``tol``. Default: with the start portfolio, :data:`RACE_POWER_STEPS` (1) while
+        the members are halved and :data:`POWER_STEPS` (6) for the finalists from then on; 1
+        ([23]'s BCD) from a single start, where more lower the circle start's result. An
+        explicit value holds for the whole run. nonconvex solves its power block as an NLP and
+        always takes one.
     threads : int, optional
         sca and hybrid with a start portfolio: members advanced at once while they race
         (threads; Clarabel releases the GIL, HiGHS calls are taken one at a time). The answer

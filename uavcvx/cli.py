@@ -52,7 +52,8 @@ def _parser():
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
     s.add_argument("--power-steps", type=int, default=None,
-                   help="SCA power steps per BCD iteration (default: 6 with the start portfolio, 1 from a single start)")
+                   help="SCA power steps per BCD iteration (default: 1 from a single start; with the start "
+                        "portfolio 1 while its members are halved, then 6 for the finalists)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
