@@ -137,6 +137,17 @@ def run(grid, layouts, out):
     return rows
 
 
+def _pair(rs, first, second):
+    """The rows of solvers ``first`` and ``second`` (same problems, same order), their median
+    solve times, and on how many problems ``first`` ended higher and lower (relative 1e-6; a
+    call that returned no point, objective nan, counts as neither)."""
+    a = [r for r in rs if r["solver"] == first]
+    b = [r for r in rs if r["solver"] == second]
+    hi = sum(x["objective"] > y["objective"] * (1 + 1e-6) for x, y in zip(a, b))
+    lo = sum(x["objective"] < y["objective"] * (1 - 1e-6) for x, y in zip(a, b))
+    return a, b, np.median([r["solve_s"] for r in a]), np.median([r["solve_s"] for r in b]), hi, lo
+
+
 def report(rows):
     from collections import defaultdict
 
@@ -147,11 +158,7 @@ def report(rows):
           "| IPOPT higher / lower / tie | IPOPT solved | AD / analytic eval |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for key, rs in g.items():
-        ip = [r for r in rs if r["solver"] == "ipopt"]
-        tc = [r for r in rs if r["solver"] == "trust-constr"]
-        ti, tt = np.median([r["solve_s"] for r in ip]), np.median([r["solve_s"] for r in tc])
-        hi = sum(a["objective"] > b["objective"] * (1 + 1e-6) for a, b in zip(ip, tc))
-        lo = sum(a["objective"] < b["objective"] * (1 - 1e-6) for a, b in zip(ip, tc))
+        ip, tc, ti, tt, hi, lo = _pair(rs, "ipopt", "trust-constr")
         ok = sum(r["status"] in ("optimal", "inaccurate") for r in ip)
         ev = np.median([r["ad_eval_s"] / r["analytic_eval_s"] for r in ip])
         print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(ip)} | {ti:.3f} | {tt:.3f} | {tt / ti:.1f} "
@@ -161,14 +168,9 @@ def report(rows):
           "| analytic build [s] | AD iterations | analytic iterations | analytic higher / lower / tie |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for key, rs in g.items():
-        ad = [r for r in rs if r["solver"] == "ipopt"]
-        an = [r for r in rs if r["solver"] == "ipopt-analytic"]
-        if not an:
+        if not any(r["solver"] == "ipopt-analytic" for r in rs):
             continue
-        ta, tn = np.median([r["solve_s"] for r in ad]), np.median([r["solve_s"] for r in an])
-        hi = sum(b["objective"] > a["objective"] * (1 + 1e-6) for a, b in zip(ad, an))
-        lo = sum(b["objective"] < a["objective"] * (1 - 1e-6) for a, b in zip(ad, an))
-        # a call that returned no point (objective nan) compares as neither higher nor lower
+        an, ad, tn, ta, hi, lo = _pair(rs, "ipopt-analytic", "ipopt")
         print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(an)} | {ta:.3f} | {tn:.3f} "
               f"| {np.median([b['solve_s'] / a['solve_s'] for a, b in zip(ad, an)]):.2f} "
               f"| {np.median([r['build_s'] for r in ad]):.2f} | {np.median([r['build_s'] for r in an]):.2f} "
