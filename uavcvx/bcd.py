@@ -633,10 +633,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
 
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
-    from .blocks.ipopt import DERIVATIVES
+    from .blocks.ipopt import check_derivatives
 
-    if ipopt_derivatives not in DERIVATIVES:
-        raise OptionsError(f"ipopt_derivatives: expected one of {', '.join(DERIVATIVES)}, got {ipopt_derivatives!r}")
+    check_derivatives(ipopt_derivatives)
     from .sizing import check_size
 
     n_starts = 1

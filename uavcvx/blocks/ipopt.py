@@ -45,11 +45,21 @@ from .nonconvex import NLP_MARGIN, SLACK_UNIT, stop_reason
 from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
 
-__all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT", "DERIVATIVES"]
+__all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT", "DERIVATIVES",
+           "check_derivatives"]
 
 #: Where the IPOPT model's rate derivatives come from (:class:`IpoptModel`'s ``derivatives``):
 #: CasADi's automatic differentiation, or the analytic ones as NumPy callbacks.
 DERIVATIVES = ("ad", "analytic")
+
+
+def check_derivatives(value, name="ipopt_derivatives"):
+    """``value`` if it is one of :data:`DERIVATIVES`, else OptionsError naming option ``name``."""
+    if value not in DERIVATIVES:
+        from ..errors import OptionsError
+
+        raise OptionsError(f"{name}: expected one of {', '.join(DERIVATIVES)}, got {value!r}")
+    return value
 
 #: One unit of constraint value, as a fraction of the constraint's natural size (the squared
 #: step limit, the squared separation, the largest climb, the starting minimum rate). Unlike
@@ -234,10 +244,7 @@ class IpoptModel:
     def __init__(self, prob, options=None, derivatives="ad"):
         import casadi as ca
 
-        if derivatives not in DERIVATIVES:
-            from ..errors import OptionsError
-
-            raise OptionsError(f"derivatives: expected one of {', '.join(DERIVATIVES)}, got {derivatives!r}")
+        check_derivatives(derivatives, "derivatives")
         _numpy_mode()
         t0 = time.perf_counter()
         sc, iu = prob.sc, prob.iu

@@ -131,7 +131,7 @@ class _RateEvaluator:
         k = self.k
         n_a, n_q, n_p = self.sizes
         jz = np.zeros((k, z.size))
-        jz[:, :self.nq + self.np_] = self.jacobian(z, par)[0].reshape(self.nq + self.np_, k).T
+        jz[:, :self.nq + self.np_] = self._rate_jacobian(z, par)
         jp = np.zeros((k, par.size))
         # dR_k / d alpha_mkn = r_mkn / N (for user k only)
         r = rm.link_rates() / self.n                          # (M, K, N)
@@ -143,12 +143,16 @@ class _RateEvaluator:
             jp[:, n_a + n_q:n_a + n_q + n_p] = rm.grad_p().reshape(k, -1)
         return [jz.ravel(order="F"), jp.ravel(order="F")]
 
-    def jacobian(self, z, par):
-        """``dR_k/dz``, shape (K, V), as column-major nonzeros of the dense matrix."""
+    def _rate_jacobian(self, z, par):
+        """``dR_k/dz``, shape (K, V)."""
         rm = self.model(z, par)
         parts = ([rm.grad_q().reshape(self.k, -1)] if self.use_q else []) + \
                 ([rm.grad_p().reshape(self.k, -1)] if self.use_p else [])
-        return [(np.hstack(parts) * self.dqp).ravel(order="F")]
+        return np.hstack(parts) * self.dqp
+
+    def jacobian(self, z, par):
+        """``dR_k/dz``, shape (K, V), as column-major nonzeros of the dense matrix."""
+        return [self._rate_jacobian(z, par).ravel(order="F")]
 
     def hessian(self, z, par, w):
         """Upper triangle of the Hessian of ``sum_k w_k R_k`` in z, on :attr:`hess_sparsity`

@@ -415,14 +415,9 @@ class _NonconvexBlock:
         self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
         #: IPOPT's rate derivatives: CasADi's automatic ones ("ad") or the analytic ones as
         #: callbacks ("analytic"; :data:`uavcvx.blocks.ipopt.DERIVATIVES`)
-        self.ipopt_derivatives = ipopt_derivatives
-        from .ipopt import DERIVATIVES  # (ipopt imports this module)
+        from .ipopt import check_derivatives  # (ipopt imports this module)
 
-        if ipopt_derivatives not in DERIVATIVES:
-            from ..errors import OptionsError
-
-            raise OptionsError(f"ipopt_derivatives: expected one of {', '.join(DERIVATIVES)}, "
-                               f"got {ipopt_derivatives!r}")
+        self.ipopt_derivatives = check_derivatives(ipopt_derivatives)
         self._ipopt = None  # the compiled IPOPT model, built at the first call
 
     def _run_ipopt(self, prob, radius, options, started=None):
