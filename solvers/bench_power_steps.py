@@ -1,7 +1,8 @@
 """SCA power steps per BCD iteration (``solve(power_steps=...)``): objective and time, side by side.
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
-                                        [--periods 90] [--init portfolio,circle,kmeans] [--out CSV]
+                                        [--periods 90] [--init portfolio,circle,kmeans]
+                                        [--bounds exp,soc] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
@@ -11,6 +12,9 @@ every setting runs one after the other (so they share the machine's load), from 
 setting against ``power_steps = 1`` ([23]'s BCD, one power step): the median objective ratio
 with its range, wins / losses / ties (ties within 0.05 %), and the median time ratio; and, where
 the circle and kmeans single starts ran too, the portfolio against the better of them.
+``--bounds`` runs each setting with each SCA trajectory bound (``solve(trajectory_bound=)``) in
+turn; a setting with a bound other than "exp" is reported as ``<steps> <bound>`` (rows from
+before the ``bound`` column are "exp").
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 """
@@ -27,47 +31,53 @@ import uavcvx
 from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
-FIELDS = ["layout", "M", "T", "init", "power_steps", "objective", "time_s", "iterations", "power_solves",
+FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "objective", "time_s", "iterations", "power_solves",
           "status", "winner", "feasible"]
 TIE = 5e-4
 
 
-def run(steps, layouts, uavs, periods, init, out):
+def _setting(row):
+    """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp"."""
+    bound = row.get("bound") or "exp"
+    return row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
+
+
+def run(steps, layouts, uavs, periods, init, out, bounds=("exp",)):
     done = set()
     if out.exists():
         with out.open() as fh:
-            done = {(int(r["layout"]), int(r["M"]), float(r["T"]), r["init"], r["power_steps"])
+            done = {(int(r["layout"]), int(r["M"]), float(r["T"]), r["init"], _setting(r))
                     for r in csv.DictReader(fh)}
     for t in periods:
         for m in uavs:
             for lay in range(layouts):
                 sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay)
-                for k in steps:
-                    if (lay, m, float(t), init, k) in done:
+                for k, bound in ((k, b) for k in steps for b in bounds):
+                    if (lay, m, float(t), init, _setting({"power_steps": k, "bound": bound})) in done:
                         continue
                     t0 = time.perf_counter()
-                    sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k))
+                    sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
+                                       trajectory_bound=bound)
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
                     race = sol.options.get("portfolio") or {}
-                    row = {"layout": lay, "M": m, "T": t, "init": init, "power_steps": k,
+                    row = {"layout": lay, "M": m, "T": t, "init": init, "power_steps": k, "bound": bound,
                            "objective": round(float(sol.objective), 6), "time_s": round(wall, 3),
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,
                            "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok)}
                     append_row(out, FIELDS, row)
-                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s}  {sol.objective:.4f}  {wall:6.1f} s  "
+                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s} {bound}  {sol.objective:.4f}  {wall:6.1f} s  "
                           f"{sol.iterations:2d} it  {row['winner']}", flush=True)
 
 
-def report(out, steps):
+def report(out, steps, base="1"):
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        by.setdefault((r["layout"], r["M"], r["T"], r["init"]), {})[r["power_steps"]] = r
-    base = "1"
-    print(f"\nagainst power_steps = {base} (cases with both):")
+        by.setdefault((r["layout"], r["M"], r["T"], r["init"]), {})[_setting(r)] = r
+    print(f"\nagainst {base} (cases with both):")
     print("| power_steps | cases | median objective ratio [min, max] | wins / losses / ties | median time ratio "
           "[min, max] | median iterations | feasible |")
     print("|---|---|---|---|---|---|---|")
@@ -94,7 +104,7 @@ def singles_report(out, steps, within=5e-3):
         rows = list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        by.setdefault((r["layout"], r["M"], r["T"]), {})[(r["init"], r["power_steps"])] = r
+        by.setdefault((r["layout"], r["M"], r["T"]), {})[(r["init"], _setting(r))] = r
     print("\nthe portfolio against the better of the circle and kmeans single starts (one power step):")
     print("| power_steps | cases | within 0.5 % or above | median gain [min, max] | median time / slower single |")
     print("|---|---|---|---|---|")
@@ -135,7 +145,7 @@ def race_report(paths, within=5e-3):
     for r in rows:
         key = (int(r["layout"]), int(r["M"]), float(r["T"]))
         if key in singles:
-            by.setdefault(r["power_steps"], {})[key] = float(r["objective"])
+            by.setdefault(_setting(r), {})[key] = float(r["objective"])
     print("\nthe portfolio against the one-step single starts and the one-step race (results/bench_race.csv):")
     print("| power_steps | T [s] | cases | within 0.5 % of the better of circle, kmeans or above "
           "| gain over it, median [min, max] | against the one-step race: median ratio [min, max] "
@@ -163,6 +173,8 @@ def main(argv=None):
     ap.add_argument("--uavs", default="2,3")
     ap.add_argument("--periods", default="90")
     ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
+    ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
+    ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the portfolio rows of these CSVs against results/bench_race.csv")
@@ -176,10 +188,12 @@ def main(argv=None):
     else:
         layouts, uavs, periods = a.layouts, [int(x) for x in a.uavs.split(",")], [float(x) for x in a.periods.split(",")]
     out = Path(a.out) if a.out else RESULTS / ("bench_power_steps_quick.csv" if a.quick else "bench_power_steps.csv")
+    bounds = a.bounds.split(",")
     for init in a.init.split(","):
-        run(steps, layouts, uavs, periods, init, out)
-    report(out, steps)
-    singles_report(out, steps)
+        run(steps, layouts, uavs, periods, init, out, bounds)
+    settings = [_setting({"power_steps": k, "bound": b}) for k in steps for b in bounds]
+    report(out, settings, a.base)
+    singles_report(out, settings)
 
 
 if __name__ == "__main__":
