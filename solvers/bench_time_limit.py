@@ -3,9 +3,11 @@
     python -m solvers.bench_time_limit [--quick] [--out solvers/results/bench_time_limit.csv]
 
 Cases: the default scenario (M = 3, K = 6, T = 90 s) with sca from the start portfolio,
-nonconvex with IPOPT (automatic, and analytic derivatives) and with trust-constr, and hybrid; M = 5, K = 20, N = 400 and
-M = 10, K = 50, N = 400 (T = 200 s, users in a 2 km square, seed 2027) with sca from the
-portfolio and from K-means + GA. Each limit is below the case's unlimited run time, so every
+nonconvex with IPOPT (its default derivatives under a time limit, the analytic ones, and
+CasADi's automatic ones named explicitly) and with trust-constr, and hybrid; M = 5, K = 20,
+N = 400, M = 10, K = 50, N = 400 and M = 20, K = 100, N = 400 (T = 200 s, users in a 2 km square,
+seed 2027) with sca from the portfolio and from K-means + GA (at M = 20 the start's
+construction and first schedule LP alone take longer than the limits). Each limit is below the case's unlimited run time, so every
 case has to be cut short. The wall time is that of the whole ``uavcvx.solve`` call (after one
 warm-up solve, so imports are not counted); ``over`` is wall / limit - 1. Every returned
 solution is checked with ``uavcvx.check``.
@@ -26,7 +28,7 @@ from solvers._csv import append_row
 from uavcvx.scenario import default_scenario
 
 RESULTS = Path(__file__).resolve().parent / "results"
-FIELDS = ["case", "M", "K", "N", "method", "init", "nlp_solver", "time_limit", "wall_s", "over",
+FIELDS = ["case", "M", "K", "N", "method", "init", "nlp_solver", "ipopt_derivatives", "time_limit", "wall_s", "over",
           "status", "iterations", "objective", "feasible"]
 
 
@@ -39,16 +41,22 @@ def cases(quick):
                 ("small nonconvex ipopt", small, {"method": "nonconvex", "nlp_solver": "ipopt"}, [1.0])]
     mid = uavcvx.Scenario.random(20, 5, 200.0, rng=2027)
     big = uavcvx.Scenario.random(50, 10, 200.0, rng=2027)
+    huge = uavcvx.Scenario.random(100, 20, 200.0, rng=2027)
     return [
         ("default sca", d, {"method": "sca"}, [2.0, 5.0]),
         ("default nonconvex ipopt", d, {"method": "nonconvex", "nlp_solver": "ipopt"}, [2.0, 5.0]),
         ("default nonconvex ipopt analytic", d, {"method": "nonconvex", "nlp_solver": "ipopt",
                                                  "ipopt_derivatives": "analytic"}, [2.0, 5.0]),
+        ("default nonconvex ipopt ad", d, {"method": "nonconvex", "nlp_solver": "ipopt",
+                                           "ipopt_derivatives": "ad"}, [2.0, 5.0]),
         ("default nonconvex trust-constr", d, {"method": "nonconvex", "nlp_solver": "trust-constr"}, [5.0, 20.0]),
         ("default hybrid", d, {"method": "hybrid"}, [5.0, 10.0]),
         ("5x20x400 sca", mid, {"method": "sca"}, [10.0, 30.0]),
         ("5x20x400 sca kmeans", mid, {"method": "sca", "init": "kmeans"}, [10.0, 30.0]),
         ("10x50x400 sca kmeans", big, {"method": "sca", "init": "kmeans", "trajectory_bound": "soc"}, [30.0, 60.0]),
+        ("10x50x400 sca", big, {"method": "sca", "trajectory_bound": "soc"}, [20.0, 60.0]),
+        ("20x100x400 sca", huge, {"method": "sca", "trajectory_bound": "soc"}, [5.0, 20.0]),
+        ("20x100x400 sca kmeans", huge, {"method": "sca", "init": "kmeans", "trajectory_bound": "soc"}, [5.0, 20.0]),
     ]
 
 
@@ -69,7 +77,9 @@ def run(quick=False, out=None):
             sol = uavcvx.solve(sc, time_limit=lim, **kw)
             wall = time.perf_counter() - t0
             row = {"case": name, "M": sc.n_uavs, "K": sc.n_users, "N": sc.n_slots, "method": kw["method"],
-                   "init": sol.options["init"], "nlp_solver": kw.get("nlp_solver", ""), "time_limit": lim,
+                   "init": sol.options["init"], "nlp_solver": kw.get("nlp_solver", ""),
+                   "ipopt_derivatives": sol.options["ipopt_derivatives"] if kw["method"] != "sca" else "",
+                   "time_limit": lim,
                    "wall_s": round(wall, 3), "over": round(wall / lim - 1.0, 4), "status": sol.status,
                    "iterations": sol.iterations, "objective": round(float(sol.objective), 6),
                    "feasible": bool(uavcvx.check(sc, sol).ok)}

@@ -38,6 +38,35 @@ def test_ga_tour_is_shortest_on_small_sets(rng):
     assert sorted(order.tolist()) == list(range(7))
 
 
+def test_a_passed_deadline_cuts_the_searches_short_and_keeps_the_starts_feasible():
+    """With a deadline already passed (``time_limit``'s bound on the start's construction), the
+    GA runs no generation and the numerical packing one restart: the GA's tour is still a
+    permutation (on up to 8 points still the shortest, by the enumeration), the packing still
+    fits and does not overlap, every named start is still feasible; a deadline far off changes
+    nothing."""
+    import itertools
+    import time
+
+    pts = np.random.default_rng(3).uniform(0, 1000, size=(12, 2))
+    cut = ga_tour(pts, rng=1, deadline=time.perf_counter() - 1.0)
+    assert sorted(cut.tolist()) == list(range(12))
+    full = ga_tour(pts, rng=1)
+    assert tour_length(pts, full) <= tour_length(pts, cut) + 1e-9
+    np.testing.assert_array_equal(ga_tour(pts, rng=1, deadline=time.perf_counter() + 1e6), full)
+    few = pts[:7]
+    best = min(tour_length(few, (0,) + p) for p in itertools.permutations(range(1, 7)))
+    assert tour_length(few, ga_tour(few, rng=1, deadline=0.0)) == pytest.approx(best)
+    c, r = circle_packing(12, rng=0, deadline=0.0)
+    assert c.shape == (12, 2) and r > 0 and _packing_radius(c) >= r - 1e-9
+    c_full, r_full = circle_packing(12, rng=0)
+    assert r <= r_full + 1e-12
+    sc = small(n_users=12, n_uavs=10, period=20.0, d_min=50.0)
+    p = np.full((10, sc.n_slots), sc.p_max)
+    for init in ("circle", "kmeans", "hover_tour"):
+        q = initial_trajectory(sc, init, rng=1, deadline=0.0)
+        assert uavcvx.check(sc, trajectory=q, power=p, schedule=np.zeros((10, 12, sc.n_slots))).ok, init
+
+
 def test_kmeans_tour_scaled_to_fit():
     # users far apart with a short period: the tour must shrink to V_max T
     sc = uavcvx.Scenario([[0, 0], [5000, 0], [5000, 5000], [0, 5000]], 1, 20.0)

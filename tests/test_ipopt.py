@@ -299,3 +299,14 @@ def test_nonconvex_with_analytic_derivatives_follows_the_automatic_run(m):
     assert uavcvx.check(sc, an).ok
     with pytest.raises(OptionsError, match="ipopt_derivatives"):
         uavcvx.solve(sc, "nonconvex", max_iter=1, ipopt_derivatives="symbolic")
+
+
+def test_ipopt_derivatives_default_is_analytic_only_under_a_time_limit():
+    """The default derivatives: CasADi's automatic ones, or under a time limit the analytic
+    ones (their model build is the cheap one); an explicit choice holds either way."""
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=1000.0, rng=1)
+    assert uavcvx.solve(sc, "nonconvex", max_iter=1).options["ipopt_derivatives"] == "ad"
+    timed = uavcvx.solve(sc, "nonconvex", max_iter=1, time_limit=600.0)
+    assert timed.options["ipopt_derivatives"] == "analytic" and uavcvx.check(sc, timed).ok
+    forced = uavcvx.solve(sc, "nonconvex", max_iter=1, time_limit=600.0, ipopt_derivatives="ad")
+    assert forced.options["ipopt_derivatives"] == "ad"

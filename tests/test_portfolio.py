@@ -147,13 +147,14 @@ def test_cli_verbose_prints_each_iteration(tmp_path):
 
 def test_spent_time_limit_starts_no_further_member():
     """With the time limit spent after the first member's start, no other member is built or
-    started; the first is returned, feasible, with the others listed as not started."""
+    started and no iteration begins; the first is returned, feasible, with the others listed
+    as not started."""
     sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
     sol = uavcvx.solve(sc, "sca", time_limit=1e-6, max_iter=20)
     race = sol.options["portfolio"]
     assert [m["name"] for m in race["members"]] == [PORTFOLIO[0]]
     assert race["not_started"] == list(PORTFOLIO[1:])
-    assert sol.status == "time_limit" and sol.iterations <= 1
+    assert sol.status == "time_limit" and sol.iterations == 0
     assert uavcvx.check(sc, sol).ok
 
 

@@ -171,3 +171,19 @@ def test_greedy_schedule_is_feasible_and_near_the_lp(objective):
             assert got >= 0.85 * best
         if objective == "mean":
             assert got == pytest.approx(best, rel=1e-9)
+
+
+def test_greedy_schedule_past_its_deadline_is_one_feasible_round():
+    """A passed deadline leaves the greedy schedule one round: a feasible 0/1 assignment."""
+    from uavcvx.blocks.scheduling import greedy_schedule
+    from uavcvx.init import initial_trajectory
+
+    sc = uavcvx.Scenario.random(6, 2, 40.0, rng=1)
+    q = initial_trajectory(sc, "kmeans", np.random.default_rng(0))
+    p = np.full((2, sc.n_slots), sc.p_max)
+    r = uavcvx.channel.rates(sc, q, p)
+    a = greedy_schedule(r, sc.objective("min"), deadline=0.0)
+    assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok
+    assert set(np.unique(a)) <= {0.0, 1.0} and a.sum() > 0
+    full = greedy_schedule(r, sc.objective("min"))
+    assert not np.array_equal(full, a)  # the full run averages its 60 rounds

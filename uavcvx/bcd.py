@@ -67,6 +67,15 @@ def _not_worse(new, old):
 #: 0.5 % below it; from [23]'s circles alone six steps gave -2.7 %.
 POWER_STEPS = 6
 
+#: With a ``time_limit``: the share of it the start's construction may search in (the GA's
+#: generations, the circle packing's restarts stop at ``CONSTRUCTION_SHARE * time_limit``),
+#: so the first schedule LP and at least part of the BCD fit in the rest.
+CONSTRUCTION_SHARE = 0.25
+
+#: With a ``time_limit``: the share of it kept back from the start's schedule LP, for the
+#: greedy schedule that stands in if the LP is cut short (its rounds stop at the limit).
+GREEDY_RESERVE = 0.08
+
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
 #: (:func:`uavcvx.portfolio.race`'s ``final_power_steps``).
@@ -243,8 +252,11 @@ class BCDDriver:
             return None
         return self.time_limit - (time.perf_counter() - self.t_start)
 
-    def _schedule_step(self, state, faults):
-        a_new, res = self.schedule.solve(state["q"], state["p"], time_limit=self.remaining())
+    def _schedule_step(self, state, faults, reserve=0.0):
+        """The schedule block; ``reserve`` [s] of the time left is kept back from the LP."""
+        left = self.remaining()
+        a_new, res = self.schedule.solve(state["q"], state["p"],
+                                         time_limit=None if left is None else max(left - reserve, 0.0))
         rec = res.to_dict()
         if a_new is None:
             faults.append({"block": "schedule", "backend": res.backend, "status": res.status,
@@ -276,11 +288,13 @@ class BCDDriver:
         state = self.state
         faults0 = []
         if a0 is None:
-            rec, ok = self._schedule_step(state, faults0)
+            reserve = 0.0 if self.time_limit is None else GREEDY_RESERVE * self.time_limit
+            rec, ok = self._schedule_step(state, faults0, reserve)
             if not ok:  # no exact schedule (e.g. out of time): a greedy one, feasible by construction
                 from .blocks.scheduling import greedy_schedule
 
-                a_g = greedy_schedule(channel.rates(self.sc, state["q"], state["p"]), self.objective)
+                a_g = greedy_schedule(channel.rates(self.sc, state["q"], state["p"]), self.objective,
+                                      deadline=None if self.time_limit is None else self.t_start + self.time_limit)
                 state["a"] = a_g if check(self.sc, trajectory=state["q"], power=state["p"], schedule=a_g).ok \
                     else np.zeros((self.sc.n_uavs, self.sc.n_users, self.sc.n_slots))
                 faults0.append({"block": "schedule", "backend": "greedy", "status": Status.OPTIMAL,
@@ -334,6 +348,9 @@ class BCDDriver:
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
         while self.stopped is None and todo > 0 and not interrupt.requested() and not self.halt():
+            if self.time_limit is not None and self.remaining() <= 0:  # spent before this iteration
+                self.stopped = self.history[-1]["stopped"] = "time_limit"
+                break
             todo -= 1
             t_it = time.perf_counter()
             it = self.iteration + 1
@@ -517,7 +534,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
-          ipopt_derivatives="ad") -> Solution:
+          ipopt_derivatives=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -555,7 +572,13 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     seed : int
         Seeds every random choice (K-means, GA); recorded in ``Solution.options``.
     time_limit : float, optional [s]
-        Stop iterating (keeping the best point so far) after this much time in all.
+        Stop (keeping the best point so far) after this much time in all. It bounds every
+        phase: the start's construction (the GA's generations and the circle packing's
+        restarts stop at :data:`CONSTRUCTION_SHARE` of it; a portfolio member is not started
+        unless the slowest start so far still fits), the schedule LP (HiGHS's own limit; at
+        the start a greedy schedule stands in if it is cut short), the block solvers' own limits, and
+        the BCD loop. An IPOPT model build cannot be cut short, hence the analytic derivatives'
+        default below.
     polish_rounds : int
         hybrid only: rounds of the non-convex polish after sca.
     trajectory_model : {"direct", "cvxpy"}
@@ -572,13 +595,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
-    ipopt_derivatives : {"ad", "analytic"}
-        Where IPOPT's rate derivatives come from: CasADi's automatic differentiation (default)
-        or the package's analytic ones as CasADi callbacks (:mod:`uavcvx.blocks.ipopt_analytic`;
-        the same steps in the trajectory and power blocks, the joint block's Hessian without
-        the position-power cross terms). The analytic model builds 10-90 times faster and
-        solves 1.1-2 times slower (``solvers/README.md``): the choice for a tight ``time_limit``,
-        since the model build is the one phase the limit does not bound.
+    ipopt_derivatives : {"ad", "analytic"}, optional
+        Where IPOPT's rate derivatives come from: CasADi's automatic differentiation ("ad") or
+        the package's analytic ones as CasADi callbacks ("analytic",
+        :mod:`uavcvx.blocks.ipopt_analytic`; the same steps in the trajectory and power blocks,
+        the joint block's Hessian without the position-power cross terms). The analytic model
+        builds 10-90 times faster and solves 1.1-2 times slower (``solvers/README.md``).
+        Default: "ad", or "analytic" when a ``time_limit`` is given, since the model build is
+        the one phase the limit cannot cut short.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -635,6 +659,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
     from .blocks.ipopt import check_derivatives
 
+    if ipopt_derivatives is None:
+        ipopt_derivatives = "ad" if time_limit is None else "analytic"
     check_derivatives(ipopt_derivatives)
     from .sizing import check_size
 
@@ -681,15 +707,18 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
 
         builders = member_builders(scenario, objective, seed)
     else:
-        builders = [(options["init"], lambda: initial_trajectory(scenario, init, as_rng(seed)))]
+        builders = [(options["init"], lambda deadline=None: initial_trajectory(scenario, init, as_rng(seed), deadline))]
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
     base_method = "sca" if method == "hybrid" else method
     drivers, starts, skipped = [], [], []
+    deadline = None if time_limit is None else t0 + CONSTRUCTION_SHARE * time_limit
+    slowest = 0.0  # the longest build and start of a member so far [s]
     for name, build in builders:
-        if drivers and time_limit is not None and time.perf_counter() - t0 >= time_limit:
-            skipped.append(name)  # the time limit is spent: race the members already started
+        if drivers and time_limit is not None and time.perf_counter() - t0 + slowest >= time_limit:
+            skipped.append(name)  # no time for another start: race the members already started
             continue
-        q0 = build()
+        t_member = time.perf_counter()
+        q0 = build(deadline)
         if scenario.variable_altitude and q0.shape[-1] != 3:  # the horizontal start at its best altitude
             q0 = with_altitude(scenario, q0, initial_altitude(scenario, q0, objective))
         if not check(scenario, trajectory=q0, power=p0, schedule=zero).ok:
@@ -704,6 +733,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps)
         drivers.append(drv.start(q0, p0, t_start=t0))
+        slowest = max(slowest, time.perf_counter() - t_member)
     if not drivers:
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
                            "collision constraints")

@@ -44,9 +44,10 @@ def _parser():
                         "(looser, second-order cones only; cheaper at scale)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
-    s.add_argument("--ipopt-derivatives", default="ad", choices=DERIVATIVES,
-                   help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation, default) or "
-                        "analytic (the package's, as callbacks: a 10-90x cheaper model build, for tight time limits)")
+    s.add_argument("--ipopt-derivatives", default=None, choices=DERIVATIVES,
+                   help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation) or analytic (the "
+                        "package's, as callbacks: a 10-90x cheaper model build); default ad, or analytic "
+                        "with --time-limit")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--seed", type=int, default=0)

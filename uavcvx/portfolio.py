@@ -68,10 +68,12 @@ def portfolio_members(scenario, objective, seed=0):
 
 def member_builders(scenario, objective, seed=0):
     """The members of :func:`portfolio_members` unbuilt: ``(name, build)`` pairs, ``build()``
-    giving the trajectory, so that a caller with a time limit can stop building."""
-    out = [(name, lambda name=name: initial_trajectory(scenario, name, as_rng(seed))) for name in PORTFOLIO]
+    giving the trajectory, so that a caller with a time limit can stop building;
+    ``build(deadline)`` passes a deadline to the construction (:func:`uavcvx.init.initial_trajectory`)."""
+    out = [(name, lambda deadline=None, name=name: initial_trajectory(scenario, name, as_rng(seed), deadline))
+           for name in PORTFOLIO]
     if scenario.objective(objective).kind == "linear" and scenario.n_uavs == 1:
-        out += [(f"hover_user_{k}", lambda k=k: hover_above_user_trajectory(scenario, k, as_rng(seed)))
+        out += [(f"hover_user_{k}", lambda deadline=None, k=k: hover_above_user_trajectory(scenario, k, as_rng(seed)))
                 for k in range(scenario.n_users)]
     return out
 

@@ -271,10 +271,13 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     opts = dict(profile("highs"))
     usable_basis = basis is not None and basis[0] == (nl, k + m * n + k * n)
     if nl > HIGHS_IPM_MIN_LINKS and not usable_basis:  # a cold start of a large LP
-        opts.update(solver="ipm", run_crossover="on")
+        # presolve finds nothing to remove in this LP and, at 800 000 links, takes over a second
+        # that HiGHS's time limit does not see
+        opts.update(solver="ipm", run_crossover="on", presolve="off")
     opts.update(options or {})
-    if time_limit is not None:
-        opts["time_limit"] = max(min(float(opts.get("time_limit", np.inf)), float(time_limit)), 1e-3)
+    if time_limit is not None:  # counted from the call: the assembly above is inside it
+        left = float(time_limit) - (time.perf_counter() - t0)
+        opts["time_limit"] = max(min(float(opts.get("time_limit", np.inf)), left), 1e-3)
     for key, v in opts.items():
         h.setOptionValue(key, v)
     h.passModel(lp)
@@ -316,7 +319,7 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     return a.reshape(r.shape), out
 
 
-def greedy_schedule(r, objective, rounds=60, step=0.5):
+def greedy_schedule(r, objective, rounds=60, step=0.5, deadline=None):
     """A feasible schedule without an LP: the stand-in when the exact schedule cannot be had in
     time (a large LP cut short by ``time_limit``).
 
@@ -333,6 +336,8 @@ def greedy_schedule(r, objective, rounds=60, step=0.5):
     objective : Objective
     rounds : int
     step : float, the weights' learning rate
+    deadline : float, optional, a ``time.perf_counter()`` value: no round begins after it
+        (the first always runs)
 
     Returns
     -------
@@ -356,13 +361,17 @@ def greedy_schedule(r, objective, rounds=60, step=0.5):
     c = np.asarray(objective.scales(k), dtype=float)
     y = np.ones(k)
     total = np.zeros_like(r)
+    done = 0
     for _ in range(int(rounds)):
+        if done and deadline is not None and time.perf_counter() >= deadline:
+            break
         a = assign(y / c)
         total += a
+        done += 1
         got = np.einsum("mkn,mkn->k", a, r) / c
         y = y * np.exp(-step * got / max(float(got.max()), 1e-300))
         y /= y.max()
-    return total / int(rounds)
+    return total / done
 
 
 def optimize_schedule(scenario, trajectory, power=None, objective="min", solver="auto"):

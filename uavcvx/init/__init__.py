@@ -53,14 +53,19 @@ def initial_altitude(scenario, trajectory, objective="min", levels=ALTITUDE_LEVE
     return best_h
 
 
-def initial_trajectory(scenario, init="kmeans", rng=None):
+def initial_trajectory(scenario, init="kmeans", rng=None, deadline=None):
     """Initial trajectory by name (see :data:`INITS`) or from a user array (M, N, 2) [m]; with a
-    variable altitude an (M, N, 3) array of positions (altitude last) is accepted as well."""
+    variable altitude an (M, N, 3) array of positions (altitude last) is accepted as well.
+
+    ``deadline`` (a ``time.perf_counter()`` value, optional) bounds the two searches inside the
+    constructions: the GA's generations (``kmeans``, ``hover_tour``) and the numerical circle
+    packing's restarts (``circle``, M >= 10); past it they return their best so far. Without
+    one, or before it, the start is the same."""
     if isinstance(init, str):
         if init == "circle":
-            return circular_trajectory(scenario, rng)
+            return circular_trajectory(scenario, rng, deadline)
         if init == "kmeans":
-            return kmeans_trajectory(scenario, rng, use_ga=True)
+            return kmeans_trajectory(scenario, rng, use_ga=True, deadline=deadline)
         if init == "kmeans_noga":
             return kmeans_trajectory(scenario, rng, use_ga=False)
         if init == "static":
@@ -70,7 +75,7 @@ def initial_trajectory(scenario, init="kmeans", rng=None):
         if init == "kmeans_circles":
             return kmeans_circle_trajectory(scenario, rng)
         if init == "hover_tour":
-            return hover_tour_trajectory(scenario, rng)
+            return hover_tour_trajectory(scenario, rng, deadline)
         raise OptionsError(f"init: expected one of {', '.join(INITS)} or an array, got {init!r}")
     try:
         q = np.array(init, dtype=float)

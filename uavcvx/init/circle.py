@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from scipy.optimize import minimize
@@ -42,8 +43,11 @@ def _packing_radius(centres):
     return float(r)
 
 
-def _numeric_packing(m, rng, starts=12):
-    """Maximise the common radius t of m circles in the unit circle (SLSQP, multistart)."""
+def _numeric_packing(m, rng, starts=12, deadline=None):
+    """Maximise the common radius t of m circles in the unit circle (SLSQP, multistart).
+
+    ``deadline`` (a ``time.perf_counter()`` value): no new start begins after it (the first
+    always runs)."""
     iu = np.triu_indices(m, 1)
 
     def unpack(x):
@@ -80,7 +84,9 @@ def _numeric_packing(m, rng, starts=12):
          "jac": jac_apart},
     ]
     best_c, best_r = None, -1.0
-    for _ in range(starts):
+    for i in range(starts):
+        if i and deadline is not None and time.perf_counter() >= deadline:
+            break
         c0 = rng.uniform(-0.7, 0.7, size=(m, 2))
         x0 = np.concatenate([c0.ravel(), [0.05]])
         res = minimize(lambda x: -x[-1], x0, jac=lambda x: np.r_[np.zeros(2 * m), -1.0],
@@ -105,11 +111,12 @@ def _hex_fallback(m):
     return pts * scale
 
 
-def circle_packing(m, rng=None):
+def circle_packing(m, rng=None, deadline=None):
     """Centres (shape (m, 2)) and radius of m equal circles packed in the unit circle.
 
     Tabulated constructions for m <= 9, a numerical packing for m >= 10 (checked against the
     best-known radius for m = 10), and a hexagonal-lattice packing if the numerical one is worse.
+    ``deadline`` (a ``time.perf_counter()`` value) cuts the numerical packing's multistart short.
     """
     if m < 1:
         raise ValueError("circle_packing: m must be >= 1")
@@ -122,7 +129,7 @@ def circle_packing(m, rng=None):
         r = PACKING_RADII[m]
         return np.vstack([np.zeros((1, 2)), _ring(m - 1, 1 - r)]), r
     gen = as_rng(0 if rng is None else rng)
-    c_num, r_num = _numeric_packing(m, gen)
+    c_num, r_num = _numeric_packing(m, gen, deadline=deadline)
     c_hex = _hex_fallback(m)
     r_hex = _packing_radius(c_hex)
     if r_num >= r_hex:
@@ -130,16 +137,17 @@ def circle_packing(m, rng=None):
     return c_hex, r_hex
 
 
-def circular_trajectory(scenario, rng=None):
+def circular_trajectory(scenario, rng=None, deadline=None):
     """Initial circular trajectories from circle packing, shape (M, N, 2) [m].
 
     Following [23] III-E: pack M circles in the circle of radius r_u about the users' centre,
     fly circles of radius ``r_trj = min(r_cp / 2, V_max T / (2 pi))`` about the packing centres,
     all UAVs in phase; the container radius grows until the centres are d_min apart. The radius
-    is capped further so that the chord flown per slot never exceeds S_max.
+    is capped further so that the chord flown per slot never exceeds S_max. ``deadline``: see
+    :func:`circle_packing`.
     """
     m, n = scenario.n_uavs, scenario.n_slots
-    unit_c, unit_r = circle_packing(m, rng)
+    unit_c, unit_r = circle_packing(m, rng, deadline)
     radius = scenario.user_radius
     if m > 1:
         d = np.linalg.norm(unit_c[:, None] - unit_c[None], axis=2)

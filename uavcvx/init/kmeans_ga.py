@@ -3,6 +3,7 @@ deployments at K-means centres or above users."""
 from __future__ import annotations
 
 import itertools
+import time
 import warnings
 
 import numpy as np
@@ -46,11 +47,13 @@ def _order_crossover(a, b, rng):
     return child
 
 
-def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elite=4):
+def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elite=4, deadline=None):
     """Shortest closed tour through ``points`` by a genetic algorithm.
 
     Permutation genes, tournament selection, order crossover, inversion mutation and elitism.
     For up to 8 points the result is checked against exhaustive enumeration, so it is optimal.
+    ``deadline`` (a ``time.perf_counter()`` value): no generation begins after it; the best tour
+    so far is returned (still checked by enumeration for up to 8 points).
 
     Returns
     -------
@@ -69,6 +72,8 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     pop = [gen.permutation(n) for _ in range(population)]
     fit = np.array([length(o) for o in pop])
     for _ in range(generations):
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
         order = np.argsort(fit)
         new = [pop[k].copy() for k in order[:elite]]
         while len(new) < population:
@@ -129,19 +134,20 @@ def _cluster_centres(scenario, rng):
     return labels, centres
 
 
-def kmeans_trajectory(scenario, rng=None, use_ga=True):
+def kmeans_trajectory(scenario, rng=None, use_ga=True, deadline=None):
     """K-means clusters, a GA tour per cluster, scaled to fit V_max T: shape (M, N, 2) [m].
 
     With ``use_ga=False`` each cluster's users are visited in a random order (the seed's
     "without GA" variant, Fig. 5a). Tours closer than d_min are shrunk towards their (separated)
-    centres just enough to keep every pair of UAVs d_min apart.
+    centres just enough to keep every pair of UAVs d_min apart. ``deadline`` (a
+    ``time.perf_counter()`` value) cuts the GA short (:func:`ga_tour`).
     """
     gen = as_rng(rng)
     n = scenario.n_slots
     max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
 
     def path(members):
-        order = ga_tour(members, gen) if use_ga else gen.permutation(len(members))
+        order = ga_tour(members, gen, deadline=deadline) if use_ga else gen.permutation(len(members))
         return _lay_along_tour(members[order], n, max_len)
 
     return _cluster_paths(scenario, gen, path)
@@ -271,13 +277,13 @@ def _hover_and_fly(points, n_slots, step):
     return q
 
 
-def hover_tour_trajectory(scenario, rng=None):
+def hover_tour_trajectory(scenario, rng=None, deadline=None):
     """Hover-and-fly tours: shape (M, N, 2) [m].
 
     K-means clusters, the GA's shortest tour through each cluster's users, flown at full speed
     between hover points above the users, the spare time shared equally among the users of
     the cluster. A tour too long to fly in the period is laid along its scaled-down path as in
-    :func:`kmeans_trajectory`. Collisions are repaired as there.
+    :func:`kmeans_trajectory`. Collisions are repaired as there; ``deadline`` as there.
     """
     gen = as_rng(rng)
     n = scenario.n_slots
@@ -285,7 +291,7 @@ def hover_tour_trajectory(scenario, rng=None):
     max_len = scenario.max_step * (n - 1) * (1 - MARGIN)
 
     def path(members):
-        order = ga_tour(members, gen)
+        order = ga_tour(members, gen, deadline=deadline)
         flown = _hover_and_fly(members[order], n, step)
         return flown if flown is not None else _lay_along_tour(members[order], n, max_len)
 
