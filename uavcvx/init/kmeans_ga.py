@@ -2,6 +2,7 @@
 deployments at K-means centres or above users."""
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 import warnings
@@ -17,12 +18,23 @@ __all__ = ["kmeans_clusters", "ga_tour", "tour_length", "kmeans_trajectory",
 
 
 def kmeans_clusters(users, n_clusters, rng):
-    """K-means (scikit-learn) labels (K,) and centres (C, 2) of the users, C = min(M, K)."""
-    from sklearn.cluster import KMeans
+    """K-means (scikit-learn) labels (K,) and centres (C, 2) of the users, C = min(M, K).
 
+    One integer is drawn from ``rng`` as K-means' seed. The clustering is a function of the
+    users, C and that seed, and is computed once for each (the portfolio's members that
+    cluster share it)."""
     users = np.asarray(users, dtype=float)
     c = min(n_clusters, len(users))
     seed = int(as_rng(rng).integers(2**31 - 1))
+    labels, centres = _kmeans(users.tobytes(), users.shape, c, seed)
+    return labels.copy(), centres.copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _kmeans(data, shape, c, seed):
+    from sklearn.cluster import KMeans
+
+    users = np.frombuffer(data, dtype=float).reshape(shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # ConvergenceWarning for duplicate points
         km = KMeans(n_clusters=c, n_init=10, random_state=seed).fit(users)
