@@ -310,3 +310,24 @@ def test_ipopt_derivatives_default_is_analytic_only_under_a_time_limit():
     assert timed.options["ipopt_derivatives"] == "analytic" and uavcvx.check(sc, timed).ok
     forced = uavcvx.solve(sc, "nonconvex", max_iter=1, time_limit=600.0, ipopt_derivatives="ad")
     assert forced.options["ipopt_derivatives"] == "ad"
+
+
+def test_ipopt_iterate_at_its_iteration_limit_is_returned_feasible():
+    """IPOPT stopped by its iteration limit: the block still returns the last iterate,
+    shortened to a feasible point, with status iteration_limit and ``kept_iterate``; its
+    objective is the exact one there. A full solve from the same point ends optimal."""
+    from uavcvx.blocks.nonconvex import NonconvexTrajectoryBlock
+
+    sc = uavcvx.Scenario.random(5, 2, 30.0, side=1000.0, rng=3)
+    q = initial_trajectory(sc, "kmeans", rng=0)
+    p = np.full((2, sc.n_slots), sc.p_max)
+    a, _ = uavcvx.optimize_schedule(sc, q, p)
+    blk = NonconvexTrajectoryBlock(sc, "min", "ipopt")
+    q_new, res = blk.solve(q, p, a, radius=None, options={"max_iter": 2})
+    assert res.status == "iteration_limit" and res.found and q_new is not None
+    assert res.extras["raw_status"] == "Maximum_Iterations_Exceeded" and res.extras["kept_iterate"]
+    assert uavcvx.check(sc, trajectory=q_new, power=p, schedule=a).ok
+    exact = sc.objective("min").value(uavcvx.channel.user_rates(sc, q_new, p, a))
+    assert res.objective == pytest.approx(exact, rel=1e-12)
+    _, full = blk.solve(q, p, a, radius=None)
+    assert full.status == "optimal" and "kept_iterate" not in full.extras

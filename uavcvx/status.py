@@ -2,8 +2,10 @@
 
 Every solver's own status is mapped to a :class:`Status` through its table below (no substring
 matching); a status missing from a table is :attr:`Status.ERROR`. A step is usable only for
-:attr:`Status.OPTIMAL` and :attr:`Status.INACCURATE` (``Status.usable``); the BCD driver then
-still checks it against the exact constraints and objective.
+:attr:`Status.OPTIMAL` and :attr:`Status.INACCURATE` (``Status.usable``), with one exception:
+the non-convex blocks also return IPOPT's last iterate at an iteration or time limit or a
+stall (:data:`uavcvx.blocks.nonconvex.LAST_ITERATE_KEPT`). The BCD driver then still checks
+every step against the exact constraints and objective.
 """
 from __future__ import annotations
 

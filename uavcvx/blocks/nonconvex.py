@@ -373,6 +373,11 @@ NLP_SOLVERS = ("ipopt", "trust-constr")
 #: The default NLP solver of ``method="nonconvex"`` and of the hybrid polish (see the README:
 #: on the sca_baselines and sca_vs_nonconvex grids it is faster and ends higher).
 DEFAULT_NLP_SOLVER = "ipopt"
+#: IPOPT statuses whose last iterate the block still returns (shortened to a feasible point,
+#: then checked by the driver against the exact constraints and objective like any step), as
+#: trust-constr's iterate at its iteration limit is (status 0, "inaccurate"): an iteration or
+#: time limit, or a stall. The result keeps the status and records ``kept_iterate``.
+LAST_ITERATE_KEPT = (Status.ITERATION_LIMIT, Status.TIME_LIMIT, Status.STALLED)
 
 
 def check_nlp_solver(name):
@@ -481,10 +486,14 @@ class _NonconvexBlock:
             return info["x"], status, info["nit"]
 
         x, att = call_backend(backend, run)
-        if x is None:
+        kept = (x is None and backend == "ipopt" and att.status in LAST_ITERATE_KEPT and "info" in holder
+                and np.all(np.isfinite(holder["info"]["x"])))
+        if x is None and not kept:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
         q, p, info = holder["q"], holder["p"], holder["info"]
+        if kept:
+            info["kept_iterate"] = True
         q, p, frac = back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
         info["feasible_fraction"] = frac
         if frac < 1.0 and att.status is Status.OPTIMAL:  # stopped outside the feasible set: shortened
