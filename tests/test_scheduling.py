@@ -187,3 +187,61 @@ def test_greedy_schedule_past_its_deadline_is_one_feasible_round():
     assert set(np.unique(a)) <= {0.0, 1.0} and a.sum() > 0
     full = greedy_schedule(r, sc.objective("min"))
     assert not np.array_equal(full, a)  # the full run averages its 60 rounds
+
+
+@pytest.mark.parametrize("objective", ["min", "weighted-min"])
+@pytest.mark.parametrize("m,k", [(1, 5), (2, 5), (3, 8), (6, 4)])
+def test_column_generation_equals_the_lp(objective, m, k):
+    """The schedule LP by column generation over per-slot matchings and as one LP (HiGHS):
+    the same optimum (two formulations of one program), also with zero-rate links and more
+    UAVs than users; the schedule is feasible and the gap to the Lagrangian bound closed.
+    Warm-started from the first solve's matchings on new rates, it is again the LP's optimum."""
+    from uavcvx.blocks.scheduling import maxmin_colgen
+
+    rng = np.random.default_rng(10 * m + k)
+    w = rng.uniform(0.5, 3.0, k).tolist()
+    sc = uavcvx.Scenario.random(k, m, 10.0, side=800.0, rng=m, weights=w)
+    obj = sc.objective(objective)
+    for trial in range(3):
+        r = rng.uniform(0.0, 3.0, (m, k, sc.n_slots))
+        r[rng.uniform(size=r.shape) < 0.3] = 0.0
+        lp = ScheduleBlock(sc, objective, "highs")
+        cg = ScheduleBlock(sc, objective, "colgen")
+        a1, res1 = lp.solve_rates(r)
+        a2, res2 = cg.solve_rates(r)
+        assert res2.backend == "colgen" and res2.status == "optimal" and res2.extras["gap"] <= 1e-7
+        assert res2.objective == pytest.approx(res1.objective, rel=1e-7)
+        assert np.all(a2[r <= 0] == 0) and np.all(a2 >= 0)
+        assert np.all(a2.sum(axis=1) <= 1 + 1e-9) and np.all(a2.sum(axis=0) <= 1 + 1e-9)
+        r2 = r * rng.uniform(0.8, 1.2, r.shape)
+        before = obj.value(np.einsum("mkn,mkn->k", a2, r2) / sc.n_slots)
+        a3, res3 = cg.solve_rates(r2)  # warm: the first solve's matchings start the master
+        assert res3.extras["warm_start"]
+        _, ref = lp.solve_rates(r2)
+        assert res3.objective == pytest.approx(ref.objective, rel=1e-7) and res3.objective >= before - 1e-12
+        direct, info = maxmin_colgen(r2, obj.scales(k), max_rounds=1)
+        assert info["iterations"] == 1 and info["status"] in ("optimal", "iteration_limit")
+        assert np.all(direct.sum(axis=1) <= 1 + 1e-9) and np.all(direct.sum(axis=0) <= 1 + 1e-9)
+
+
+def test_auto_schedule_solver_takes_column_generation_above_its_size(monkeypatch):
+    """``solver="auto"``: column generation for the epigraph kinds above COLGEN_MIN_LINKS
+    links, the LP below; never for the other kinds. A BCD run with it is monotone and feasible
+    and ends where the LP-scheduled run ends (same program, to solver tolerance)."""
+    from uavcvx.blocks import scheduling
+
+    sc = uavcvx.Scenario.random(5, 2, 12.0, side=1000.0, rng=6)
+    assert ScheduleBlock(sc, "min").solver == "highs"
+    ref = uavcvx.solve(sc, "sca", init="kmeans", max_iter=4)
+    monkeypatch.setattr(scheduling, "COLGEN_MIN_LINKS", 0)
+    assert ScheduleBlock(sc, "min").solver == "colgen" and ScheduleBlock(sc, "weighted-min").solver == "colgen"
+    assert ScheduleBlock(sc, "mean").solver == "assignment" and ScheduleBlock(sc, "pf").solver == "clarabel"
+    sol = uavcvx.solve(sc, "sca", init="kmeans", max_iter=4)
+    objs = [h["objective"] for h in sol.history]
+    assert all(b >= a - 1e-9 for a, b in zip(objs, objs[1:]))
+    assert {h["blocks"]["schedule"]["backend"] for h in sol.history[1:]} == {"colgen"}
+    assert uavcvx.check(sc, sol).ok
+    assert sol.history[0]["objective"] == pytest.approx(ref.history[0]["objective"], rel=1e-6)
+    assert sol.objective == pytest.approx(ref.objective, rel=2e-2)
+    with pytest.raises(uavcvx.OptionsError, match="colgen"):
+        ScheduleBlock(sc, "pf", "colgen")

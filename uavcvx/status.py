@@ -12,7 +12,7 @@ from __future__ import annotations
 from enum import Enum
 
 __all__ = ["Status", "CVXPY_STATUS", "CLARABEL_STATUS", "OSQP_STATUS", "TRUST_CONSTR_STATUS",
-           "IPOPT_STATUS", "HIGHS_STATUS", "BACKEND_TABLES", "map_status"]
+           "IPOPT_STATUS", "HIGHS_STATUS", "COLGEN_STATUS", "BACKEND_TABLES", "map_status"]
 
 
 class Status(str, Enum):
@@ -143,6 +143,21 @@ HIGHS_STATUS = {
 }
 
 
+#: How the schedule LP's column generation (:func:`uavcvx.blocks.scheduling.maxmin_colgen`)
+#: ended. Its master LP (HiGHS) keeps a feasible schedule from the first round on, so every
+#: ending but an error returns that schedule (for the driver to check like any step): at
+#: the LP optimum, or at a limit with the gap to the Lagrangian bound in the block's extras.
+#: A master LP that fails reports HiGHS's status (:data:`HIGHS_STATUS`).
+COLGEN_STATUS = {
+    "optimal": Status.OPTIMAL,            # the bounds agree to the tolerance, or nothing prices out
+    "no rate": Status.OPTIMAL,            # no link carries rate: the empty schedule
+    "time limit": Status.TIME_LIMIT,
+    "round limit": Status.ITERATION_LIMIT,
+    "no dual weights": Status.STALLED,    # the master's duals on the user rows all zero
+    **HIGHS_STATUS,
+}
+
+
 #: Which table maps each backend's statuses: ``(backend, how it is called) -> table``. HiGHS
 #: (the schedule LP), SCS and Clarabel inside CVXPY report CVXPY's statuses, which CVXPY has
 #: already mapped from the solver's own; Clarabel's directly assembled programs, OSQP's
@@ -153,6 +168,7 @@ BACKEND_TABLES = {
     ("scs", "cvxpy"): CVXPY_STATUS,
     ("highs", "cvxpy"): CVXPY_STATUS,
     ("highs", "direct"): HIGHS_STATUS,
+    ("colgen", "direct"): COLGEN_STATUS,
     ("osqp", "direct"): OSQP_STATUS,
     ("trust-constr", "direct"): TRUST_CONSTR_STATUS,
     ("ipopt", "casadi"): IPOPT_STATUS,

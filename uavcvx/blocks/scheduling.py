@@ -23,10 +23,18 @@ from ..gateway import solve_cvxpy
 from ..errors import OptionsError
 from .base import BlockResult
 
-__all__ = ["ScheduleBlock", "maxmin_lp", "greedy_schedule", "optimize_schedule", "integer_schedule", "binary_schedule",
+__all__ = ["ScheduleBlock", "maxmin_lp", "maxmin_colgen", "greedy_schedule", "optimize_schedule", "integer_schedule", "binary_schedule",
            "subslot_timetable", "clean_schedule"]
 
-_LP_SOLVERS = ("highs", "highs-cvxpy", "clarabel")
+_LP_SOLVERS = ("highs", "colgen", "highs-cvxpy", "clarabel")
+
+#: Above this many links (M K N) the epigraph schedule LP is solved by column generation
+#: (:func:`maxmin_colgen`) instead of as one LP (:func:`maxmin_lp`) under ``solver="auto"``.
+#: Measured at one BCD point each, loaded machine (``solvers/bench_schedule.py``): M = 10,
+#: K = 50, N = 400 (200 000 links) cold 5.7 s against 32.8 s, warm 0.72 s against 2.4 s;
+#: M = 5, K = 20, N = 400 (40 000 links) warm 0.27 against 0.31 s; M = 3, K = 6, N = 180
+#: warm 0.03 against 0.01 s.
+COLGEN_MIN_LINKS = 50_000
 
 
 #: Largest M K N for which the scheduling problem is built once with a rates parameter.
@@ -50,10 +58,13 @@ class ScheduleBlock:
     ----------
     scenario : Scenario
     objective : str or Objective (:mod:`uavcvx.objectives`)
-    solver : {"auto", "highs", "highs-cvxpy", "clarabel", "assignment"}
+    solver : {"auto", "highs", "colgen", "highs-cvxpy", "clarabel", "assignment"}
         "auto": the objective's choice (:meth:`~uavcvx.objectives.Objective.schedule_solver`):
         the per-slot assignment for the linear kinds (exact and integral), HiGHS for the
-        epigraph kinds, Clarabel for "pf" (exponential cones). "highs": the epigraph LP
+        epigraph kinds (by column generation above :data:`COLGEN_MIN_LINKS` links), Clarabel
+        for "pf" (exponential cones). "colgen": the epigraph LP by column generation over
+        per-slot matchings (:func:`maxmin_colgen`), warm-started from the previous solve's
+        matchings. "highs": the epigraph LP
         assembled directly for HiGHS (highspy; :func:`maxmin_lp`), with only the links that
         carry rate, warm-started from the previous solve's optimal basis (between BCD
         iterations only the rates change: at M = 5, K = 20, N = 400 simplex took 135
@@ -77,10 +88,16 @@ class ScheduleBlock:
         if solver == "assignment" and obj.assignment_weights(scenario.n_users) is None:
             raise OptionsError(f"schedule solver: 'assignment' is exact only for linear objectives "
                                f"(mean, weighted-sum), not {obj.name!r}")
-        if obj.kind == "log" and solver in ("highs", "highs-cvxpy"):
-            raise OptionsError(f"schedule solver: 'highs' solves LPs only; objective {obj.name!r} needs clarabel")
+        if obj.kind == "log" and solver in ("highs", "highs-cvxpy", "colgen"):
+            raise OptionsError(f"schedule solver: {solver!r} solves LPs only; objective {obj.name!r} needs clarabel")
+        if solver == "colgen" and not obj.epigraph:
+            raise OptionsError(f"schedule solver: 'colgen' solves the epigraph LP (min, weighted-min), "
+                               f"not {obj.name!r}")
         if solver == "auto":
             solver = obj.schedule_solver()
+            if solver == "highs" and obj.epigraph and \
+                    scenario.n_uavs * scenario.n_users * scenario.n_slots > COLGEN_MIN_LINKS:
+                solver = "colgen"
         if solver == "highs" and not obj.epigraph:  # the direct LP is the epigraph form
             solver = "highs-cvxpy"
         self.scenario = scenario
@@ -88,6 +105,7 @@ class ScheduleBlock:
         self.solver = solver
         self._problem = None
         self._basis = None  # the direct HiGHS LP's last optimal basis (a warm start)
+        self._pool = None   # column generation's last matchings (a warm start)
         self.build_time = 0.0
 
     # ---------------------------------------------------------------- model
@@ -124,6 +142,8 @@ class ScheduleBlock:
             return self._solve_assignment(r)
         if self.solver == "highs":
             return self._solve_highs(r, time_limit)
+        if self.solver == "colgen":
+            return self._solve_colgen(r, time_limit)
         return self._solve_cvxpy(r)
 
     def solve(self, trajectory, power, time_limit=None):
@@ -147,6 +167,21 @@ class ScheduleBlock:
                               objective=self.objective.value(ur), build_time=info["build_time"],
                               solve_time=info["solve_time"], iterations=info["iterations"],
                               extras=extras)
+
+    def _solve_colgen(self, r, time_limit=None):
+        m, k, n = r.shape
+        a, info = maxmin_colgen(r, self.objective.scales(k), time_limit=time_limit, pool=self._pool)
+        extras = {"raw_status": info["raw_status"], "error": info.get("error", ""), "links": info["links"],
+                  "warm_start": bool(self._pool), "gap": info["gap"]}
+        if a is None:
+            return None, BlockResult("schedule", "colgen", status=info["status"], found=False,
+                                     build_time=info["build_time"], solve_time=info["solve_time"], extras=extras)
+        self._pool = info["pool"]
+        a = clean_schedule(a)
+        ur = np.einsum("mkn,mkn->k", a, r) / n
+        return a, BlockResult("schedule", "colgen", status=info["status"], found=True,
+                              objective=self.objective.value(ur), build_time=info["build_time"],
+                              solve_time=info["solve_time"], iterations=info["iterations"], extras=extras)
 
     def _solve_assignment(self, r):
         t0 = time.perf_counter()
@@ -317,6 +352,161 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     a = np.zeros(r.size)
     a[live] = np.clip(x, 0.0, 1.0)
     return a.reshape(r.shape), out
+
+
+#: Relative gap between the master LP's value and the Lagrangian bound at which
+#: :func:`maxmin_colgen` stops (HiGHS's own optimality tolerance is 1e-7).
+COLGEN_TOL = 1e-7
+#: Most pricing rounds of :func:`maxmin_colgen`.
+COLGEN_MAX_ROUNDS = 1000
+
+
+def _price(r, y):
+    """One pricing round: per slot, the maximum-weight matching of UAVs to users under the
+    weights ``y_k r_mkn``. Returns ``(values (N,), [(uavs, users) per slot])``, links of zero
+    rate left out of each matching."""
+    m, k, n = r.shape
+    w = r * y[None, :, None]
+    vals = np.empty(n)
+    cols = []
+    for t in range(n):
+        rows, users = linear_sum_assignment(w[:, :, t], maximize=True)
+        keep = r[rows, users, t] > 0
+        rows, users = rows[keep], users[keep]
+        vals[t] = float(w[rows, users, t].sum())
+        cols.append((rows, users))
+    return vals, cols
+
+
+def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rounds=COLGEN_MAX_ROUNDS):
+    """The epigraph schedule LP of :func:`maxmin_lp`, solved exactly by column generation.
+
+    In each slot the feasible schedules (per-UAV and per-user sums at most 1) form the
+    bipartite matching polytope, whose vertices are the matchings of UAVs to users. The master
+    LP (HiGHS) chooses, per slot, a convex combination (weights ``lambda``, summing to at most
+    one) of the matchings generated so far, to maximise ``eta`` with ``sum_j lambda_j rho_kj >=
+    c_k eta`` for every user (``rho_kj`` the rate matching ``j`` gives user ``k``): K + N rows,
+    whatever M. Its duals ``y_k`` price new matchings, one maximum-weight matching per slot under
+    the weights ``y_k r_mkn`` (:func:`scipy.optimize.linear_sum_assignment`); those of positive
+    reduced cost join the master. With ``sum_k c_k y_k = 1`` the sum over the slots of those
+    matchings' weights is an upper bound on the LP optimum (the Lagrangian dual), and the
+    master's value a lower bound: the loop stops when they agree to ``tol`` (relative) or no
+    matching prices out. The optimum is the LP's (the two are the same program).
+
+    Parameters
+    ----------
+    r : ndarray (M, K, N), link rates [bps/Hz], non-negative
+    scales : ndarray (K,), the objective's ``c_k``
+    time_limit : float [s] or None; when it runs out the current master solution is returned
+        (feasible, status time_limit, its gap in ``info``)
+    pool : the ``info["pool"]`` of an earlier call for the same scenario size: its matchings
+        start the master (with today's rates), so the earlier schedule is feasible from the
+        first round (a warm start; the result is never below that schedule)
+    tol, max_rounds : the stopping rule
+
+    Returns
+    -------
+    schedule : ndarray (M, K, N) or None
+    info : dict with ``status``, ``raw_status``, ``iterations`` (pricing rounds), ``links``
+        (columns of the master), ``gap`` (relative), ``build_time``, ``solve_time`` [s] and
+        ``pool`` (the matchings in use at the end)
+    """
+    import highspy
+
+    from ..gateway import silence_highs_banner
+    from ..status import COLGEN_STATUS, Status, map_status
+
+    t0 = time.perf_counter()
+    m, k, n = r.shape
+    r = np.maximum(np.asarray(r, dtype=float), 0.0)
+    top = float(r.max())
+    c = np.asarray(scales, dtype=float)
+    empty = {"iterations": 0, "links": 0, "gap": 0.0, "build_time": 0.0, "pool": []}
+    if top <= 0:  # nobody can be served: the empty schedule is optimal
+        return np.zeros_like(r), {"status": Status.OPTIMAL, "raw_status": "no rate", "solve_time": 0.0, **empty}
+    r = r / top
+    silence_highs_banner()
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    inf = highspy.kHighsInf
+    none_i, none_f = np.array([], dtype=np.int32), np.array([], dtype=float)
+    h.addRows(k, np.zeros(k), np.full(k, inf), 0, none_i, none_i, none_f)      # user rows >= 0
+    h.addRows(n, np.full(n, -inf), np.ones(n), 0, none_i, none_i, none_f)      # slot rows <= 1
+    h.addCol(-1.0, 0.0, inf, k, np.arange(k, dtype=np.int32), -c)              # eta (minimise -eta)
+    cols = []  # (slot, uavs, users) of every master column after eta
+
+    def add(new):
+        starts, idx, val = [], [], []
+        nz = 0
+        for t, uavs, users in new:
+            order = np.argsort(users, kind="stable")
+            uavs, users = uavs[order], users[order]
+            starts.append(nz)
+            idx.extend(users.tolist())
+            idx.append(k + t)
+            val.extend(r[uavs, users, t].tolist())
+            val.append(1.0)
+            nz += len(users) + 1
+            cols.append((t, uavs, users))
+        nc = len(new)
+        if nc:
+            h.addCols(nc, np.zeros(nc), np.zeros(nc), np.full(nc, inf), nz, np.asarray(starts, dtype=np.int32),
+                      np.asarray(idx, dtype=np.int32), np.asarray(val, dtype=float))
+
+    if pool:
+        add([(int(t), np.asarray(u, dtype=int), np.asarray(w, dtype=int)) for t, u, w in pool if int(t) < n])
+    y = 1.0 / c
+    y = y / float(c @ y)
+    _, start = _price(r, y)
+    add([(t, u, w) for t, (u, w) in enumerate(start)])
+    build = time.perf_counter() - t0
+    deadline = None if time_limit is None else t0 + float(time_limit)
+    lb, ub, rounds, raw = 0.0, np.inf, 0, "round limit"
+    lam = None  # the last optimal master solution's weights, one per column then
+    while True:
+        if deadline is not None:
+            h.setOptionValue("time_limit", max(deadline - time.perf_counter(), 1e-3))
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            raw = h.getModelStatus().name
+            break
+        sol = h.getSolution()
+        lam = np.asarray(sol.col_value, dtype=float)[1:len(cols) + 1].copy()
+        lb = float(sol.col_value[0])
+        duals = np.asarray(sol.row_dual)
+        yk = np.maximum(duals[:k], 0.0)
+        scale = float(c @ yk)
+        if scale <= 0:
+            raw = "no dual weights"
+            break
+        vals, priced = _price(r, yk / scale)
+        ub = min(ub, float(vals.sum()))
+        rounds += 1
+        if ub - lb <= tol * max(ub, 1e-300):
+            raw = "optimal"
+            break
+        reduced = vals - np.maximum(-duals[k:], 0.0) / scale
+        new = np.flatnonzero(reduced > tol * max(ub, 1e-300) / n)
+        if not len(new):
+            raw = "optimal"  # nothing prices out: the master's optimum is the LP's
+            break
+        if rounds >= max_rounds or (deadline is not None and time.perf_counter() >= deadline):
+            raw = "round limit" if rounds >= max_rounds else "time limit"
+            break
+        add([(int(t), *priced[t]) for t in new])
+    solve_time = time.perf_counter() - t0 - build
+    status = map_status(COLGEN_STATUS, raw)
+    info = {"raw_status": raw, "status": status, "iterations": rounds, "links": len(cols), "build_time": build,
+            "solve_time": solve_time, "gap": float((ub - lb) / ub) if np.isfinite(ub) and ub > 0 else float("nan")}
+    if lam is None or status is Status.ERROR or not np.all(np.isfinite(lam)):
+        return None, {**info, "pool": []}  # no master solution to keep
+    a = np.zeros((m, k, n))
+    used = []
+    for lv, (t, uavs, users) in zip(lam, cols):
+        if lv > 0:
+            a[uavs, users, t] += lv
+            used.append((t, uavs, users))
+    return a, {**info, "pool": used}
 
 
 def greedy_schedule(r, objective, rounds=60, step=0.5, deadline=None):
