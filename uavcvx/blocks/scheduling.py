@@ -30,10 +30,12 @@ _LP_SOLVERS = ("highs", "colgen", "highs-cvxpy", "clarabel")
 
 #: Above this many links (M K N) the epigraph schedule LP is solved by column generation
 #: (:func:`maxmin_colgen`) instead of as one LP (:func:`maxmin_lp`) under ``solver="auto"``.
-#: Measured at one BCD point each, loaded machine (``solvers/bench_schedule.py``): M = 10,
-#: K = 50, N = 400 (200 000 links) cold 5.7 s against 32.8 s, warm 0.72 s against 2.4 s;
-#: M = 5, K = 20, N = 400 (40 000 links) warm 0.27 against 0.31 s; M = 3, K = 6, N = 180
-#: warm 0.03 against 0.01 s.
+#: Measured side by side (``solvers/bench_schedule.py``, ``solvers/README.md``), cold / warm:
+#: M = 10, K = 100, N = 400 6.9 / 1.1 s against 28.3 / 3.6 s; M = 10, K = 50, N = 400 3.2 /
+#: 0.83 s against 17.1 / 3.2 s; M = 5, K = 20, N = 400 0.36 / 0.11 s against 6.9 / 0.15 s;
+#: M = 3, K = 6, N = 180 0.02 / 0.014 s against 0.12 / 0.007 s. The same optima; below this
+#: size the one LP stays, so results there are unchanged (the two give different optimal
+#: vertices of the degenerate LP, hence different BCD paths).
 COLGEN_MIN_LINKS = 50_000
 
 
