@@ -224,6 +224,29 @@ def test_column_generation_equals_the_lp(objective, m, k):
         assert np.all(direct.sum(axis=1) <= 1 + 1e-9) and np.all(direct.sum(axis=0) <= 1 + 1e-9)
 
 
+def test_column_generation_on_identical_slots_equals_the_lp():
+    """Hovering UAVs give every slot the same rates: column generation treats them as one
+    class (one matching search, capacity N) and still reaches the LP's optimum, with a
+    schedule feasible in every slot; a partly hovering start splits into fewer classes."""
+    from uavcvx.blocks.scheduling import maxmin_colgen, maxmin_lp
+
+    sc = uavcvx.Scenario.random(9, 3, 20.0, side=1500.0, rng=2)
+    p = np.full((3, sc.n_slots), sc.p_max)
+    for init, classes in (("static", 1), ("hover_tour", None)):
+        q = initial_trajectory(sc, init, np.random.default_rng(0))
+        r = channel.rates(sc, q, p)
+        a, info = maxmin_colgen(r, np.ones(9))
+        a_lp, _ = maxmin_lp(r, np.ones(9))
+        assert info["status"] == "optimal"
+        if classes is not None:
+            assert info["classes"] == classes
+        else:
+            assert 1 < info["classes"] < sc.n_slots
+        value = np.einsum("mkn,mkn->k", a, r).min()
+        assert value == pytest.approx(np.einsum("mkn,mkn->k", a_lp, r).min(), rel=1e-7)
+        assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok
+
+
 def test_auto_schedule_solver_takes_column_generation_above_its_size(monkeypatch):
     """``solver="auto"``: column generation for the epigraph kinds above COLGEN_MIN_LINKS
     links, the LP below; never for the other kinds. A BCD run with it is monotone and feasible

@@ -427,40 +427,54 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
     if top <= 0:  # nobody can be served: the empty schedule is optimal
         return np.zeros_like(r), {"status": Status.OPTIMAL, "raw_status": "no rate", "solve_time": 0.0, **empty}
     r = r / top
+    # slots with the same rates (hovering) are one class: one convexity row of capacity
+    # ``count``, one matching search; identical slots would otherwise make the master's duals
+    # degenerate and the loop tail off (measured: a hovering start at M = 10, K = 50 was still
+    # 48 % from the bound after 60 rounds)
+    flat = np.ascontiguousarray(r.transpose(2, 0, 1).reshape(n, m * k))
+    _, first, group, count = np.unique(flat, axis=0, return_index=True, return_inverse=True, return_counts=True)
+    group = np.asarray(group).ravel()
+    g = len(first)
+    rg = r[:, :, first]                                                       # (M, K, G)
     silence_highs_banner()
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     inf = highspy.kHighsInf
     none_i, none_f = np.array([], dtype=np.int32), np.array([], dtype=float)
     h.addRows(k, np.zeros(k), np.full(k, inf), 0, none_i, none_i, none_f)      # user rows >= 0
-    h.addRows(n, np.full(n, -inf), np.ones(n), 0, none_i, none_i, none_f)      # slot rows <= 1
+    h.addRows(g, np.full(g, -inf), count.astype(float), 0, none_i, none_i, none_f)  # class rows <= count
     h.addCol(-1.0, 0.0, inf, k, np.arange(k, dtype=np.int32), -c)              # eta (minimise -eta)
-    cols = []  # (slot, uavs, users) of every master column after eta
+    cols = []  # (class, uavs, users) of every master column after eta
+    seen = set()
 
     def add(new):
         starts, idx, val = [], [], []
         nz = 0
-        for t, uavs, users in new:
+        for cl, uavs, users in new:
             order = np.argsort(users, kind="stable")
             uavs, users = uavs[order], users[order]
+            key = (cl, uavs.tobytes(), users.tobytes())
+            if key in seen:
+                continue
+            seen.add(key)
             starts.append(nz)
             idx.extend(users.tolist())
-            idx.append(k + t)
-            val.extend(r[uavs, users, t].tolist())
+            idx.append(k + cl)
+            val.extend(rg[uavs, users, cl].tolist())
             val.append(1.0)
             nz += len(users) + 1
-            cols.append((t, uavs, users))
-        nc = len(new)
+            cols.append((cl, uavs, users))
+        nc = len(starts)
         if nc:
             h.addCols(nc, np.zeros(nc), np.zeros(nc), np.full(nc, inf), nz, np.asarray(starts, dtype=np.int32),
                       np.asarray(idx, dtype=np.int32), np.asarray(val, dtype=float))
 
     if pool:
-        add([(int(t), np.asarray(u, dtype=int), np.asarray(w, dtype=int)) for t, u, w in pool if int(t) < n])
+        add([(int(group[int(t)]), np.asarray(u, dtype=int), np.asarray(w, dtype=int)) for t, u, w in pool if int(t) < n])
     y = 1.0 / c
     y = y / float(c @ y)
-    _, start = _price(r, y)
-    add([(t, u, w) for t, (u, w) in enumerate(start)])
+    _, start = _price(rg, y)
+    add([(cl, u, w) for cl, (u, w) in enumerate(start)])
     build = time.perf_counter() - t0
     deadline = None if time_limit is None else t0 + float(time_limit)
     lb, ub, rounds, raw = 0.0, np.inf, 0, "round limit"
@@ -481,33 +495,35 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
         if scale <= 0:
             raw = "no dual weights"
             break
-        vals, priced = _price(r, yk / scale)
-        ub = min(ub, float(vals.sum()))
+        vals, priced = _price(rg, yk / scale)
+        ub = min(ub, float(count @ vals))
         rounds += 1
         if ub - lb <= tol * max(ub, 1e-300):
             raw = "optimal"
             break
-        reduced = vals - np.maximum(-duals[k:], 0.0) / scale
-        new = np.flatnonzero(reduced > tol * max(ub, 1e-300) / n)
+        reduced = (vals - np.maximum(-duals[k:], 0.0) / scale) * count
+        new = np.flatnonzero(reduced > tol * max(ub, 1e-300) / g)
         if not len(new):
             raw = "optimal"  # nothing prices out: the master's optimum is the LP's
             break
         if rounds >= max_rounds or (deadline is not None and time.perf_counter() >= deadline):
             raw = "round limit" if rounds >= max_rounds else "time limit"
             break
-        add([(int(t), *priced[t]) for t in new])
+        add([(int(cl), *priced[cl]) for cl in new])
     solve_time = time.perf_counter() - t0 - build
     status = map_status(COLGEN_STATUS, raw)
     info = {"raw_status": raw, "status": status, "iterations": rounds, "links": len(cols), "build_time": build,
-            "solve_time": solve_time, "gap": float((ub - lb) / ub) if np.isfinite(ub) and ub > 0 else float("nan")}
+            "solve_time": solve_time, "classes": g,
+            "gap": float((ub - lb) / ub) if np.isfinite(ub) and ub > 0 else float("nan")}
     if lam is None or status is Status.ERROR or not np.all(np.isfinite(lam)):
         return None, {**info, "pool": []}  # no master solution to keep
-    a = np.zeros((m, k, n))
+    ag = np.zeros((m, k, g))
     used = []
-    for lv, (t, uavs, users) in zip(lam, cols):
+    for lv, (cl, uavs, users) in zip(lam, cols):
         if lv > 0:
-            a[uavs, users, t] += lv
-            used.append((t, uavs, users))
+            ag[uavs, users, cl] += lv / count[cl]
+            used.append((int(first[cl]), uavs, users))  # kept by a slot of its class
+    a = ag[:, :, group]
     return a, {**info, "pool": used}
 
 
