@@ -245,6 +245,10 @@ def test_column_generation_on_identical_slots_equals_the_lp():
         value = np.einsum("mkn,mkn->k", a, r).min()
         assert value == pytest.approx(np.einsum("mkn,mkn->k", a_lp, r).min(), rel=1e-7)
         assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok
+        # a class's matchings are laid end to end over its slots: only slots at the seams
+        # mix two matchings, the others take one whole (as a vertex would)
+        fractional = np.any((a > 1e-9) & (a < 1 - 1e-9), axis=(0, 1))
+        assert fractional.sum() <= len(info["pool"])
 
 
 def test_auto_schedule_solver_takes_column_generation_above_its_size(monkeypatch):
@@ -268,3 +272,19 @@ def test_auto_schedule_solver_takes_column_generation_above_its_size(monkeypatch
     assert sol.objective == pytest.approx(ref.objective, rel=2e-2)
     with pytest.raises(uavcvx.OptionsError, match="colgen"):
         ScheduleBlock(sc, "pf", "colgen")
+
+
+def test_column_generation_tail_falls_back_to_the_one_lp(monkeypatch):
+    """A block whose column generation reaches its round limit solves the one LP instead: the
+    LP's optimum, with the cut-short column generation recorded."""
+    from uavcvx.blocks import scheduling
+
+    sc = uavcvx.Scenario.random(8, 3, 20.0, side=1500.0, rng=5)
+    q = initial_trajectory(sc, "kmeans", np.random.default_rng(0))
+    p = np.full((3, sc.n_slots), sc.p_max)
+    _, ref = ScheduleBlock(sc, "min", "highs").solve(q, p)
+    monkeypatch.setattr(scheduling, "COLGEN_MAX_ROUNDS", 1)
+    a, res = ScheduleBlock(sc, "min", "colgen").solve(q, p)
+    assert res.backend == "highs" and res.extras["colgen"]["raw_status"] == "round limit"
+    assert res.objective == pytest.approx(ref.objective, rel=1e-9)
+    assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok

@@ -21,6 +21,7 @@ from scipy.optimize import linear_sum_assignment
 from .. import channel
 from ..gateway import solve_cvxpy
 from ..errors import OptionsError
+from ..status import Status
 from .base import BlockResult
 
 __all__ = ["ScheduleBlock", "maxmin_lp", "maxmin_colgen", "greedy_schedule", "optimize_schedule", "integer_schedule", "binary_schedule",
@@ -172,7 +173,17 @@ class ScheduleBlock:
 
     def _solve_colgen(self, r, time_limit=None):
         m, k, n = r.shape
+        t0 = time.perf_counter()
         a, info = maxmin_colgen(r, self.objective.scales(k), time_limit=time_limit, pool=self._pool)
+        if info["status"] is Status.ITERATION_LIMIT:  # a tail (nearly identical slots): the one LP
+            left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+            if left is None or left > 0:
+                a_lp, res = self._solve_highs(r, left)
+                if a_lp is not None:
+                    res.extras["colgen"] = {"raw_status": info["raw_status"], "iterations": info["iterations"],
+                                            "gap": info["gap"], "solve_time": info["solve_time"]}
+                    self._pool = info["pool"]
+                    return a_lp, res
         extras = {"raw_status": info["raw_status"], "error": info.get("error", ""), "links": info["links"],
                   "warm_start": bool(self._pool), "gap": info["gap"]}
         if a is None:
@@ -359,8 +370,9 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
 #: Relative gap between the master LP's value and the Lagrangian bound at which
 #: :func:`maxmin_colgen` stops (HiGHS's own optimality tolerance is 1e-7).
 COLGEN_TOL = 1e-7
-#: Most pricing rounds of :func:`maxmin_colgen`.
-COLGEN_MAX_ROUNDS = 1000
+#: Most pricing rounds of :func:`maxmin_colgen`; a block whose column generation reaches it
+#: solves the one LP instead (:meth:`ScheduleBlock.solve_rates`).
+COLGEN_MAX_ROUNDS = 200
 
 
 def _price(r, y):
@@ -380,7 +392,7 @@ def _price(r, y):
     return vals, cols
 
 
-def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rounds=COLGEN_MAX_ROUNDS):
+def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rounds=None):
     """The epigraph schedule LP of :func:`maxmin_lp`, solved exactly by column generation.
 
     In each slot the feasible schedules (per-UAV and per-user sums at most 1) form the
@@ -404,7 +416,7 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
     pool : the ``info["pool"]`` of an earlier call for the same scenario size: its matchings
         start the master (with today's rates), so the earlier schedule is feasible from the
         first round (a warm start; the result is never below that schedule)
-    tol, max_rounds : the stopping rule
+    tol, max_rounds : the stopping rule (``max_rounds`` default :data:`COLGEN_MAX_ROUNDS`)
 
     Returns
     -------
@@ -419,6 +431,7 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
     from ..status import COLGEN_STATUS, Status, map_status
 
     t0 = time.perf_counter()
+    max_rounds = COLGEN_MAX_ROUNDS if max_rounds is None else int(max_rounds)
     m, k, n = r.shape
     r = np.maximum(np.asarray(r, dtype=float), 0.0)
     top = float(r.max())
@@ -517,13 +530,25 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
             "gap": float((ub - lb) / ub) if np.isfinite(ub) and ub > 0 else float("nan")}
     if lam is None or status is Status.ERROR or not np.all(np.isfinite(lam)):
         return None, {**info, "pool": []}  # no master solution to keep
-    ag = np.zeros((m, k, g))
+    # a class's matchings are laid out one after another over its slots (their weights, in
+    # slots, placed end to end on [0, count)): each slot takes the one or two matchings over
+    # it, as a vertex of the per-slot LP would, not the same mixture in every slot, which
+    # leaves the power and trajectory steps nothing to tune per slot (measured: static
+    # deployments 8-10 % lower at M = 3, K = 50 with the mixture)
+    a = np.zeros((m, k, n))
+    slots = [np.flatnonzero(group == cl) for cl in range(g)]
+    filled = np.zeros(g)
     used = []
     for lv, (cl, uavs, users) in zip(lam, cols):
-        if lv > 0:
-            ag[uavs, users, cl] += lv / count[cl]
-            used.append((int(first[cl]), uavs, users))  # kept by a slot of its class
-    a = ag[:, :, group]
+        if lv <= 0:
+            continue
+        lo, hi = filled[cl], filled[cl] + lv
+        filled[cl] = hi
+        for i in range(int(np.floor(lo)), min(int(np.ceil(hi)), count[cl])):
+            share = min(hi, i + 1.0) - max(lo, float(i))
+            if share > 0:
+                a[uavs, users, slots[cl][i]] += share
+        used.append((int(first[cl]), uavs, users))  # kept by a slot of its class
     return a, {**info, "pool": used}
 
 
