@@ -282,7 +282,7 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
 
     from ..gateway import silence_highs_banner
     from ..profiles import profile
-    from ..status import HIGHS_STATUS, Status, map_status
+    from ..status import HIGHS_STATUS, map_status
 
     t0 = time.perf_counter()
     m, k, n = r.shape
@@ -428,7 +428,7 @@ def maxmin_colgen(r, scales, time_limit=None, pool=None, tol=COLGEN_TOL, max_rou
     import highspy
 
     from ..gateway import silence_highs_banner
-    from ..status import COLGEN_STATUS, Status, map_status
+    from ..status import COLGEN_STATUS, map_status
 
     t0 = time.perf_counter()
     max_rounds = COLGEN_MAX_ROUNDS if max_rounds is None else int(max_rounds)
