@@ -97,6 +97,9 @@ def test_nonconvex_takes_no_sca_step(nlp, objective):
     assert sol.options["nlp_solver"] == nlp
     own = 0
     for h in sol.history[1:]:
+        if h.get("phase") == "polish":  # the full polish: an IPOPT NLP over all the variables
+            assert h["blocks"]["joint"]["backend"] == "ipopt" and h["blocks"]["joint"]["block"] == "full", h
+            continue
         for kind in ("trajectory", "power"):
             b = h["blocks"][kind]
             assert {a["backend"] for a in b["attempts"]} <= set(NLP_SOLVERS), b
@@ -124,8 +127,13 @@ def test_ipopt_nonconvex_3d_probabilistic_los():
     obj = [r["objective"] for r in sol.history]
     assert all(b >= a for a, b in zip(obj, obj[1:]))
     assert uavcvx.check(sc, sol).ok
-    steps = [h["blocks"]["trajectory"] for h in sol.history[1:]]
+    steps = [h["blocks"]["trajectory"] for h in _bcd(sol.history)]
     assert any(b.get("accepted") and b["accepted_backend"] == "ipopt" for b in steps)
+
+
+def _bcd(history):
+    """The BCD iterations of a history (after the start, before any polish)."""
+    return [h for h in history[1:] if h.get("phase") != "polish"]
 
 
 def _broken(name):
@@ -147,7 +155,7 @@ def test_a_broken_nlp_solver_is_recorded_and_the_other_takes_over(monkeypatch, b
     faults = sol.faults()
     assert any(f["backend"] == broken and f["status"] == "error" and "injected" in f["error"] for f in faults)
     other = next(n for n in NLP_SOLVERS if n != broken)
-    accepted = {h["blocks"][k]["accepted_backend"] for h in sol.history[1:] for k in ("trajectory", "power")
+    accepted = {h["blocks"][k]["accepted_backend"] for h in _bcd(sol.history) for k in ("trajectory", "power")
                 if h["blocks"][k].get("accepted")}
     assert accepted == {other}  # never an SCA backend, never the broken one
     assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective
@@ -160,7 +168,8 @@ def test_both_nlp_solvers_broken_keeps_the_start(monkeypatch):
     monkeypatch.setattr(nonconvex, "minimize", _broken("trust-constr"))
     sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=6)
     sol = uavcvx.solve(sc, "nonconvex", max_iter=2)
-    assert not any(h["blocks"][k].get("accepted") for h in sol.history[1:] for k in ("trajectory", "power"))
+    assert not any(h["blocks"][k].get("accepted") for h in _bcd(sol.history) for k in ("trajectory", "power"))
+    assert not any(h["accepted"]["joint"] for h in sol.history if h.get("phase") == "polish")
     assert uavcvx.check(sc, sol).ok
     assert sol.objective >= sol.initial_objective
 
@@ -331,3 +340,100 @@ def test_ipopt_iterate_at_its_iteration_limit_is_returned_feasible():
     assert res.objective == pytest.approx(exact, rel=1e-12)
     _, full = blk.solve(q, p, a, radius=None)
     assert full.status == "optimal" and "kept_iterate" not in full.extras
+
+
+# ---------------------------------------------------------------------- the full polish
+def test_full_block_rates_and_derivatives_in_the_schedule():
+    """With the schedule as a variable the CasADi rates still equal RateModel's, and their
+    derivatives in the schedule are the link rates / N (the rates are linear in it), checked
+    against finite differences."""
+    sc, prob = _problem(("q", "p", "a"))
+    model = IpoptModel(prob)
+    x = prob.pack(eta=0.3)
+    np.testing.assert_allclose(model_rates(model, prob, x), prob.rates(x), rtol=1e-12, atol=1e-14)
+    lo = prob.nq + prob.np_
+    fd = _fd(lambda zz: model_rates(model, prob, model.d * zz), x / model.d)[:, lo:lo + prob.na]
+    link = uavcvx.channel.rates(sc, prob.iu.q_out(prob.q0), prob.p0 * sc.p_max)  # (M, K, N)
+    want = np.zeros((sc.n_users, prob.na))
+    m, k, n = link.shape
+    for kk in range(k):
+        sel = np.zeros((m, k, n))
+        sel[:, kk] = link[:, kk] / n
+        want[kk] = sel.ravel()
+    np.testing.assert_allclose(fd, want, rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="IPOPT only"):
+        prob.solve()
+
+
+def test_kkt_residual_at_the_full_block_solution():
+    """Stationarity of the full NLP's Lagrangian at IPOPT's answer (finite-difference
+    gradients), and a schedule within its limits that the LP cannot improve on."""
+    sc = uavcvx.Scenario.random(4, 1, 10.0, side=800.0, rng=3)
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=3, full_polish=False)
+    prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q", "a"))
+    model = IpoptModel(prob)
+    info = model.solve(prob, radius=None)
+    assert info["raw_status"] == "Solve_Succeeded"
+    z, par = info["z"], model.parameters(prob)
+    gf = _fd(lambda zz: float(model.f_fn(zz, par)), z)
+    jg = _fd(lambda zz: np.asarray(model.g_fn(zz, par)).ravel(), z)
+    res = gf + jg.T @ info["lam_g"] + info["lam_x"]
+    assert np.max(np.abs(res)) <= 1e-5 * max(1.0, np.max(np.abs(gf)) + np.max(np.abs(info["lam_g"])))
+    x = info["x"]
+    a = clean_schedule(prob.unpack_schedule(x))
+    q = prob.iu.q_out(prob.unpack(x)[0])
+    q[:, -1] = q[:, 0]
+    new = uavcvx.channel.user_rates(sc, q, sol.power, a).min()
+    assert new >= sol.objective - 1e-9
+    from uavcvx.blocks.scheduling import optimize_schedule
+
+    a_lp, _ = optimize_schedule(sc, q, sol.power)
+    assert uavcvx.channel.user_rates(sc, q, sol.power, a_lp).min() <= new * (1 + 1e-5)
+
+
+def test_full_polish_leaves_a_point_where_bcd_stops():
+    """One UAV, a layout where nonconvex BCD stops at a point optimal in each block but not for
+    the whole problem: the full polish goes on by more than 1 %, feasibly, and the polished run
+    is the unpolished one plus its polish rounds."""
+    sc = uavcvx.Scenario.random(6, 1, 60.0, side=2000.0, rng=0)
+    plain = uavcvx.solve(sc, "nonconvex", max_iter=60, full_polish=False)
+    full = uavcvx.solve(sc, "nonconvex", max_iter=60)
+    assert full.options["full_polish"] is True and plain.options["full_polish"] is False
+    bcd = [h["objective"] for h in full.history if h.get("phase") != "polish"]
+    assert bcd == [h["objective"] for h in plain.history]
+    pol = [h for h in full.history if h.get("phase") == "polish"]
+    assert pol and pol[0]["accepted"]["joint"] and pol[0]["blocks"]["joint"]["block"] == "full"
+    assert full.objective > 1.01 * plain.objective
+    assert uavcvx.check(sc, full).ok
+
+
+@pytest.mark.parametrize("method", ["nonconvex", "hybrid"])
+@pytest.mark.parametrize("objective", ["min", "mean", "pf", "weighted-min"])
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_full_polish_monotone_feasible_and_never_below_the_bcd(method, objective, m):
+    sc = uavcvx.Scenario.random(5, m, 8.0, side=1000.0, rng=40 + m, weights=np.arange(1.0, 6.0))
+    sol = uavcvx.solve(sc, method, objective, max_iter=3, full_polish=True)
+    obj = [r["objective"] for r in sol.history]
+    assert all(b >= a - 1e-12 * max(1.0, abs(a)) for a, b in zip(obj, obj[1:])), obj
+    last_bcd = [h for h in sol.history if h.get("phase") != "polish"][-1]["objective"]
+    assert sol.objective >= last_bcd
+    assert uavcvx.check(sc, sol).ok
+
+
+def test_full_polish_default_rule_and_validation(monkeypatch):
+    from uavcvx.blocks import nonconvex
+
+    sc = uavcvx.Scenario.random(4, 2, 6.0, side=800.0, rng=2)
+    assert uavcvx.solve(sc, "nonconvex", max_iter=1).options["full_polish"] is True
+    assert uavcvx.solve(sc, "nonconvex", max_iter=1, nlp_solver="trust-constr").options["full_polish"] is False
+    assert uavcvx.solve(sc, "sca", max_iter=1, init="circle").options["full_polish"] is False
+    monkeypatch.setattr(nonconvex, "FULL_MAX_LINKS", 10)  # above the size: off by default
+    sol = uavcvx.solve(sc, "nonconvex", max_iter=1)
+    assert sol.options["full_polish"] is False
+    assert not any(h.get("phase") == "polish" for h in sol.history)
+    with pytest.raises(OptionsError, match="full_polish"):
+        uavcvx.solve(sc, "nonconvex", full_polish="yes")
+    blk = nonconvex.NonconvexFullBlock(sc, "min")
+    with pytest.raises(OptionsError, match="NLP solver"):
+        blk.solve(np.zeros((2, sc.n_slots, 2)), np.ones((2, sc.n_slots)), np.zeros((2, 4, sc.n_slots)),
+                  backend="trust-constr")

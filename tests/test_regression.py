@@ -22,6 +22,11 @@ and still one from a single start, so the static and circular pins are unchanged
 run two iterations, and the power got much nearer its optimum within them (sca max-min +30 %
 and +21 %; hybrid pf moved by under 1e-5 relative). Each new value reproduced exactly on two
 runs.
+
+The eighteen nonconvex and hybrid pins moved when both came to end with the full polish (one
+IPOPT NLP over the schedule with the trajectory and the power, ``full_polish``): none fell; the
+max-min pins rose by 0.5-12.6 %, the others by under 0.7 %. Each new value reproduced exactly on
+two runs.
 """
 import pytest
 
@@ -55,24 +60,24 @@ PINNED = {
     ('sca', 'pf', 1): 2.3126139908557803,
     ('sca', 'pf', 2): 3.3017001183711687,
     ('sca', 'pf', 3): 4.471061213295553,
-    ('nonconvex', 'min', 1): 1.7335796092494302,
-    ('nonconvex', 'min', 2): 2.1344705412131457,
-    ('nonconvex', 'min', 3): 2.5914282056668987,
+    ('nonconvex', 'min', 1): 1.7474289885013221,
+    ('nonconvex', 'min', 2): 2.33028169674977,
+    ('nonconvex', 'min', 3): 2.9073978973076673,
     ('nonconvex', 'mean', 1): 2.491806564708998,
-    ('nonconvex', 'mean', 2): 2.5684442857297247,
-    ('nonconvex', 'mean', 3): 3.5975820097747704,
-    ('nonconvex', 'pf', 1): 2.3136799367534016,
-    ('nonconvex', 'pf', 2): 3.389133881605359,
-    ('nonconvex', 'pf', 3): 4.513023276497907,
-    ('hybrid', 'min', 1): 1.735646619967169,
-    ('hybrid', 'min', 2): 2.2386972083622787,
-    ('hybrid', 'min', 3): 2.617793494836355,
+    ('nonconvex', 'mean', 2): 2.5684469329353083,
+    ('nonconvex', 'mean', 3): 3.597633399848449,
+    ('nonconvex', 'pf', 1): 2.313680063777581,
+    ('nonconvex', 'pf', 2): 3.4108861776310726,
+    ('nonconvex', 'pf', 3): 4.542630874303825,
+    ('hybrid', 'min', 1): 1.7446657346157333,
+    ('hybrid', 'min', 2): 2.295257987869883,
+    ('hybrid', 'min', 3): 2.9480905743261645,
     ('hybrid', 'mean', 1): 2.491806564708998,
-    ('hybrid', 'mean', 2): 2.568446907528192,
-    ('hybrid', 'mean', 3): 3.59763336754855,
-    ('hybrid', 'pf', 1): 2.313679726627096,
-    ('hybrid', 'pf', 2): 3.409899035060961,
-    ('hybrid', 'pf', 3): 4.526316686253103,
+    ('hybrid', 'mean', 2): 2.568446932958077,
+    ('hybrid', 'mean', 3): 3.597633367561592,
+    ('hybrid', 'pf', 1): 2.313679962319147,
+    ('hybrid', 'pf', 2): 3.4108863015535222,
+    ('hybrid', 'pf', 3): 4.538765906480952,
 }
 
 

@@ -76,6 +76,10 @@ CONSTRUCTION_SHARE = 0.25
 #: greedy schedule that stands in if the LP is cut short (its rounds stop at the limit).
 GREEDY_RESERVE = 0.08
 
+#: With a ``time_limit``: the full polish (``full_polish``) starts only if at least this share
+#: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
+FULL_POLISH_ROOM = 0.25
+
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
 #: (:func:`uavcvx.portfolio.race`'s ``final_power_steps``).
@@ -401,15 +405,16 @@ class BCDDriver:
 
     # ------------------------------------------------------------------ hybrid polish
     def polish(self, block, rounds=3):
-        """The hybrid polish of the run's point: ``block`` (a non-convex trajectory or joint
+        """The polish of the run's point: ``block`` (a non-convex trajectory, joint or full
         block) solved exactly from it, then the schedule, repeated while both gain.
 
         Each round's block result is accepted only if feasible by :func:`uavcvx.check` and
         strictly better; each round is recorded in the history with ``phase="polish"``. Stops
-        after ``rounds`` rounds, or at the first round whose block step is rejected or whose
-        schedule gains nothing. The polish step is recorded under the name "joint" (whether
-        ``block`` optimises the trajectory and power or the trajectory only). Updates
-        :attr:`state`.
+        after ``rounds`` rounds, or at the first round whose block step is rejected, whose
+        schedule gains nothing, or that gained less than ``tol`` (relative) in all. The polish step is recorded under the name "joint" (whether
+        ``block`` optimises the trajectory and power, the trajectory only, or the schedule
+        with them: the full block, whose step sets the schedule too; its result's ``block``
+        says which). Updates :attr:`state`.
         """
         state, sc = self.state, self.sc
         t_start = time.perf_counter()
@@ -420,23 +425,24 @@ class BCDDriver:
                 break
             q, p, a = state["q"], state["p"], state["a"]
             cur = _true_objective(sc, self.objective, q, p, a)
+            before = cur
             faults = []
             key = TIME_LIMIT_KEYS.get(getattr(block, "own_backend", ""))
             value, res = block.solve(q, p, a, options=None if rem is None or not key else {key: max(rem, 0.01)})
             accepted = False
             if value is not None:
-                q_new, p_new = value if isinstance(value, tuple) else (value, p)
-                rep = check(sc, trajectory=q_new, power=p_new, schedule=a)
-                new = _true_objective(sc, self.objective, q_new, p_new, a)
+                q_new, p_new, a_new = (tuple(value) + (a,))[:3] if isinstance(value, tuple) else (value, p, a)
+                rep = check(sc, trajectory=q_new, power=p_new, schedule=a_new)
+                new = _true_objective(sc, self.objective, q_new, p_new, a_new)
                 if rep.ok and new > cur:
-                    q, p, cur, accepted = q_new, p_new, new, True
+                    q, p, a, cur, accepted = q_new, p_new, a_new, new, True
                 elif not rep.ok:
                     faults.append({"block": "joint", "backend": res.backend, "status": res.status,
                                    "error": "infeasible by check: " + rep.message, "action": "kept previous"})
             else:
                 faults.append({"block": "joint", "backend": res.backend, "status": res.status,
                                "error": res.extras.get("error", ""), "action": "kept previous"})
-            state.update(q=q, p=p, objective=cur)
+            state.update(q=q, p=p, a=a, objective=cur)
             sched_rec, sched_ok = self._schedule_step(state, faults)
             gain_sched = state["objective"] - cur
             rec = IterationRecord(iteration=len(self.history), objective=state["objective"], phase="polish",
@@ -446,6 +452,8 @@ class BCDDriver:
                                   radius_q=self.radius_q, radius_p=self.radius_p, start=self.label)
             self.history.append(rec.to_dict())
             if not accepted or gain_sched <= 1e-12 * max(abs(state["objective"]), 1.0):
+                break
+            if state["objective"] - before < self.tol * max(abs(before), 1e-12):  # the round gained < tol
                 break
         if self.time_limit is not None and self.remaining() <= 0 and self.history[-1].get("phase") == "polish":
             self.stopped = self.history[-1]["stopped"] = "time_limit"
@@ -534,7 +542,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
-          ipopt_derivatives=None) -> Solution:
+          ipopt_derivatives=None, full_polish=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -580,7 +588,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         the BCD loop. An IPOPT model build cannot be cut short, hence the analytic derivatives'
         default below.
     polish_rounds : int
-        hybrid only: rounds of the non-convex polish after sca.
+        hybrid, and the full polish: rounds of the non-convex polish after the BCD.
     trajectory_model : {"direct", "cvxpy"}
         How sca and hybrid (Clarabel backend) pose the SCA trajectory and power programs; the
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
@@ -603,6 +611,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         builds 10-90 times faster and solves 1.1-2 times slower (``solvers/README.md``).
         Default: "ad", or "analytic" when a ``time_limit`` is given, since the model build is
         the one phase the limit cannot cut short.
+    full_polish : bool, optional
+        nonconvex and hybrid: end with the full polish, one IPOPT NLP over the schedule with
+        the trajectory (and the power, with power control) from the BCD's end point
+        (:class:`~uavcvx.blocks.nonconvex.NonconvexFullBlock`; up to ``polish_rounds`` rounds,
+        each followed by the schedule LP). BCD stops where each block is optimal with the
+        others fixed, which for the max-min objective need not be a stationary point of the
+        whole problem. Default (None): on when the NLP solver is IPOPT and M K N is at most
+        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`. With hybrid it replaces the joint
+        trajectory-power polish. With a ``time_limit`` it starts only if
+        :data:`FULL_POLISH_ROOM` of the limit is left.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -670,6 +688,13 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
 
         n_starts = len(PORTFOLIO)
     check_size(scenario, method, n_starts, memory_limit)
+    if full_polish is not None and not isinstance(full_polish, (bool, np.bool_)):
+        raise OptionsError(f"full_polish: expected True, False or None, got {full_polish!r}")
+    if full_polish and method in ("nonconvex", "hybrid"):
+        from .blocks.ipopt import casadi_available
+
+        if not casadi_available():
+            raise OptionsError("full_polish: the full polish needs IPOPT (pip install casadi)")
     if not (isinstance(polish_rounds, (int, np.integer)) and polish_rounds >= 0):
         raise OptionsError(f"polish_rounds: expected a non-negative integer, got {polish_rounds!r}")
     if callback is not None and not callable(callback):
@@ -687,7 +712,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
-                  ipopt_derivatives=ipopt_derivatives)
+                  ipopt_derivatives=ipopt_derivatives, full_polish=full_polish)
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -761,7 +786,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
-    if method == "hybrid" and not interrupt.requested():
+    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
+    options["full_polish"] = full
+    left = driver.remaining()  # with a time limit the polish's model build cannot be cut short
+    room = left is None or left >= FULL_POLISH_ROOM * time_limit
+    if full and room and not interrupt.requested() and driver.stopped not in ("time_limit", "callback", "interrupted"):
+        from .blocks.nonconvex import NonconvexFullBlock
+
+        blk = NonconvexFullBlock(scenario, objective, power=power_control and scenario.n_uavs > 1)
+        q, p, a, history = driver.polish(blk, rounds=polish_rounds)
+    elif method == "hybrid" and not interrupt.requested():
         from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
 
         joint = power_control and scenario.n_uavs > 1
@@ -773,6 +807,17 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+def _full_polish_applies(scenario, full_polish, nlp_solver):
+    """Whether the full polish runs (``solve``'s ``full_polish``; None: the default rule)."""
+    if full_polish is not None:
+        return bool(full_polish)
+    from .blocks.ipopt import casadi_available
+    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS
+
+    links = scenario.n_uavs * scenario.n_users * scenario.n_slots
+    return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and links <= FULL_MAX_LINKS
 
 
 def _check_positive_int(name, value, allow_none=False):

@@ -44,6 +44,9 @@ def _parser():
                         "(looser, second-order cones only; cheaper at scale)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
+    s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),
+                   help="nonconvex, hybrid: end with one IPOPT NLP over schedule, trajectory and power "
+                        "(auto: with IPOPT, up to M K N = 20000 links)")
     s.add_argument("--ipopt-derivatives", default=None, choices=DERIVATIVES,
                    help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation) or analytic (the "
                         "package's, as callbacks: a 10-90x cheaper model build); default ad, or analytic "
@@ -170,6 +173,7 @@ def _run(args) -> int:
                     backend=args.backend, power_control=not args.no_power_control,
                     max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
+                    full_polish={"auto": None, "on": True, "off": False}[args.full_polish],
                     ipopt_derivatives=args.ipopt_derivatives,
                     trajectory_bound=args.trajectory_bound,
                     memory_limit=args.memory_limit, threads=args.threads,

@@ -21,12 +21,17 @@ M (N - 1) (trajectory)    ``||q[n+1] - q[n]||^2 / s`` ``(-inf, S^2 / s]``
 dim M                     ``q[1] - q[N]``             ``0``
 M (N - 1) (3-D)           ``(h[n+1] - h[n]) / c``     ``[-climb / c, climb / c]``
 N (M choose 2)            ``||q_i - q_j||^2 / s'``    ``[d_min^2 / s', inf)``
+M N (schedule variable)   ``sum_k a_mkn``             ``(-inf, 1]``
+K N (same, M > 1)         ``sum_m a_mkn``             ``(-inf, 1]``
 ========================  =========================  ================================
+
+The schedule is a variable only in the full block (:class:`~uavcvx.blocks.nonconvex.NonconvexFullBlock`,
+automatic derivatives only), in ``[0, 1]`` (variable bounds), after the positions and powers.
 
 The altitude range, the power range ``[0, P_max]`` and the trust region (a box of ``radius``
 about the start, in the scaled variables) are variable bounds.
 
-The model depends on the schedule only through parameters, so one compiled solver serves every
+Otherwise the model depends on the schedule only through parameters, so one compiled solver serves every
 BCD iteration of a run (:class:`IpoptModel` is cached on the block).
 
 A time limit per call (what is left of the solve's ``time_limit``) and Ctrl-C reach IPOPT
@@ -142,7 +147,7 @@ def _rates_sx(prob, x, par, sizes):
     m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
     dim = prob.dim
     n_a, n_q, n_p = sizes
-    a = par[:n_a]
+    a = x[prob.nq + prob.np_:prob.nq + prob.np_ + prob.na] if prob.use_a else par[:n_a]
     qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
     pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
     # link SNRs s_mkn in the order (m, k, n): positions (M, N, dim) are stored row-major
@@ -178,6 +183,30 @@ def _objective(prob, rates, x, par):
     if obj.kind == "log":
         return -ca.sum1(ca.log(rates)), [], [], []
     return -ca.dot(ca.DM(obj.scales(k)), rates), [], [], []
+
+
+def _schedule_rows(prob, x):
+    """The schedule's constraints when it is a variable (the full block): every UAV serves at
+    most one user per slot (M N rows) and, with M > 1, every user is served by at most one UAV
+    per slot (K N rows), as in the schedule LP; ``([g], [lbg], [ubg])``, empty otherwise. Its
+    range ``[0, 1]`` is a variable bound."""
+    import casadi as ca
+
+    if not prob.use_a:
+        return [], [], []
+    m, k, n = prob.sc.n_uavs, prob.sc.n_users, prob.sc.n_slots
+    lo = prob.nq + prob.np_
+    a = x[lo:lo + prob.na]  # (m, k, n) row-major
+    mm, kk, nn = np.unravel_index(np.arange(m * k * n), (m, k, n))
+    cols = np.arange(m * k * n)
+    per_uav = sp.csr_matrix((np.ones(m * k * n), (mm * n + nn, cols)), shape=(m * n, m * k * n))
+    cons, lbg, ubg = [ca.mtimes(ca.DM(per_uav), a)], [np.full(m * n, -np.inf)], [np.ones(m * n)]
+    if m > 1:
+        per_user = sp.csr_matrix((np.ones(m * k * n), (kk * n + nn, cols)), shape=(k * n, m * k * n))
+        cons.append(ca.mtimes(ca.DM(per_user), a))
+        lbg.append(np.full(k * n, -np.inf))
+        ubg.append(np.ones(k * n))
+    return cons, lbg, ubg
 
 
 def _geometry(prob, qv):
@@ -250,7 +279,9 @@ class IpoptModel:
         sc, iu = prob.sc, prob.iu
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
         dim = prob.dim
-        self.structure = (prob.use_q, prob.use_p, prob.epi, dim)
+        if prob.use_a and derivatives != "ad":
+            raise ValueError("IpoptModel: the schedule as a variable needs derivatives='ad'")
+        self.structure = (prob.use_q, prob.use_p, prob.epi, dim, prob.use_a)
         self.derivatives = derivatives
         d = prob.variable_scale()
         z = ca.SX.sym("z", prob.size)
@@ -260,6 +291,8 @@ class IpoptModel:
         par = ca.SX.sym("par", n_a + n_q + n_p + 1)
         qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
         geo, lbg_geo, ubg_geo = _geometry(prob, qv)
+        sch, lbg_sch, ubg_sch = _schedule_rows(prob, x)
+        geo, lbg_geo, ubg_geo = geo + sch, lbg_geo + lbg_sch, ubg_geo + ubg_sch
         self.sizes = (n_a, n_q, n_p)
         self.d = d
         if derivatives == "ad":
@@ -305,6 +338,9 @@ class IpoptModel:
         if prob.use_p:
             lo[prob.nq:prob.nq + prob.np_] = 0.0
             hi[prob.nq:prob.nq + prob.np_] = 1.0
+        if prob.use_a:
+            lo[prob.nq + prob.np_:prob.nq + prob.np_ + prob.na] = 0.0
+            hi[prob.nq + prob.np_:prob.nq + prob.np_ + prob.na] = 1.0
         if radius is not None and np.isfinite(radius):
             nv = prob.nq + prob.np_
             lo[:nv] = np.maximum(lo[:nv], z0[:nv] - radius)

@@ -35,7 +35,7 @@ from ..profiles import less_time_spent, profile
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
-           "NonconvexJointBlock", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
+           "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
 
 #: Relative margin inside the speed and collision limits for the NLP (its constraints are met
 #: only to the solver's tolerance).
@@ -95,7 +95,7 @@ class NonconvexProblem:
     schedule : ndarray (M, K, N)
     trajectory : ndarray (M, N, 2) [m], the current trajectory (fixed if not optimised)
     power : ndarray (M, N) [W], the current power (fixed if not optimised)
-    variables : tuple of "q" and/or "p"
+    variables : tuple of "q", "p" and "a" (the schedule; IPOPT only, :class:`NonconvexFullBlock`)
     """
 
     def __init__(self, scenario, objective, schedule, trajectory, power, variables=("q",)):
@@ -107,12 +107,15 @@ class NonconvexProblem:
         self.p0 = np.clip(np.asarray(power, dtype=float) / scenario.p_max, 0.0, 1.0)
         self.use_q = "q" in variables
         self.use_p = "p" in variables
+        self.use_a = "a" in variables
         m, n = scenario.n_uavs, scenario.n_slots
         self.dim = self.q0.shape[-1]  # 2, or 3 with the altitude
         self.nq = self.dim * m * n if self.use_q else 0
         self.np_ = m * n if self.use_p else 0
+        #: schedule variables (M K N, after the positions and powers) of the full block
+        self.na = self.a.size if self.use_a else 0
         self.epi = self.objective.epigraph
-        self.size = self.nq + self.np_ + (1 if self.epi else 0)
+        self.size = self.nq + self.np_ + self.na + (1 if self.epi else 0)
         self._cache_x = None
         r0 = self.objective.value(self.rates(self.pack(eta=0.0))) if self.epi else 1.0
         #: the epigraph start, just below the current minimum rate, and the rate constraints'
@@ -127,9 +130,19 @@ class NonconvexProblem:
             parts.append((self.q0 if q is None else q).ravel())
         if self.use_p:
             parts.append((self.p0 if p is None else p).ravel())
+        if self.use_a:
+            parts.append(self.a.ravel())
         if self.epi:
             parts.append([eta if eta is not None else 0.0])
         return np.concatenate(parts)
+
+    def unpack_schedule(self, x):
+        """The schedule (M, K, N) of ``x``: its schedule variables (the full block), or the
+        fixed one."""
+        if not self.use_a:
+            return self.a
+        lo = self.nq + self.np_
+        return np.asarray(x[lo:lo + self.na], dtype=float).reshape(self.a.shape)
 
     def unpack(self, x):
         m, n = self.sc.n_uavs, self.sc.n_slots
@@ -318,6 +331,8 @@ class NonconvexProblem:
         ``initial_radius`` is in the solver's scaled variables (steps for the trajectory).
         ``time_limit`` [s] (an override) ends the run at the first iteration after it, as
         Ctrl-C does (through trust-constr's callback; ``info["stopped"]`` says which)."""
+        if self.use_a:
+            raise ValueError("trust-constr: the schedule is not a variable of its model (IPOPT only)")
         d = self.variable_scale()
         x0 = self.pack()
         if self.epi:
@@ -408,6 +423,8 @@ def other_nlp_solver(name):
 class _NonconvexBlock:
     variables: tuple = ()
     block = ""
+    #: the NLP solvers that can solve this block
+    nlp_solvers = NLP_SOLVERS
     #: the driver's retries with a smaller trust region: none, both NLP solvers adapt their own
     #: steps from the region they are given, and a restart with a smaller one repeats much the
     #: same run; a failing call falls back to the other NLP solver instead
@@ -444,6 +461,10 @@ class _NonconvexBlock:
             wall = max(float(wall) - (time.perf_counter() - started), 0.0)
         info = model.solve(prob, radius=radius, time_limit=wall)
         x = info["x"]
+        if prob.use_a:  # the full block: its schedule, clipped to the schedule's exact limits
+            from .scheduling import clean_schedule
+
+            info["schedule"] = clean_schedule(prob.unpack_schedule(x))
         q, p, _ = prob.unpack(x)
         q = q.copy()
         q[:, -1] = q[:, 0]
@@ -462,11 +483,11 @@ class _NonconvexBlock:
         optimality (KKT) residual and constraint violation.
         """
         backend = backend or self.own_backend
-        if backend not in NLP_SOLVERS:  # an SCA backend name passed by mistake: refuse loudly
+        if backend not in self.nlp_solvers:  # an SCA backend name passed by mistake: refuse loudly
             from ..errors import OptionsError
 
             raise OptionsError(f"{type(self).__name__}: backend must be an NLP solver "
-                               f"({', '.join(NLP_SOLVERS)}), got {backend!r}")
+                               f"({', '.join(self.nlp_solvers)}), got {backend!r}")
         t0 = time.perf_counter()
         prob = NonconvexProblem(self.scenario, self.objective, schedule, trajectory, power, self.variables)
         if radius is not None and self.variables == ("q",):
@@ -494,13 +515,14 @@ class _NonconvexBlock:
         q, p, info = holder["q"], holder["p"], holder["info"]
         if kept:
             info["kept_iterate"] = True
-        q, p, frac = back_to_feasible(self.scenario, trajectory, power, q, p, schedule)
+        a = info.get("schedule", schedule)
+        q, p, frac = back_to_feasible(self.scenario, trajectory, power, q, p, a)
         info["feasible_fraction"] = frac
         if frac < 1.0 and att.status is Status.OPTIMAL:  # stopped outside the feasible set: shortened
             att.status = Status.INACCURATE
-        obj = self.objective.value(channel.user_rates(self.scenario, q, p, schedule))
+        obj = self.objective.value(channel.user_rates(self.scenario, q, p, a))
         extras = {k: v for k, v in info.items() if np.isscalar(v) and k != "status"}
-        value = {("q",): q, ("p",): p}.get(self.variables, (q, p))
+        value = {("q",): q, ("p",): p, ("q", "p"): (q, p)}.get(self.variables, (q, p, a))
         return value, BlockResult(self.block, backend, att.status, True, objective=obj,
                                   build_time=build, solve_time=att.solve_time,
                                   iterations=att.iterations, extras=extras)
@@ -527,3 +549,29 @@ class NonconvexJointBlock(_NonconvexBlock):
 
     variables = ("q", "p")
     block = "joint"
+
+
+#: Largest M K N for which the full block (:class:`NonconvexFullBlock`) is used by default
+#: (``solve(full_polish=None)``); above it the NLP's schedule variables make the polish heavier
+#: than the run it polishes.
+FULL_MAX_LINKS = 20_000
+
+
+class NonconvexFullBlock(_NonconvexBlock):
+    """The schedule with the trajectory (and the power) in one NLP, IPOPT only.
+
+    BCD's blocks stop at a point where each block is optimal with the others fixed; with the
+    max-min objective such a point need not be stationary for the whole problem (the schedule
+    LP's optimum is degenerate: every user's rate is equal, and its multipliers are not unique),
+    and one NLP over all the variables from that point goes on. Its value is
+    ``(trajectory [m], power [W], schedule (M, K, N))``, the schedule clipped to its limits
+    (:func:`~uavcvx.blocks.scheduling.clean_schedule`). The derivatives are CasADi's automatic
+    ones whatever ``ipopt_derivatives`` says (the analytic callbacks have no schedule part).
+    """
+
+    block = "full"
+    nlp_solvers = ("ipopt",)
+
+    def __init__(self, scenario, objective="min", power=True, ipopt_derivatives="ad"):
+        super().__init__(scenario, objective, "ipopt", "ad")
+        self.variables = ("q", "p", "a") if power else ("q", "a")
