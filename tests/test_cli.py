@@ -51,7 +51,21 @@ def test_cli_ipopt_analytic_derivatives(tmp_path):
     assert sol.options["ipopt_derivatives"] == "analytic" and uavcvx.check(sol.scenario, sol).ok
 
 
+@pytest.mark.parametrize("flag,want", [("on", True), ("off", False)])
+def test_cli_full_polish_flag(flag, want, tmp_path):
+    sc = uavcvx.Scenario.random(3, 1, 6.0, side=800.0, rng=1)
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    out = tmp_path / "r.json"
+    assert main(["solve", str(path), "--method", "nonconvex", "--full-polish", flag, "--max-iter", "2",
+                 "--out", str(out)]) == 0
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["full_polish"] is want and uavcvx.check(sol.scenario, sol).ok
+    assert any(h.get("phase") == "polish" for h in sol.history) is want
+
+
 @pytest.mark.parametrize("args,needle", [
+    (["solve", "--full-polish", "maybe"], "invalid choice"),
     (["solve", "--nlp-solver", "fmincon"], "invalid choice"),
     (["solve", "--ipopt-derivatives", "symbolic"], "invalid choice"),
     (["solve", "--memory-limit", "0.01"], "too large"),

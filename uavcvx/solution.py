@@ -147,8 +147,21 @@ class Solution:
             f"min / mean {float(np.min(self.user_rates)):.4f} / {float(np.mean(self.user_rates)):.4f} bps/Hz"
             f" (upper bound {self.scenario.upper_bound:.4f})",
             f"iterations {self.iterations}, time {self.solve_time:.2f} s, faults {len(self.faults())}",
+            *self._polish_line(),
             f"check      {rep}",
         ])
+
+    def _polish_line(self):
+        """The summary's line on the polish rounds (hybrid, the full polish), if any ran."""
+        pol = [h for h in self.history if h.get("phase") == "polish"]
+        if not pol:
+            return []
+        before = next((h["objective"] for h in reversed(self.history) if h.get("phase") != "polish"), None)
+        kind = "full" if any(h.get("blocks", {}).get("joint", {}).get("block") == "full" for h in pol) else "joint"
+        gain = ""
+        if before is not None and np.isfinite(before) and abs(before) > 0:
+            gain = f", {100.0 * (pol[-1]['objective'] - before) / abs(before):+.2f} % over the BCD's end"
+        return [f"polish     {len(pol)} {kind} round(s){gain}"]
 
     # ------------------------------------------------------------------ persistence
     def to_dict(self) -> dict:
