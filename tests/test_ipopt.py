@@ -97,8 +97,10 @@ def test_nonconvex_takes_no_sca_step(nlp, objective):
     assert sol.options["nlp_solver"] == nlp
     own = 0
     for h in sol.history[1:]:
-        if h.get("phase") == "polish":  # the full polish: an IPOPT NLP over all the variables
-            assert h["blocks"]["joint"]["backend"] == "ipopt" and h["blocks"]["joint"]["block"] == "full", h
+        if h.get("phase") == "polish":  # the full polish (IPOPT), then the joint block if rejected
+            tried = h["blocks"]["joint"]["attempts"]
+            assert tried[0]["backend"] == "ipopt" and tried[0]["block"] == "full", h
+            assert {t["backend"] for t in tried} <= set(NLP_SOLVERS), h
             continue
         for kind in ("trajectory", "power"):
             b = h["blocks"][kind]
@@ -403,6 +405,7 @@ def test_full_polish_leaves_a_point_where_bcd_stops():
     assert bcd == [h["objective"] for h in plain.history]
     pol = [h for h in full.history if h.get("phase") == "polish"]
     assert pol and pol[0]["accepted"]["joint"] and pol[0]["blocks"]["joint"]["block"] == "full"
+    assert [t["block"] for t in pol[0]["blocks"]["joint"]["attempts"]] == ["full"]
     assert full.objective > 1.01 * plain.objective
     assert uavcvx.check(sc, full).ok
 
@@ -437,3 +440,24 @@ def test_full_polish_default_rule_and_validation(monkeypatch):
     with pytest.raises(OptionsError, match="NLP solver"):
         blk.solve(np.zeros((2, sc.n_slots, 2)), np.ones((2, sc.n_slots)), np.zeros((2, 4, sc.n_slots)),
                   backend="trust-constr")
+
+
+def test_a_rejected_full_step_falls_back_to_the_joint_block(monkeypatch):
+    """A full polish step that fails is recorded, and the round's step comes from the joint
+    trajectory-power block (IPOPT) instead; the result stays feasible and not below the BCD."""
+    from uavcvx.blocks import nonconvex
+
+    def fail(self, *a, **k):
+        raise RuntimeError("injected full-block failure")
+
+    monkeypatch.setattr(nonconvex.NonconvexFullBlock, "_run_ipopt", fail)
+    sc = uavcvx.Scenario.random(4, 2, 8.0, side=800.0, rng=7)
+    sol = uavcvx.solve(sc, "hybrid", init="circle", max_iter=3)
+    pol = [h for h in sol.history if h.get("phase") == "polish"]
+    assert pol
+    tried = pol[0]["blocks"]["joint"]["attempts"]
+    assert [t["block"] for t in tried] == ["full", "joint"] and tried[0]["status"] == "error"
+    assert any("injected" in f["error"] for f in pol[0]["faults"])
+    assert pol[0]["accepted"]["joint"] and pol[0]["blocks"]["joint"]["block"] == "joint"
+    last_bcd = [h for h in sol.history if h.get("phase") != "polish"][-1]["objective"]
+    assert sol.objective > last_bcd and uavcvx.check(sc, sol).ok

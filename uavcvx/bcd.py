@@ -406,17 +406,21 @@ class BCDDriver:
     # ------------------------------------------------------------------ hybrid polish
     def polish(self, block, rounds=3):
         """The polish of the run's point: ``block`` (a non-convex trajectory, joint or full
-        block) solved exactly from it, then the schedule, repeated while both gain.
+        block, or a list of them: a chain) solved exactly from it, then the schedule, repeated
+        while both gain.
 
         Each round's block result is accepted only if feasible by :func:`uavcvx.check` and
-        strictly better; each round is recorded in the history with ``phase="polish"``. Stops
-        after ``rounds`` rounds, or at the first round whose block step is rejected, whose
-        schedule gains nothing, or that gained less than ``tol`` (relative) in all. The polish step is recorded under the name "joint" (whether
-        ``block`` optimises the trajectory and power, the trajectory only, or the schedule
-        with them: the full block, whose step sets the schedule too; its result's ``block``
-        says which). Updates :attr:`state`.
+        strictly better; with a chain, a round whose step from one block is rejected tries the
+        next (the full polish falls back so to the joint trajectory-power block). Each round is
+        recorded in the history with ``phase="polish"``. Stops after ``rounds`` rounds, or at
+        the first round whose block steps are all rejected, whose schedule gains nothing, or
+        that gained less than ``tol`` (relative) in all. The polish step is recorded under the
+        name "joint" (the accepted or last tried block's result; its ``block`` says which:
+        "trajectory", "joint" or "full", whose step sets the schedule too), each block tried
+        under "attempts". Updates :attr:`state`.
         """
         state, sc = self.state, self.sc
+        chain = list(block) if isinstance(block, (list, tuple)) else [block]
         t_start = time.perf_counter()
         t_prev = self.history[-1].get("time", 0.0) if self.history else 0.0
         for _ in range(rounds):
@@ -427,27 +431,34 @@ class BCDDriver:
             cur = _true_objective(sc, self.objective, q, p, a)
             before = cur
             faults = []
-            key = TIME_LIMIT_KEYS.get(getattr(block, "own_backend", ""))
-            value, res = block.solve(q, p, a, options=None if rem is None or not key else {key: max(rem, 0.01)})
             accepted = False
-            if value is not None:
-                q_new, p_new, a_new = (tuple(value) + (a,))[:3] if isinstance(value, tuple) else (value, p, a)
-                rep = check(sc, trajectory=q_new, power=p_new, schedule=a_new)
-                new = _true_objective(sc, self.objective, q_new, p_new, a_new)
-                if rep.ok and new > cur:
-                    q, p, a, cur, accepted = q_new, p_new, a_new, new, True
-                elif not rep.ok:
+            attempts = []
+            for blk in chain:
+                rem = self.remaining()
+                if attempts and (interrupt.requested() or (rem is not None and rem <= 0)):
+                    break
+                key = TIME_LIMIT_KEYS.get(getattr(blk, "own_backend", ""))
+                value, res = blk.solve(q, p, a, options=None if rem is None or not key else {key: max(rem, 0.01)})
+                attempts.append(res.to_dict())
+                if value is not None:
+                    q_new, p_new, a_new = (tuple(value) + (a,))[:3] if isinstance(value, tuple) else (value, p, a)
+                    rep = check(sc, trajectory=q_new, power=p_new, schedule=a_new)
+                    new = _true_objective(sc, self.objective, q_new, p_new, a_new)
+                    if rep.ok and new > cur:
+                        q, p, a, cur, accepted = q_new, p_new, a_new, new, True
+                        break
                     faults.append({"block": "joint", "backend": res.backend, "status": res.status,
-                                   "error": "infeasible by check: " + rep.message, "action": "kept previous"})
-            else:
-                faults.append({"block": "joint", "backend": res.backend, "status": res.status,
-                               "error": res.extras.get("error", ""), "action": "kept previous"})
+                                   "error": ("infeasible by check: " + rep.message) if not rep.ok
+                                   else f"{res.block} step not better", "action": "kept previous"})
+                else:
+                    faults.append({"block": "joint", "backend": res.backend, "status": res.status,
+                                   "error": res.extras.get("error", ""), "action": "kept previous"})
             state.update(q=q, p=p, a=a, objective=cur)
             sched_rec, sched_ok = self._schedule_step(state, faults)
             gain_sched = state["objective"] - cur
             rec = IterationRecord(iteration=len(self.history), objective=state["objective"], phase="polish",
                                   accepted={"joint": accepted, "schedule": sched_ok},
-                                  blocks={"joint": res.to_dict(), "schedule": sched_rec},
+                                  blocks={"joint": {**attempts[-1], "attempts": attempts}, "schedule": sched_rec},
                                   faults=tuple(faults), time=t_prev + time.perf_counter() - t_start,
                                   radius_q=self.radius_q, radius_p=self.radius_p, start=self.label)
             self.history.append(rec.to_dict())
@@ -793,20 +804,27 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if full and room and not interrupt.requested() and driver.stopped not in ("time_limit", "callback", "interrupted"):
         from .blocks.nonconvex import NonconvexFullBlock
 
-        blk = NonconvexFullBlock(scenario, objective, power=power_control and scenario.n_uavs > 1)
-        q, p, a, history = driver.polish(blk, rounds=polish_rounds)
-    elif method == "hybrid" and not interrupt.requested():
-        from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
-
         joint = power_control and scenario.n_uavs > 1
-        blk = (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver,
-                                                                           ipopt_derivatives)
+        chain = [NonconvexFullBlock(scenario, objective, power=joint), _polish_block(scenario, objective, joint,
+                                                                                   nlp_solver, ipopt_derivatives)]
+        q, p, a, history = driver.polish(chain, rounds=polish_rounds)
+    elif method == "hybrid" and not interrupt.requested():
+        blk = _polish_block(scenario, objective, power_control and scenario.n_uavs > 1, nlp_solver, ipopt_derivatives)
         q, p, a, history = driver.polish(blk, rounds=polish_rounds)
     rates = channel.user_rates(scenario, q, p, a)
     return Solution(scenario=scenario, trajectory=q, power=p, schedule=a, user_rates=rates,
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+def _polish_block(scenario, objective, joint, nlp_solver, ipopt_derivatives):
+    """The hybrid's polish block for the BCD's schedule: trajectory and power jointly, or the
+    trajectory alone (one UAV, or full power)."""
+    from .blocks.nonconvex import NonconvexJointBlock, NonconvexTrajectoryBlock
+
+    return (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver,
+                                                                       ipopt_derivatives)
 
 
 def _full_polish_applies(scenario, full_polish, nlp_solver):
