@@ -4,11 +4,11 @@ trust-constr (the analytic derivatives), on the same block problems.
 
     python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
                                 (rows are appended as they finish; a rerun skips those there)
-    python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3]
+    python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3] [--skip "VARIANT,..."]
 
 ``--end-to-end``: whole solves side by side, per layout one after the other in one process
-(K = 6, T = 90 s): ``nonconvex`` (IPOPT) and ``nonconvex`` (trust-constr) from the K-means + GA
-tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
+(K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish) and ``nonconvex``
+(trust-constr) from the K-means + GA tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
 most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``).
 
 For each size and layout the state is taken after three sca iterations from the K-means + GA
@@ -180,16 +180,18 @@ def report(rows):
 
 E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps"]
 E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
+                ("nonconvex (ipopt, no full polish)", "nonconvex", {"nlp_solver": "ipopt", "full_polish": False}),
                 ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
                 ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}))
 
 
-def end_to_end(layouts, uavs, out):
+def end_to_end(layouts, uavs, out, skip=()):
     rows = []
+    variants = [v for v in E2E_VARIANTS if v[0] not in skip]
     for m in uavs:
         for lay in range(layouts):
             sc = uavcvx.Scenario.random(6, m, 90.0, rng=lay)
-            for name, method, kw in E2E_VARIANTS:
+            for name, method, kw in variants:
                 t0 = time.perf_counter()
                 sol = uavcvx.solve(sc, method, max_iter=60, **kw)
                 dt = time.perf_counter() - t0
@@ -208,7 +210,7 @@ def end_to_end(layouts, uavs, out):
     print("|---|---|---|---|---|---|")
     for m in uavs:
         ref = {r["layout"]: r["time_s"] for r in rows if r["M"] == m and r["variant"] == "sca (kmeans)"}
-        for name, _, _ in E2E_VARIANTS:
+        for name, _, _ in variants:
             rs = [r for r in rows if r["M"] == m and r["variant"] == name]
             ratio = np.median([r["time_s"] / ref[r["layout"]] for r in rs])
             print(f"| {m} | {name} | {len(rs)} | {np.median([r['objective'] for r in rs]):.4f} "
@@ -223,10 +225,15 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--end-to-end", action="store_true")
     ap.add_argument("--uavs", default="2,3")
+    ap.add_argument("--skip", default="", help="--end-to-end: variants left out, comma-separated names")
     args = ap.parse_args(argv)
     if args.end_to_end:
         out = args.out or RESULTS / ("bench_nlp_end_to_end_quick.csv" if args.quick else "bench_nlp_end_to_end.csv")
-        end_to_end(1 if args.quick else args.layouts, [int(x) for x in args.uavs.split(",")], out)
+        skip = {x.strip() for x in args.skip.split(",") if x.strip()}
+        unknown = skip - {v[0] for v in E2E_VARIANTS}
+        if unknown:
+            ap.error(f"--skip: unknown variants {sorted(unknown)}")
+        end_to_end(1 if args.quick else args.layouts, [int(x) for x in args.uavs.split(",")], out, skip)
         print(f"wrote {out}")
         return
     grid = QUICK_GRID if args.quick else GRID
