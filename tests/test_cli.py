@@ -7,6 +7,13 @@ import uavcvx
 from uavcvx.cli import main
 
 
+def _scenario_file(tmp_path, sc):
+    """``sc`` written to a TOML file in ``tmp_path``, and the path for a result beside it."""
+    path = tmp_path / "s.toml"
+    sc.to_toml(path)
+    return path, tmp_path / "r.json"
+
+
 def test_cli_solves_a_toml_and_writes_outputs(tmp_path, capsys):
     sc = uavcvx.Scenario.random(3, 2, 8.0, side=800.0, rng=1)
     path = tmp_path / "s.toml"
@@ -29,10 +36,7 @@ def test_cli_solves_a_toml_and_writes_outputs(tmp_path, capsys):
 
 @pytest.mark.parametrize("nlp", ["ipopt", "trust-constr"])
 def test_cli_nonconvex_with_each_nlp_solver(nlp, tmp_path, capsys):
-    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
-    path = tmp_path / "s.toml"
-    sc.to_toml(path)
-    out = tmp_path / "r.json"
+    path, out = _scenario_file(tmp_path, uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1))
     assert main(["solve", str(path), "--method", "nonconvex", "--nlp-solver", nlp, "--max-iter", "2",
                  "--out", str(out)]) == 0
     assert f"NLP solver {nlp}" in capsys.readouterr().out
@@ -41,10 +45,7 @@ def test_cli_nonconvex_with_each_nlp_solver(nlp, tmp_path, capsys):
 
 
 def test_cli_ipopt_analytic_derivatives(tmp_path):
-    sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
-    path = tmp_path / "s.toml"
-    sc.to_toml(path)
-    out = tmp_path / "r.json"
+    path, out = _scenario_file(tmp_path, uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1))
     assert main(["solve", str(path), "--method", "nonconvex", "--ipopt-derivatives", "analytic",
                  "--max-iter", "2", "--out", str(out)]) == 0
     sol = uavcvx.Solution.load(out)
@@ -53,10 +54,7 @@ def test_cli_ipopt_analytic_derivatives(tmp_path):
 
 @pytest.mark.parametrize("flag,want", [("on", True), ("off", False)])
 def test_cli_full_polish_flag(flag, want, tmp_path):
-    sc = uavcvx.Scenario.random(3, 1, 6.0, side=800.0, rng=1)
-    path = tmp_path / "s.toml"
-    sc.to_toml(path)
-    out = tmp_path / "r.json"
+    path, out = _scenario_file(tmp_path, uavcvx.Scenario.random(3, 1, 6.0, side=800.0, rng=1))
     assert main(["solve", str(path), "--method", "nonconvex", "--full-polish", flag, "--max-iter", "2",
                  "--out", str(out)]) == 0
     sol = uavcvx.Solution.load(out)

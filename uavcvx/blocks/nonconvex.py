@@ -566,12 +566,12 @@ class NonconvexFullBlock(_NonconvexBlock):
     and one NLP over all the variables from that point goes on. Its value is
     ``(trajectory [m], power [W], schedule (M, K, N))``, the schedule clipped to its limits
     (:func:`~uavcvx.blocks.scheduling.clean_schedule`). The derivatives are CasADi's automatic
-    ones whatever ``ipopt_derivatives`` says (the analytic callbacks have no schedule part).
+    ones, whatever the run's ``ipopt_derivatives`` (the analytic callbacks have no schedule part).
     """
 
     block = "full"
     nlp_solvers = ("ipopt",)
 
-    def __init__(self, scenario, objective="min", power=True, ipopt_derivatives="ad"):
+    def __init__(self, scenario, objective="min", power=True):
         super().__init__(scenario, objective, "ipopt", "ad")
         self.variables = ("q", "p", "a") if power else ("q", "a")
