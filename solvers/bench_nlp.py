@@ -9,7 +9,10 @@ trust-constr (the analytic derivatives), on the same block problems.
 ``--end-to-end``: whole solves side by side, per layout one after the other in one process
 (K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish) and ``nonconvex``
 (trust-constr) from the K-means + GA tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
-most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``).
+most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``). Also
+nonconvex with its BCD run to ``tol`` before the full polish (``bcd_tol=1e-4``; the default stops
+it at ten times ``tol``, :data:`uavcvx.bcd.HANDOFF_TOL_FACTOR`), and hybrid from the portfolio
+both ways. Rows are appended as they finish; a rerun skips those in the file.
 
 For each size and layout the state is taken after three sca iterations from the K-means + GA
 tour (a realistic BCD point); then each block (trajectory, power, joint) is solved once from it
@@ -178,20 +181,35 @@ def report(rows):
               f"| {hi} / {lo} / {len(an) - hi - lo} |")
 
 
-E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps"]
+E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps", "polish_rounds"]
 E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
+                ("nonconvex (ipopt, BCD to tol)", "nonconvex", {"nlp_solver": "ipopt", "bcd_tol": 1e-4}),
                 ("nonconvex (ipopt, no full polish)", "nonconvex", {"nlp_solver": "ipopt", "full_polish": False}),
                 ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
-                ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}))
+                ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}),
+                ("hybrid (portfolio)", "hybrid", {}),
+                ("hybrid (portfolio, BCD to tol)", "hybrid", {"bcd_tol": 1e-4}))
+
+
+def _done(out):
+    """{(M, layout, variant): row} of the rows already in ``out``."""
+    if not out.exists():
+        return {}
+    with out.open(newline="") as fh:
+        return {(int(r["M"]), int(r["layout"]), r["variant"]): r for r in csv.DictReader(fh)}
 
 
 def end_to_end(layouts, uavs, out, skip=()):
-    rows = []
+    """Whole solves side by side, appended to ``out`` as they finish (a rerun skips the rows
+    there); prints the table of medians and win counts over every row in ``out``."""
     variants = [v for v in E2E_VARIANTS if v[0] not in skip]
+    done = _done(out)
     for m in uavs:
         for lay in range(layouts):
             sc = uavcvx.Scenario.random(6, m, 90.0, rng=lay)
             for name, method, kw in variants:
+                if (m, lay, name) in done:
+                    continue
                 t0 = time.perf_counter()
                 sol = uavcvx.solve(sc, method, max_iter=60, **kw)
                 dt = time.perf_counter() - t0
@@ -199,22 +217,32 @@ def end_to_end(layouts, uavs, out, skip=()):
                                 if (h.get("blocks") or {}).get(b, {}).get("accepted")
                                 and h["blocks"][b]["accepted_backend"] in ("clarabel", "scs", "osqp"))
                 row = {"M": m, "layout": lay, "variant": name, "objective": sol.objective, "time_s": dt,
-                       "iterations": sol.iterations, "sca_steps": sca_steps if method == "nonconvex" else ""}
-                rows.append(row)
+                       "iterations": sol.iterations, "sca_steps": sca_steps if method == "nonconvex" else "",
+                       "polish_rounds": sum(1 for h in sol.history if h.get("phase") == "polish")}
+                append_row(out, E2E_FIELDS, row)
+                done[(m, lay, name)] = row
                 print(row, flush=True)
-    with out.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=E2E_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-    print("\n| M | variant | layouts | median objective | median time [s] | time / sca (kmeans), median |")
-    print("|---|---|---|---|---|---|")
+    rows = list(_done(out).values())
+    print("\n| M | variant | layouts | median objective | median time [s] | time / sca (kmeans), median "
+          "| objective / nonconvex (ipopt, BCD to tol), median [min, max] | higher / lower (by 1e-5) |")
+    print("|---|---|---|---|---|---|---|---|")
     for m in uavs:
-        ref = {r["layout"]: r["time_s"] for r in rows if r["M"] == m and r["variant"] == "sca (kmeans)"}
+        at = {(int(r["layout"]), r["variant"]): r for r in rows if int(r["M"]) == m}
+        lays = sorted({k[0] for k in at})
         for name, _, _ in variants:
-            rs = [r for r in rows if r["M"] == m and r["variant"] == name]
-            ratio = np.median([r["time_s"] / ref[r["layout"]] for r in rs])
-            print(f"| {m} | {name} | {len(rs)} | {np.median([r['objective'] for r in rs]):.4f} "
-                  f"| {np.median([r['time_s'] for r in rs]):.1f} | {ratio:.2f} |")
+            rs = [(lay, at[lay, name]) for lay in lays if (lay, name) in at]
+            if not rs:
+                continue
+            tr = [float(r["time_s"]) / float(at[lay, "sca (kmeans)"]["time_s"]) for lay, r in rs
+                  if (lay, "sca (kmeans)") in at]
+            ref = "nonconvex (ipopt, BCD to tol)"
+            orat = [float(r["objective"]) / float(at[lay, ref]["objective"]) for lay, r in rs if (lay, ref) in at]
+            hi = sum(x > 1 + 1e-5 for x in orat)
+            lo = sum(x < 1 - 1e-5 for x in orat)
+            rng = f"{np.median(orat):.4f} [{min(orat):.4f}, {max(orat):.4f}]" if orat else "-"
+            print(f"| {m} | {name} | {len(rs)} | {np.median([float(r['objective']) for _, r in rs]):.4f} "
+                  f"| {np.median([float(r['time_s']) for _, r in rs]):.1f} "
+                  f"| {np.median(tr) if tr else float('nan'):.2f} | {rng} | {hi} / {lo} |")
     return rows
 
 

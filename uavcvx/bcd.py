@@ -80,6 +80,11 @@ GREEDY_RESERVE = 0.08
 #: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
 FULL_POLISH_ROOM = 0.25
 
+#: With the full polish to follow (``full_polish``) and ``bcd_tol=None``: the BCD's stopping
+#: tolerance is this multiple of ``tol``. The full NLP takes over the slow tail of small gains
+#: that BCD would crawl through at ``tol`` (measured: ``solvers/bench_handoff.py``).
+HANDOFF_TOL_FACTOR = 10.0
+
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
 #: (:func:`uavcvx.portfolio.race`'s ``final_power_steps``).
@@ -553,7 +558,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
-          ipopt_derivatives=None, full_polish=None) -> Solution:
+          ipopt_derivatives=None, full_polish=None, bcd_tol=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -585,7 +590,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     tol, window : float, int
         Stop when the objective gained less than ``tol`` (relative) per iteration on average
         over the last ``window`` iterations, with the trust regions intact
-        (see :meth:`BCDDriver.advance`).
+        (see :meth:`BCDDriver.advance`). ``tol`` also ends the polish (a round that gained
+        less).
+    bcd_tol : float, optional
+        The BCD's own ``tol`` when a polish follows. Default (None): ``tol``, or
+        :data:`HANDOFF_TOL_FACTOR` times it when the full polish runs (``full_polish``), which
+        continues from the BCD's end over all the variables at once.
     max_iter : int
         Most BCD iterations of the run that is returned (each portfolio member's too).
     seed : int
@@ -673,6 +683,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     _validate(scenario, method, objective, backend, init)
     if not (isinstance(tol, (int, float)) and tol >= 0 and np.isfinite(tol)):
         raise OptionsError(f"tol: expected a non-negative number, got {tol!r}")
+    if bcd_tol is not None and not (isinstance(bcd_tol, (int, float)) and not isinstance(bcd_tol, bool)
+                                    and bcd_tol >= 0 and np.isfinite(bcd_tol)):
+        raise OptionsError(f"bcd_tol: expected a non-negative number or None, got {bcd_tol!r}")
     if not (isinstance(max_iter, (int, np.integer)) and max_iter >= 0):
         raise OptionsError(f"max_iter: expected a non-negative integer, got {max_iter!r}")
     _check_positive_int("window", window)
@@ -723,7 +736,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
-                  ipopt_derivatives=ipopt_derivatives, full_polish=full_polish)
+                  ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol)
+    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
+    if bcd_tol is None:
+        bcd_tol = HANDOFF_TOL_FACTOR * tol if full else tol
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:
@@ -765,7 +781,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
                                                    nlp_solver, trajectory_bound, ipopt_derivatives),
-                        tol=tol, max_iter=max_iter, time_limit=time_limit, window=window,
+                        tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps)
         drivers.append(drv.start(q0, p0, t_start=t0))
@@ -797,8 +813,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
-    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     options["full_polish"] = full
+    options["bcd_tol"] = bcd_tol
+    driver.tol = tol  # the polish's own rule
     left = driver.remaining()  # with a time limit the polish's model build cannot be cut short
     room = left is None or left >= FULL_POLISH_ROOM * time_limit
     if full and room and not interrupt.requested() and driver.stopped not in ("time_limit", "callback", "interrupted"):
