@@ -62,8 +62,17 @@ def test_cli_full_polish_flag(flag, want, tmp_path):
     assert any(h.get("phase") == "polish" for h in sol.history) is want
 
 
+def test_cli_bcd_tol(tmp_path):
+    path, out = _scenario_file(tmp_path, uavcvx.Scenario.random(3, 1, 6.0, side=800.0, rng=1))
+    assert main(["solve", str(path), "--method", "nonconvex", "--bcd-tol", "2e-3", "--max-iter", "2",
+                 "--out", str(out)]) == 0
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["bcd_tol"] == 2e-3 and sol.options["tol"] == 1e-4
+
+
 @pytest.mark.parametrize("args,needle", [
     (["solve", "--full-polish", "maybe"], "invalid choice"),
+    (["solve", "--bcd-tol", "-1"], "bcd_tol"),
     (["solve", "--nlp-solver", "fmincon"], "invalid choice"),
     (["solve", "--ipopt-derivatives", "symbolic"], "invalid choice"),
     (["solve", "--memory-limit", "0.01"], "too large"),

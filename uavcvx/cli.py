@@ -53,6 +53,9 @@ def _parser():
                         "with --time-limit")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
+    s.add_argument("--bcd-tol", type=float, default=None,
+                   help="the BCD's own tol when a polish follows (default: tol, or 10 x tol before the "
+                        "full polish)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
     s.add_argument("--power-steps", type=int, default=None,
@@ -171,7 +174,8 @@ def _run(args) -> int:
     try:
         sol = solve(sc, method=args.method, objective=args.objective, init=args.init,
                     backend=args.backend, power_control=not args.no_power_control,
-                    max_iter=args.max_iter, tol=args.tol, seed=args.seed, time_limit=args.time_limit,
+                    max_iter=args.max_iter, tol=args.tol, bcd_tol=args.bcd_tol, seed=args.seed,
+                    time_limit=args.time_limit,
                     trajectory_model=args.trajectory_model, nlp_solver=args.nlp_solver,
                     full_polish={"auto": None, "on": True, "off": False}[args.full_polish],
                     ipopt_derivatives=args.ipopt_derivatives,
