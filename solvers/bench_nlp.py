@@ -12,7 +12,7 @@ trust-constr (the analytic derivatives), on the same block problems.
 most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``). Also
 nonconvex with its BCD run to ``tol`` before the full polish (``bcd_tol=1e-4``; the default stops
 it at ten times ``tol``, :data:`uavcvx.bcd.HANDOFF_TOL_FACTOR`), and hybrid from the portfolio
-both ways. Rows are appended as they finish; a rerun skips those in the file.
+both ways (its default runs the BCD to ``tol``; "hand-off" stops it at ten times). Rows are appended as they finish; a rerun skips those in the file.
 
 For each size and layout the state is taken after three sca iterations from the K-means + GA
 tour (a realistic BCD point); then each block (trajectory, power, joint) is solved once from it
@@ -188,7 +188,7 @@ E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
                 ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
                 ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}),
                 ("hybrid (portfolio)", "hybrid", {}),
-                ("hybrid (portfolio, BCD to tol)", "hybrid", {"bcd_tol": 1e-4}))
+                ("hybrid (portfolio, hand-off)", "hybrid", {"bcd_tol": 1e-3}))
 
 
 def _done(out):

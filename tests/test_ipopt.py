@@ -423,11 +423,13 @@ def test_bcd_tol_is_validated(bad):
         uavcvx.solve(sc, "nonconvex", bcd_tol=bad)
 
 
-def test_bcd_tol_defaults_to_tol_without_the_full_polish():
+def test_bcd_tol_defaults_to_tol_without_the_full_polish_and_for_hybrid():
     sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
     sca = uavcvx.solve(sc, "sca", init="kmeans", max_iter=2, tol=3e-4)
     off = uavcvx.solve(sc, "nonconvex", max_iter=2, tol=3e-4, full_polish=False)
     given = uavcvx.solve(sc, "nonconvex", max_iter=2, tol=3e-4, bcd_tol=5e-3)
+    hybrid = uavcvx.solve(sc, "hybrid", init="kmeans", max_iter=2, tol=3e-4, polish_rounds=1)
+    assert hybrid.options["full_polish"] is True and hybrid.options["bcd_tol"] == 3e-4
     assert sca.options["bcd_tol"] == 3e-4 and off.options["bcd_tol"] == 3e-4
     assert given.options["bcd_tol"] == 5e-3
 

@@ -80,9 +80,12 @@ GREEDY_RESERVE = 0.08
 #: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
 FULL_POLISH_ROOM = 0.25
 
-#: With the full polish to follow (``full_polish``) and ``bcd_tol=None``: the BCD's stopping
-#: tolerance is this multiple of ``tol``. The full NLP takes over the slow tail of small gains
-#: that BCD would crawl through at ``tol`` (measured: ``solvers/bench_handoff.py``).
+#: nonconvex with the full polish to follow (``full_polish``) and ``bcd_tol=None``: the BCD's
+#: stopping tolerance is this multiple of ``tol``. The full NLP takes over the slow tail of
+#: small gains that BCD would crawl through at ``tol`` (measured side by side with
+#: ``solvers/bench_nlp.py --end-to-end``: the same answers, 9 higher and 7 lower of 20, at about
+#: 0.95x the time). hybrid runs its sca BCD to ``tol``: the full NLP from sca's points mostly
+#: ends at its iteration limit, and from a less converged point it ended up to 28 % lower.
 HANDOFF_TOL_FACTOR = 10.0
 
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
@@ -593,9 +596,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (see :meth:`BCDDriver.advance`). ``tol`` also ends the polish (a round that gained
         less).
     bcd_tol : float, optional
-        The BCD's own ``tol`` when a polish follows. Default (None): ``tol``, or
-        :data:`HANDOFF_TOL_FACTOR` times it when the full polish runs (``full_polish``), which
-        continues from the BCD's end over all the variables at once.
+        The BCD's own ``tol`` (the polish keeps ``tol``). Default (None): ``tol``, or for
+        nonconvex with the full polish (``full_polish``), which continues from the BCD's end
+        over all the variables at once, :data:`HANDOFF_TOL_FACTOR` times it.
     max_iter : int
         Most BCD iterations of the run that is returned (each portfolio member's too).
     seed : int
@@ -739,7 +742,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol)
     full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     if bcd_tol is None:
-        bcd_tol = HANDOFF_TOL_FACTOR * tol if full else tol
+        bcd_tol = HANDOFF_TOL_FACTOR * tol if full and method == "nonconvex" else tol
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:

@@ -54,7 +54,7 @@ def _parser():
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--bcd-tol", type=float, default=None,
-                   help="the BCD's own tol when a polish follows (default: tol, or 10 x tol before the "
+                   help="the BCD's own tol (default: tol, or 10 x tol for nonconvex before the "
                         "full polish)")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
