@@ -10,9 +10,9 @@ trust-constr (the analytic derivatives), on the same block problems.
 (K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish) and ``nonconvex``
 (trust-constr) from the K-means + GA tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
 most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``). Also
-nonconvex with its BCD run to ``tol`` before the full polish (``bcd_tol=1e-4``; the default stops
-it at ten times ``tol``, :data:`uavcvx.bcd.HANDOFF_TOL_FACTOR`), and hybrid from the portfolio
-both ways (its default runs the BCD to ``tol``; "hand-off" stops it at ten times). Rows are appended as they finish; a rerun skips those in the file.
+nonconvex and hybrid (from the portfolio) with the hand-off, their BCD stopped at ten times
+``tol`` before the full polish (``bcd_tol=1e-3``). Rows are appended as they finish; a rerun
+skips those in the file.
 
 For each size and layout the state is taken after three sca iterations from the K-means + GA
 tour (a realistic BCD point); then each block (trajectory, power, joint) is solved once from it
@@ -183,7 +183,7 @@ def report(rows):
 
 E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps", "polish_rounds"]
 E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
-                ("nonconvex (ipopt, BCD to tol)", "nonconvex", {"nlp_solver": "ipopt", "bcd_tol": 1e-4}),
+                ("nonconvex (ipopt, hand-off)", "nonconvex", {"nlp_solver": "ipopt", "bcd_tol": 1e-3}),
                 ("nonconvex (ipopt, no full polish)", "nonconvex", {"nlp_solver": "ipopt", "full_polish": False}),
                 ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
                 ("sca (kmeans)", "sca", {"init": "kmeans"}), ("sca (portfolio)", "sca", {}),
@@ -224,7 +224,7 @@ def end_to_end(layouts, uavs, out, skip=()):
                 print(row, flush=True)
     rows = list(_done(out).values())
     print("\n| M | variant | layouts | median objective | median time [s] | time / sca (kmeans), median "
-          "| objective / nonconvex (ipopt, BCD to tol), median [min, max] | higher / lower (by 1e-5) |")
+          "| objective / nonconvex (ipopt), median [min, max] | higher / lower (by 1e-5) |")
     print("|---|---|---|---|---|---|---|---|")
     for m in uavs:
         at = {(int(r["layout"]), r["variant"]): r for r in rows if int(r["M"]) == m}
@@ -235,7 +235,7 @@ def end_to_end(layouts, uavs, out, skip=()):
                 continue
             tr = [float(r["time_s"]) / float(at[lay, "sca (kmeans)"]["time_s"]) for lay, r in rs
                   if (lay, "sca (kmeans)") in at]
-            ref = "nonconvex (ipopt, BCD to tol)"
+            ref = "nonconvex (ipopt)"
             orat = [float(r["objective"]) / float(at[lay, ref]["objective"]) for lay, r in rs if (lay, ref) in at]
             hi = sum(x > 1 + 1e-5 for x in orat)
             lo = sum(x < 1 - 1e-5 for x in orat)

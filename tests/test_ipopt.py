@@ -395,20 +395,21 @@ def test_kkt_residual_at_the_full_block_solution():
 
 def test_full_polish_leaves_a_point_where_bcd_stops():
     """One UAV, a layout where nonconvex BCD stops at a point optimal in each block but not for
-    the whole problem: the full polish goes on by more than 1 % above the BCD run to ``tol``,
-    feasibly, and the polished run is the unpolished one at the hand-off tolerance
-    (``HANDOFF_TOL_FACTOR * tol``) plus its polish rounds."""
-    from uavcvx.bcd import HANDOFF_TOL_FACTOR
-
+    the whole problem: the full polish goes on by more than 1 %, feasibly, and the polished run
+    is the unpolished one plus its polish rounds; with a larger ``bcd_tol`` the BCD part is
+    the unpolished run at that tolerance, and no longer."""
     sc = uavcvx.Scenario.random(6, 1, 60.0, side=2000.0, rng=0)
     plain = uavcvx.solve(sc, "nonconvex", max_iter=60, full_polish=False)
-    handoff = uavcvx.solve(sc, "nonconvex", max_iter=60, full_polish=False, bcd_tol=HANDOFF_TOL_FACTOR * 1e-4)
     full = uavcvx.solve(sc, "nonconvex", max_iter=60)
     assert full.options["full_polish"] is True and plain.options["full_polish"] is False
-    assert full.options["bcd_tol"] == HANDOFF_TOL_FACTOR * 1e-4 and plain.options["bcd_tol"] == 1e-4
+    assert full.options["bcd_tol"] == 1e-4 == plain.options["bcd_tol"]
     bcd = [h["objective"] for h in full.history if h.get("phase") != "polish"]
-    assert bcd == [h["objective"] for h in handoff.history]
-    assert handoff.iterations <= plain.iterations
+    assert bcd == [h["objective"] for h in plain.history]
+    loose = uavcvx.solve(sc, "nonconvex", max_iter=60, full_polish=False, bcd_tol=1e-3)
+    early = uavcvx.solve(sc, "nonconvex", max_iter=60, bcd_tol=1e-3)
+    assert [h["objective"] for h in early.history if h.get("phase") != "polish"] == \
+        [h["objective"] for h in loose.history]
+    assert loose.iterations <= plain.iterations and uavcvx.check(sc, early).ok
     pol = [h for h in full.history if h.get("phase") == "polish"]
     assert pol and pol[0]["accepted"]["joint"] and pol[0]["blocks"]["joint"]["block"] == "full"
     assert [t["block"] for t in pol[0]["blocks"]["joint"]["attempts"]] == ["full"]
@@ -423,12 +424,14 @@ def test_bcd_tol_is_validated(bad):
         uavcvx.solve(sc, "nonconvex", bcd_tol=bad)
 
 
-def test_bcd_tol_defaults_to_tol_without_the_full_polish_and_for_hybrid():
+def test_bcd_tol_defaults_to_tol():
     sc = uavcvx.Scenario.random(3, 2, 6.0, side=800.0, rng=1)
     sca = uavcvx.solve(sc, "sca", init="kmeans", max_iter=2, tol=3e-4)
     off = uavcvx.solve(sc, "nonconvex", max_iter=2, tol=3e-4, full_polish=False)
     given = uavcvx.solve(sc, "nonconvex", max_iter=2, tol=3e-4, bcd_tol=5e-3)
+    full = uavcvx.solve(sc, "nonconvex", max_iter=2, tol=3e-4, polish_rounds=1)
     hybrid = uavcvx.solve(sc, "hybrid", init="kmeans", max_iter=2, tol=3e-4, polish_rounds=1)
+    assert full.options["full_polish"] is True and full.options["bcd_tol"] == 3e-4
     assert hybrid.options["full_polish"] is True and hybrid.options["bcd_tol"] == 3e-4
     assert sca.options["bcd_tol"] == 3e-4 and off.options["bcd_tol"] == 3e-4
     assert given.options["bcd_tol"] == 5e-3

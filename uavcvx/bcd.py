@@ -80,13 +80,10 @@ GREEDY_RESERVE = 0.08
 #: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
 FULL_POLISH_ROOM = 0.25
 
-#: nonconvex with the full polish to follow (``full_polish``) and ``bcd_tol=None``: the BCD's
-#: stopping tolerance is this multiple of ``tol``. The full NLP takes over the slow tail of
-#: small gains that BCD would crawl through at ``tol`` (measured side by side with
-#: ``solvers/bench_nlp.py --end-to-end``: the same answers, 9 higher and 7 lower of 20, at about
-#: 0.95x the time). hybrid runs its sca BCD to ``tol``: the full NLP from sca's points mostly
-#: ends at its iteration limit, and from a less converged point it ended up to 28 % lower.
-HANDOFF_TOL_FACTOR = 10.0
+#: A BCD tolerance above ``tol`` before the full polish (``bcd_tol``) was measured as a default
+#: and not kept: with ten times ``tol`` nonconvex took 0.90-0.95x the time, its answers within
+#: 0.05 % on most cases but lower more often than higher (30 / 18 of 180 in ``sca_baselines``,
+#: down to -4.1 % at T = 210 s); hybrid's were as often lower as higher, one 28 % lower.
 
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
@@ -596,9 +593,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (see :meth:`BCDDriver.advance`). ``tol`` also ends the polish (a round that gained
         less).
     bcd_tol : float, optional
-        The BCD's own ``tol`` (the polish keeps ``tol``). Default (None): ``tol``, or for
-        nonconvex with the full polish (``full_polish``), which continues from the BCD's end
-        over all the variables at once, :data:`HANDOFF_TOL_FACTOR` times it.
+        The BCD's own ``tol``, the polish keeping ``tol`` (default None: ``tol``). A larger one
+        hands over to the full polish sooner: with ``10 * tol`` nonconvex took about 0.9x the
+        time for answers mostly within 0.05 %, lower more often than higher (README, "The full
+        polish").
     max_iter : int
         Most BCD iterations of the run that is returned (each portfolio member's too).
     seed : int
@@ -742,7 +740,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol)
     full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     if bcd_tol is None:
-        bcd_tol = HANDOFF_TOL_FACTOR * tol if full and method == "nonconvex" else tol
+        bcd_tol = tol
     if isinstance(init, str) and init == "best":
         best = None
         for name in INITS:

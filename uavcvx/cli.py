@@ -54,8 +54,8 @@ def _parser():
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--bcd-tol", type=float, default=None,
-                   help="the BCD's own tol (default: tol, or 10 x tol for nonconvex before the "
-                        "full polish)")
+                   help="the BCD's own tol, the polish keeping --tol (default: tol); larger hands over "
+                        "to the full polish sooner")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--time-limit", type=float, default=None, help="seconds")
     s.add_argument("--power-steps", type=int, default=None,
