@@ -80,11 +80,6 @@ GREEDY_RESERVE = 0.08
 #: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
 FULL_POLISH_ROOM = 0.25
 
-#: A BCD tolerance above ``tol`` before the full polish (``bcd_tol``) was measured as a default
-#: and not kept: with ten times ``tol`` nonconvex took 0.90-0.95x the time, its answers within
-#: 0.05 % on most cases but lower more often than higher (30 / 18 of 180 in ``sca_baselines``,
-#: down to -4.1 % at T = 210 s); hybrid's were as often lower as higher, one 28 % lower.
-
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
 #: (:func:`uavcvx.portfolio.race`'s ``final_power_steps``).
@@ -738,7 +733,6 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol)
-    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
@@ -814,6 +808,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
+    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     options["full_polish"] = full
     options["bcd_tol"] = bcd_tol
     driver.tol = tol  # the polish's own rule
