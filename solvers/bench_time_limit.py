@@ -1,6 +1,7 @@
 """How closely ``solve(time_limit=...)`` is kept: wall time of the whole call against the limit.
 
     python -m solvers.bench_time_limit [--quick] [--out solvers/results/bench_time_limit.csv]
+                                       [--cases "default sca,20x100x400 sca"]
 
 Cases: the default scenario (M = 3, K = 6, T = 90 s) with sca from the start portfolio,
 nonconvex with IPOPT (its default derivatives under a time limit, the analytic ones, and
@@ -60,7 +61,7 @@ def cases(quick):
     ]
 
 
-def run(quick=False, out=None):
+def run(quick=False, out=None, only=None):
     out = Path(out) if out else RESULTS / ("bench_time_limit_quick.csv" if quick else "bench_time_limit.csv")
     done = set()
     if out.exists():
@@ -70,6 +71,8 @@ def run(quick=False, out=None):
     uavcvx.solve(warm, "sca", max_iter=1)
     uavcvx.solve(warm, "nonconvex", max_iter=1)
     for name, sc, kw, limits in cases(quick):
+        if only and not any(o == name for o in only):
+            continue
         for lim in limits:
             if (name, lim) in done:
                 continue
@@ -101,8 +104,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--cases", default=None, help="comma-separated case names to run (default: all)")
     args = ap.parse_args(argv)
-    run(args.quick, args.out)
+    run(args.quick, args.out, args.cases.split(",") if args.cases else None)
 
 
 if __name__ == "__main__":

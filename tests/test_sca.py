@@ -232,6 +232,41 @@ def test_clarabel_status_table_is_complete_and_stalled_iterates_checked():
     assert sp.issparse(prog.assemble()[0])
 
 
+def test_clarabel_time_limit_counts_its_setup(monkeypatch):
+    """A time limit covers the assembly and Clarabel's setup, not only its iterations: a setup
+    that takes longer than the limit leaves the iterations (almost) nothing."""
+    import time
+
+    import clarabel
+
+    from uavcvx.blocks.cone import ConeProgram, Variables, solve_clarabel
+
+    x = Variables()
+    x.add("x", 2)
+    prog = ConeProgram(x)
+    prog.cones("soc", [(x.zeros(1), 1.0), (x.eye("x", [0]), 0.0), (x.eye("x", [1]), 0.0)])
+    prog.c[:] = -1.0
+    real, limits = clarabel.DefaultSolver, []
+
+    class SlowSetup:
+        def __init__(self, *args):
+            self._s = real(*args)
+            time.sleep(0.3)
+
+        def update(self, settings):
+            limits.append(settings.time_limit)
+            self._s.update(settings=settings)
+
+        def solve(self):
+            return self._s.solve()
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", SlowSetup)
+    solve_clarabel(prog, {"time_limit": 0.2})
+    assert limits == [pytest.approx(1e-3)]
+    sol, status, iters, raw = solve_clarabel(prog, {"time_limit": 30.0})
+    assert 29.0 < limits[-1] <= 30.0 - 0.3 and status == "optimal"
+
+
 def test_one_user_hovers_above_it():
     sc = uavcvx.Scenario([[200.0, -100.0]], 1, 10.0)
     ang = 2 * np.pi * np.arange(sc.n_slots) / (sc.n_slots - 1)

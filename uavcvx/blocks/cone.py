@@ -18,16 +18,25 @@ accepts it.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 
 from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
-__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "solve_clarabel"]
+__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
+#: Seconds of Clarabel setup per nonzero of ``A`` assumed before any setup has been timed in
+#: this process (measured here: 0.8e-6 at 150 000 nonzeros, 1.6e-6 at 2.1 million, where the
+#: analysis of the KKT factorisation takes 3 s). The largest rate timed since, on a program
+#: of at least :data:`SETUP_TIMED_NNZ` nonzeros (below that fixed costs dominate), replaces it.
+SETUP_SECONDS_PER_NNZ = 1.5e-6
+SETUP_TIMED_NNZ = 100_000
+_setup = {"rate": SETUP_SECONDS_PER_NNZ}  # the setup rate used for predictions [s per nonzero]
 
 
 class Variables:
@@ -120,17 +129,35 @@ def solve_clarabel(program, options=None):
         From :data:`CLARABEL_STATUS` ("stalled" becomes "inaccurate" when its iterate is used).
     iterations : int
     raw : str
-        Clarabel's own status.
+        Clarabel's own status ("NotStarted" when the time limit could not cover the setup).
+
+    A ``time_limit`` (in ``options`` or the profile) counts from this call: the assembly and
+    Clarabel's setup come off it before the iterations start, and a program whose setup is
+    predicted (from the largest setup time per nonzero timed in this process, at first
+    :data:`SETUP_SECONDS_PER_NNZ`) to outlast the limit is not started.
     """
     import clarabel
 
+    started = time.perf_counter()
     a, b, cones = program.assemble()
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     for key, val in {**profile("clarabel"), **check_settings("clarabel", dict(options or {}), "solver options")}.items():
         setattr(settings, key, val)
     n = program.x.n
+    limited = np.isfinite(settings.time_limit)
+    if limited and time.perf_counter() - started + _setup["rate"] * a.nnz > settings.time_limit:
+        return None, Status.TIME_LIMIT, 0, "NotStarted"  # its setup alone would overrun the limit
+    t_setup = time.perf_counter()
     solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
+    now = time.perf_counter()
+    if a.nnz >= SETUP_TIMED_NNZ:
+        _setup["rate"] = max(_setup["rate"], (now - t_setup) / a.nnz)
+    if limited:
+        # Clarabel's clock starts in solve(): the assembly and its own setup (equilibration, the
+        # analysis of the KKT factorisation; seconds on the largest programs) come off the limit
+        settings.time_limit = max(settings.time_limit - (now - started), 1e-3)
+        solver.update(settings=settings)
     sol = solver.solve()
     raw = str(sol.status)
     status = map_status(CLARABEL_STATUS, raw)
