@@ -278,3 +278,29 @@ def test_scs_reporting_the_users_interrupt_stops_the_solve(monkeypatch):
     # the next solve starts afresh
     monkeypatch.setattr(SolvingChain, "solve_via_data", real)
     assert uavcvx.solve(sc, "sca", init="circle", backend="scs", max_iter=1).status == "max_iter"
+
+
+def test_trajectory_out_of_time_tries_nothing_more(monkeypatch):
+    """Under a time limit, a trajectory program that hits it (here: not started, as when its
+    predicted setup outlasts what is left) ends the retry ladder: neither a smaller region (no
+    smaller a program) nor the CVXPY fallback, whose canonicalisation no limit covers."""
+    from uavcvx.blocks import trajectory_direct
+    from uavcvx.status import Status
+
+    sc = _scenario()
+    calls = []
+
+    def out_of_time(prog, options=None, info=None):
+        calls.append(options)
+        if info is not None:
+            info["raw_status"] = "NotStarted"
+        return None, Status.TIME_LIMIT, 0
+
+    monkeypatch.setattr(trajectory_direct, "solve_program", out_of_time)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, time_limit=60.0)
+    faults = _assert_safe(sc, sol, "time_limit")
+    for h in sol.history[1:]:
+        attempts = h["blocks"]["trajectory"]["attempts"]
+        assert [a["backend"] for a in attempts] == ["clarabel"], attempts
+    assert len(calls) == sol.iterations >= 1 and all("time_limit" in (o or {}) for o in calls)
+    assert any(f["action"] == "kept previous (time limit)" for f in faults)

@@ -185,10 +185,16 @@ class BCDDriver:
                         self.radius_q_max = min(self.radius_q_max, max(rad / 2, 1e-3))
                     else:
                         self.radius_p_max = min(self.radius_p_max, max(rad / 2, 1e-6))
+                # out of the solve's time: a smaller region is no smaller a program, and the
+                # fallback (through CVXPY) would spend its canonicalisation outside any limit
+                out_of_time = res.status is Status.TIME_LIMIT and self.remaining() is not None
                 action = ("kept previous (interrupted)" if interrupt.requested()
+                          else "kept previous (time limit)" if out_of_time
                           else "retry" if i + 1 < len(ladder) else "kept previous")
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": res.extras.get("error", ""), "action": action})
+                if out_of_time:
+                    break
                 continue
             q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
             rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a)
