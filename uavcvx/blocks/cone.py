@@ -157,7 +157,10 @@ def solve_clarabel(program, options=None):
         # Clarabel's clock starts in solve(): the assembly and its own setup (equilibration, the
         # analysis of the KKT factorisation; seconds on the largest programs) come off the limit
         settings.time_limit = max(settings.time_limit - (now - started), 1e-3)
-        solver.update(settings=settings)
+        try:
+            solver.update(settings=settings)
+        except (AttributeError, TypeError):  # a Clarabel without settings updates: its own clock only
+            pass
     sol = solver.solve()
     raw = str(sol.status)
     status = map_status(CLARABEL_STATUS, raw)
