@@ -71,7 +71,7 @@ def run(quick=False, out=None, only=None):
     uavcvx.solve(warm, "sca", max_iter=1)
     uavcvx.solve(warm, "nonconvex", max_iter=1)
     for name, sc, kw, limits in cases(quick):
-        if only and not any(o == name for o in only):
+        if only and name not in only:
             continue
         for lim in limits:
             if (name, lim) in done:

@@ -265,6 +265,13 @@ def test_clarabel_time_limit_counts_its_setup(monkeypatch):
     assert limits == [pytest.approx(1e-3)]
     sol, status, iters, raw = solve_clarabel(prog, {"time_limit": 30.0})
     assert 29.0 < limits[-1] <= 30.0 - 0.3 and status == "optimal"
+    # a setup predicted to outlast the limit is not started at all
+    from uavcvx.blocks import cone
+
+    monkeypatch.setitem(cone._setup, "rate", 100.0)  # 100 s per nonzero (2 here): past 30 s
+    built = len(limits)
+    sol, status, iters, raw = solve_clarabel(prog, {"time_limit": 30.0})
+    assert sol is None and (status, iters, raw) == ("time_limit", 0, "NotStarted") and len(limits) == built
 
 
 def test_one_user_hovers_above_it():
