@@ -189,6 +189,8 @@ def test_catalogue_size():
     ("[clarabel]\nmax_iter = 'many'\n", "max_iter must be a int"),
     ("[clarabel]\nmax_iter = 1.5\n", "max_iter must be a int"),
     ("[osqp]\npolishing = 1\n", "polishing must be a bool"),
+    ("[ipopt_full]\nmax_iters = 10\n", "unknown setting 'max_iters'"),
+    ("[ipopt_full]\nmax_iter = 1.5\n", "max_iter must be a int"),
     ("[gurobi]\nthreads = 2\n", "unknown solver profile [gurobi]"),
     ("[clarabel\n", "cannot be read"),
 ])

@@ -417,6 +417,33 @@ def test_full_polish_leaves_a_point_where_bcd_stops():
     assert uavcvx.check(sc, full).ok
 
 
+def test_full_polish_runs_past_the_block_iteration_cap(monkeypatch):
+    """A layout where the full NLP from sca's end point needs more than [ipopt]'s 300 IPOPT
+    iterations (325 here): with [ipopt_full]'s cap it ends solved, and higher than when it is
+    stopped at 300 iterations; the other blocks keep [ipopt]'s cap."""
+    from uavcvx import profiles
+    from uavcvx.blocks import nonconvex
+
+    sc = uavcvx.Scenario.random(6, 2, 20.0, side=2000.0, rng=1)
+
+    def first_full(sol):
+        pol = [h for h in sol.history if h.get("phase") == "polish"]
+        return pol[0]["blocks"]["joint"]["attempts"][0]
+
+    cap = profiles.profile("ipopt")["max_iter"]
+    assert profiles.profile("ipopt_full")["max_iter"] > cap
+    blk = nonconvex.NonconvexFullBlock(sc, "min")
+    assert blk.ipopt_profile == "ipopt_full" and nonconvex.NonconvexJointBlock.ipopt_profile is None
+    sol = uavcvx.solve(sc, "hybrid", init="circle", max_iter=40, polish_rounds=1)
+    att = first_full(sol)
+    assert att["block"] == "full" and att["status"] == "optimal" and att["iterations"] > cap
+    assert uavcvx.check(sc, sol).ok
+    monkeypatch.setitem(profiles._load(), "ipopt_full", {"max_iter": cap})
+    short = uavcvx.solve(sc, "hybrid", init="circle", max_iter=40, polish_rounds=1)
+    assert first_full(short)["status"] == "iteration_limit" and first_full(short)["iterations"] == cap
+    assert sol.objective > short.objective
+
+
 @pytest.mark.parametrize("bad", [-1e-3, float("nan"), float("inf"), "1e-3", True])
 def test_bcd_tol_is_validated(bad):
     sc = uavcvx.Scenario.random(3, 1, 4.0, side=500.0, rng=0)

@@ -36,7 +36,12 @@ DEFAULT_PROFILES = {
                      "initial_barrier_parameter": 1e-4, "initial_barrier_tolerance": 1e-4},
     "ipopt": {"tol": 1e-7, "acceptable_tol": 1e-5, "max_iter": 300, "mu_init": 1e-4,
               "bound_push": 1e-8, "bound_frac": 1e-8, "max_wall_time": 120.0},
+    # the full polish (schedule, trajectory and power in one NLP): over [ipopt], a higher cap
+    "ipopt_full": {"max_iter": 3000},
 }
+
+#: Tables that override another: the settings they may hold are their base's.
+_BASES = {"ipopt_full": "ipopt"}
 
 #: The setting that bounds each backend's time [s]; the BCD driver lowers it to what is left of
 #: ``solve(time_limit=...)``. IPOPT's ``max_wall_time`` is fixed when its model is compiled, so
@@ -58,10 +63,12 @@ def profiles_path() -> Path | None:
 
 
 def _known(table):
-    """The settings a table may hold: its built-in keys (a ``*_relaxed`` table: its base's too)."""
+    """The settings a table may hold: its built-in keys (a ``*_relaxed`` table or one in
+    :data:`_BASES`: its base's too)."""
     keys = dict(DEFAULT_PROFILES.get(table, {}))
-    if table.endswith("_relaxed"):
-        keys = {**DEFAULT_PROFILES.get(table[: -len("_relaxed")], {}), **keys}
+    base = _BASES.get(table, table[: -len("_relaxed")] if table.endswith("_relaxed") else None)
+    if base is not None:
+        keys = {**DEFAULT_PROFILES.get(base, {}), **keys}
     return keys
 
 

@@ -429,6 +429,8 @@ class _NonconvexBlock:
     #: steps from the region they are given, and a restart with a smaller one repeats much the
     #: same run; a failing call falls back to the other NLP solver instead
     shrink_retries = 0
+    #: a profile table whose IPOPT settings go over ``[ipopt]`` for this block (None: none)
+    ipopt_profile = None
 
     def __init__(self, scenario, objective="min", nlp_solver=DEFAULT_NLP_SOLVER, ipopt_derivatives="ad"):
         self.scenario = scenario
@@ -451,11 +453,12 @@ class _NonconvexBlock:
 
         options = dict(options or {})
         wall = options.pop("max_wall_time", None)  # a per-call limit: no new model needed
+        own = profile(self.ipopt_profile) if self.ipopt_profile else {}
         if options:  # a one-off model with other settings; the cached one stays as it is
-            model = IpoptModel(prob, options, derivatives=self.ipopt_derivatives)
+            model = IpoptModel(prob, {**own, **options}, derivatives=self.ipopt_derivatives)
         else:
             if self._ipopt is None:
-                self._ipopt = IpoptModel(prob, derivatives=self.ipopt_derivatives)
+                self._ipopt = IpoptModel(prob, own or None, derivatives=self.ipopt_derivatives)
             model = self._ipopt
         if wall is not None:
             wall = max(float(wall) - (time.perf_counter() - started), 0.0)
@@ -571,6 +574,9 @@ class NonconvexFullBlock(_NonconvexBlock):
 
     block = "full"
     nlp_solvers = ("ipopt",)
+    #: ``[ipopt_full]`` over ``[ipopt]``: a higher iteration cap (from sca's end points the NLP
+    #: climbs far; see solvers/profiles.toml)
+    ipopt_profile = "ipopt_full"
 
     def __init__(self, scenario, objective="min", power=True):
         super().__init__(scenario, objective, "ipopt", "ad")
