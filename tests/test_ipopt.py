@@ -241,16 +241,18 @@ def test_analytic_callbacks_give_ipopt_the_automatic_derivatives(variables, obje
     ad = IpoptModel(prob, derivatives="ad")
     an = IpoptModel(prob, derivatives="analytic")
     z = prob.pack(eta=0.3) / ad.d
-    par = ad.parameters(prob)
+    # each model's own parameters (the automatic one holds the gains in place of a fixed trajectory)
+    par_ad, par_an = ad.parameters(prob), an.parameters(prob)
+    assert ad.gain_par is (variables == ("p",)) and not an.gain_par
     lam_g = np.random.default_rng(0).normal(size=ad.n_g)
     assert an.n_g == ad.n_g
     np.testing.assert_array_equal(an.lbg, ad.lbg)
     np.testing.assert_array_equal(an.ubg, ad.ubg)
-    for name, args in (("nlp_grad_f", (z, par)), ("nlp_jac_g", (z, par))):
-        for a, b in zip(ad.solver.get_function(name)(*args), an.solver.get_function(name)(*args)):
+    for name in ("nlp_grad_f", "nlp_jac_g"):
+        for a, b in zip(ad.solver.get_function(name)(z, par_ad), an.solver.get_function(name)(z, par_an)):
             np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-10, atol=1e-12)
-    h_ad = np.triu(np.array(ad.solver.get_function("nlp_hess_l")(z, par, 0.7, lam_g)))
-    h_an = np.triu(np.array(an.solver.get_function("nlp_hess_l")(z, par, 0.7, lam_g)))
+    h_ad = np.triu(np.array(ad.solver.get_function("nlp_hess_l")(z, par_ad, 0.7, lam_g)))
+    h_an = np.triu(np.array(an.solver.get_function("nlp_hess_l")(z, par_an, 0.7, lam_g)))
     if variables == ("q", "p"):
         cross = np.zeros_like(h_ad, dtype=bool)
         cross[:prob.nq, prob.nq:prob.nq + prob.np_] = True
@@ -510,8 +512,58 @@ def test_a_rejected_full_step_falls_back_to_the_joint_block(monkeypatch):
     pol = [h for h in sol.history if h.get("phase") == "polish"]
     assert pol
     tried = pol[0]["blocks"]["joint"]["attempts"]
-    assert [t["block"] for t in tried] == ["full", "joint"] and tried[0]["status"] == "error"
+    # the full model fails both ways (the full step, the same model with the schedule fixed),
+    # and the joint block's own model takes the step
+    assert [t["block"] for t in tried] == ["full", "joint", "joint"]
+    assert [t["status"] for t in tried[:2]] == ["error", "error"]
+    assert tried[1]["extras"].get("model") == "full" and "model" not in tried[2]["extras"]
     assert any("injected" in f["error"] for f in pol[0]["faults"])
     assert pol[0]["accepted"]["joint"] and pol[0]["blocks"]["joint"]["block"] == "joint"
     last_bcd = [h for h in sol.history if h.get("phase") != "polish"][-1]["objective"]
     assert sol.objective > last_bcd and uavcvx.check(sc, sol).ok
+
+
+@pytest.mark.parametrize("power", [True, False])
+def test_the_full_model_with_the_schedule_fixed_solves_the_joint_program(power):
+    """The full block's model with the schedule held (the polish's first fallback) solves the
+    joint trajectory-power program (the trajectory program without power variables): the same
+    optimum as the joint (trajectory) block's own model, and the schedule unchanged."""
+    from uavcvx.blocks import nonconvex
+
+    sc = uavcvx.Scenario.random(5, 2, 10.0, side=1000.0, rng=3)
+    sol = uavcvx.solve(sc, "sca", init="kmeans", max_iter=3)
+    q, p, a = sol.trajectory, sol.power, sol.schedule
+    view = nonconvex.NonconvexFullBlock(sc, "min", power=power).schedule_fixed()
+    own = (nonconvex.NonconvexJointBlock if power else nonconvex.NonconvexTrajectoryBlock)(sc, "min")
+    (qv, pv, av), rv = view.solve(q, p, a)
+    value, ro = own.solve(q, p, a)
+    qo, po = value if power else (value, p)
+    assert rv.block == ro.block == ("joint" if power else "trajectory") and rv.extras["model"] == "full"
+    assert rv.status == ro.status == "optimal"
+    assert np.array_equal(av, a)
+    if not power:
+        assert np.array_equal(pv, p)
+    assert rv.objective == pytest.approx(ro.objective, rel=1e-6)
+    assert rv.objective > sol.objective
+    assert uavcvx.check(sc, trajectory=qv, power=pv, schedule=av).ok
+
+
+def test_the_joint_block_is_tried_only_after_the_full_model_fails():
+    """In a polish round the joint block's own model (the last member of the chain) runs only
+    when the full model's attempts gave no usable point, never after a step that was feasible
+    and merely no better (the same program would be solved again)."""
+    seen = 0
+    for rng in range(4):
+        sc = uavcvx.Scenario.random(6, 2, 30.0, side=2000.0, rng=rng)
+        sol = uavcvx.solve(sc, "nonconvex", max_iter=30)
+        for h in sol.history:
+            if h.get("phase") != "polish":
+                continue
+            tried = h["blocks"]["joint"]["attempts"]
+            views = [i for i, t in enumerate(tried) if t["extras"].get("model") == "full"]
+            seen += bool(views)
+            for i in views:
+                infeasible = any(f["error"].startswith("infeasible by check") for f in h["faults"])
+                if tried[i]["found"] and i + 1 < len(tried) and not infeasible:
+                    pytest.fail(f"joint block tried after a usable view step: {tried}")
+    assert seen > 0  # the fallback was exercised

@@ -27,6 +27,11 @@ The eighteen nonconvex and hybrid pins moved when both came to end with the full
 IPOPT NLP over the schedule with the trajectory and the power, ``full_polish``, falling back to
 the joint trajectory-power block when its step is rejected): none fell; the max-min pins rose by
 0.5-16.3 %, the others by under 0.7 %. Each new value reproduced exactly on two runs.
+
+One pin (nonconvex, pf, M = 1) moved by +1.9e-9 relative when the full polish's fallback came
+to solve the same trajectory program on the full block's compiled model (the schedule held)
+instead of a model of its own: the same program, so the same optimum to round-off. It
+reproduced exactly on two runs.
 """
 import pytest
 
@@ -66,7 +71,7 @@ PINNED = {
     ('nonconvex', 'mean', 1): 2.491806564708998,
     ('nonconvex', 'mean', 2): 2.5684469329353083,
     ('nonconvex', 'mean', 3): 3.597633399848449,
-    ('nonconvex', 'pf', 1): 2.313679953446888,
+    ('nonconvex', 'pf', 1): 2.3136799578210576,
     ('nonconvex', 'pf', 2): 3.4108861776310726,
     ('nonconvex', 'pf', 3): 4.542630874303825,
     ('hybrid', 'min', 1): 1.7446657346157333,

@@ -417,7 +417,9 @@ class BCDDriver:
 
         Each round's block result is accepted only if feasible by :func:`uavcvx.check` and
         strictly better; with a chain, a round whose step from one block is rejected tries the
-        next (the full polish falls back so to the joint trajectory-power block). Each round is
+        next (the full polish falls back so to the joint trajectory-power block, first on the
+        full block's compiled model, then on its own if that gave no usable point: a member
+        wrapped in :class:`IfFailed` is tried only after a failure). Each round is
         recorded in the history with ``phase="polish"``. Stops after ``rounds`` rounds, or at
         the first round whose block steps are all rejected, whose schedule gains nothing, or
         that gained less than ``tol`` (relative) in all. The polish step is recorded under the
@@ -439,10 +441,15 @@ class BCDDriver:
             faults = []
             accepted = False
             attempts = []
+            failed = False  # whether the last block tried gave no usable point
             for blk in chain:
                 rem = self.remaining()
                 if attempts and (interrupt.requested() or (rem is not None and rem <= 0)):
                     break
+                if isinstance(blk, IfFailed):  # the same program again: only after a failure
+                    if not failed:
+                        break
+                    blk = blk.block
                 key = TIME_LIMIT_KEYS.get(getattr(blk, "own_backend", ""))
                 value, res = blk.solve(q, p, a, options=None if rem is None or not key else {key: max(rem, 0.01)})
                 attempts.append(res.to_dict())
@@ -453,10 +460,12 @@ class BCDDriver:
                     if rep.ok and new > cur:
                         q, p, a, cur, accepted = q_new, p_new, a_new, new, True
                         break
+                    failed = not rep.ok
                     faults.append({"block": "joint", "backend": res.backend, "status": res.status,
                                    "error": ("infeasible by check: " + rep.message) if not rep.ok
                                    else f"{res.block} step not better", "action": "kept previous"})
                 else:
+                    failed = True
                     faults.append({"block": "joint", "backend": res.backend, "status": res.status,
                                    "error": res.extras.get("error", ""), "action": "kept previous"})
             state.update(q=q, p=p, a=a, objective=cur)
@@ -824,8 +833,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         from .blocks.nonconvex import NonconvexFullBlock
 
         joint = power_control and scenario.n_uavs > 1
-        chain = [NonconvexFullBlock(scenario, objective, power=joint), _polish_block(scenario, objective, joint,
-                                                                                   nlp_solver, ipopt_derivatives)]
+        full_block = NonconvexFullBlock(scenario, objective, power=joint)
+        # a rejected full step falls back to the BCD's schedule: first on the full block's own
+        # compiled model (no build), then, should that fail too, on the joint block's own model
+        chain = [full_block, full_block.schedule_fixed(),
+                 IfFailed(_polish_block(scenario, objective, joint, nlp_solver, ipopt_derivatives))]
         q, p, a, history = driver.polish(chain, rounds=polish_rounds)
     elif method == "hybrid" and not interrupt.requested():
         blk = _polish_block(scenario, objective, power_control and scenario.n_uavs > 1, nlp_solver, ipopt_derivatives)
@@ -835,6 +847,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+class IfFailed:
+    """A member of a polish chain (:meth:`BCDDriver.polish`) tried only if the member before it
+    gave no usable point (none, or one infeasible by check), not when that point was merely no
+    better: ``block`` solves the same program on a model of its own."""
+
+    def __init__(self, block):
+        self.block = block
 
 
 def _polish_block(scenario, objective, joint, nlp_solver, ipopt_derivatives):

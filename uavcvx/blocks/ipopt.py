@@ -138,27 +138,49 @@ def _stop_check_class():
     return _StopCheck
 
 
-def _rates_sx(prob, x, par, sizes):
-    """``R_k`` [bps/Hz] of ``prob`` as a CasADi expression of the unscaled variables ``x`` and the
-    parameters ``par`` (schedule, fixed positions, fixed powers, rate scale), shape (K, 1)."""
+def _link_index(prob):
+    """The links' UAV, user and slot indices in the order (m, k, n), each shape (M*K*N,)."""
+    sc = prob.sc
+    mm, kk, nn = np.meshgrid(np.arange(sc.n_uavs), np.arange(sc.n_users), np.arange(sc.n_slots), indexing="ij")
+    return mm.ravel(), kk.ravel(), nn.ravel()
+
+
+def _gains_sx(prob, qv):
+    """The links' received SNR per unit power, ``snr_scale * gain`` [1/W] in the order (m, k, n),
+    shape (M*K*N, 1), as a CasADi expression of the positions ``qv`` (M*N*dim, internal units,
+    row-major (M, N, dim))."""
     import casadi as ca
 
-    sc, iu = prob.sc, prob.iu
-    m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
-    dim = prob.dim
-    n_a, n_q, n_p = sizes
-    a = x[prob.nq + prob.np_:prob.nq + prob.np_ + prob.na] if prob.use_a else par[:n_a]
-    qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
-    pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
-    # link SNRs s_mkn in the order (m, k, n): positions (M, N, dim) are stored row-major
-    mm, kk, nn = np.meshgrid(np.arange(m), np.arange(k), np.arange(n), indexing="ij")
-    mm, kk, nn = mm.ravel(), kk.ravel(), nn.ravel()
-    base = (mm * n + nn) * dim
+    sc, iu, dim = prob.sc, prob.iu, prob.dim
+    mm, kk, nn = _link_index(prob)
+    base = (mm * sc.n_slots + nn) * dim
     xs, ys = qv[base.tolist()], qv[(base + 1).tolist()]
     w = iu.users
     u = (xs - ca.DM(w[kk, 0])) ** 2 + (ys - ca.DM(w[kk, 1])) ** 2          # [km^2]
     h = qv[(base + 2).tolist()] * LENGTH_SCALE if dim == 3 else iu.altitude  # [m]
-    g = iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
+    return iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
+
+
+def _rates_sx(prob, x, par, sizes, gain_par=False):
+    """``R_k`` [bps/Hz] of ``prob`` as a CasADi expression of the unscaled variables ``x`` and the
+    parameters ``par`` (schedule, fixed positions, fixed powers, rate scale), shape (K, 1).
+
+    ``gain_par``: the trajectory is fixed and ``par`` holds the links' gains
+    (:func:`_gains_sx` evaluated at it, M*K*N values) in place of the fixed positions, so the
+    expression (and its derivatives) has no channel part."""
+    import casadi as ca
+
+    sc = prob.sc
+    m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
+    n_a, n_q, n_p = sizes
+    a = x[prob.nq + prob.np_:prob.nq + prob.np_ + prob.na] if prob.use_a else par[:n_a]
+    pv = x[prob.nq:prob.nq + prob.np_] if prob.use_p else par[n_a + n_q:n_a + n_q + n_p]
+    if gain_par:
+        g = par[n_a:n_a + n_q]
+    else:
+        g = _gains_sx(prob, x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q])
+    # link SNRs s_mkn in the order (m, k, n): powers (M, N) are stored row-major
+    mm, kk, nn = _link_index(prob)
     s = pv[(mm * n + nn).tolist()] * g
     # D_kn = 1 + sum_m s_mkn; D_mkn without UAV m; rates per link in bps/Hz
     s_mat = ca.reshape(s, k * n, m)  # column j: UAV j's links over (k, n)
@@ -286,17 +308,26 @@ class IpoptModel:
         d = prob.variable_scale()
         z = ca.SX.sym("z", prob.size)
         x = z * ca.DM(d)
-        # parameters: schedule (M*K*N), fixed positions (M*N*dim), fixed powers (M*N), rate scale
-        n_a, n_q, n_p = m * k * n, m * n * dim, m * n
+        # parameters: schedule (M*K*N), fixed positions (M*N*dim), fixed powers (M*N), rate scale;
+        # with automatic derivatives and the trajectory fixed, the links' gains (M*K*N) in place
+        # of the positions: the power block's expression then has no channel part, and builds
+        # in a fraction of the time
+        self.gain_par = derivatives == "ad" and not prob.use_q
+        n_a, n_q, n_p = m * k * n, (m * k * n if self.gain_par else m * n * dim), m * n
         par = ca.SX.sym("par", n_a + n_q + n_p + 1)
         qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
+        if self.gain_par:
+            q_sym = ca.SX.sym("q", m * n * dim)
+            self._gains_fn = ca.Function("gains", [q_sym], [_gains_sx(prob, q_sym)])
         geo, lbg_geo, ubg_geo = _geometry(prob, qv)
         sch, lbg_sch, ubg_sch = _schedule_rows(prob, x)
+        #: the schedule's rows, the last ones of ``g`` (none without schedule variables)
+        self.n_schedule_rows = int(sum(len(b) for b in lbg_sch))
         geo, lbg_geo, ubg_geo = geo + sch, lbg_geo + lbg_sch, ubg_geo + ubg_sch
         self.sizes = (n_a, n_q, n_p)
         self.d = d
         if derivatives == "ad":
-            rates = _rates_sx(prob, x, par, self.sizes)
+            rates = _rates_sx(prob, x, par, self.sizes, self.gain_par)
             self.rates_fn = ca.Function("rates", [z, par], [rates])
             fobj, cons, lbg, ubg = _objective(prob, rates, x, par)
             gexpr = ca.vertcat(*(cons + geo)) if cons + geo else ca.SX(0, 1)
@@ -322,8 +353,10 @@ class IpoptModel:
         self.build_time = time.perf_counter() - t0
 
     def parameters(self, prob):
-        """The parameter vector of ``prob``: schedule, fixed positions and powers, rate scale."""
-        return np.concatenate([prob.a.ravel(), prob.q0.ravel(), prob.p0.ravel(),
+        """The parameter vector of ``prob``: schedule, fixed positions (or, with
+        :attr:`gain_par`, the links' gains at them) and powers, rate scale."""
+        fixed = np.asarray(self._gains_fn(prob.q0.ravel())).ravel() if self.gain_par else prob.q0.ravel()
+        return np.concatenate([prob.a.ravel(), fixed, prob.p0.ravel(),
                                [prob.rate_scale * SLACK_UNIT / CONSTRAINT_UNIT if prob.epi else 1.0]])
 
     def bounds(self, prob, z0, radius):
@@ -349,7 +382,7 @@ class IpoptModel:
         z0 = np.clip(z0, lo, hi)
         return lo, hi, z0
 
-    def solve(self, prob, radius=None, time_limit=None):
+    def solve(self, prob, radius=None, time_limit=None, fix_schedule=False):
         """Run IPOPT on ``prob`` from its current point; returns ``(x, info)``, ``x`` unscaled.
 
         ``radius`` bounds every scaled variable to within ``radius`` of the start (steps of the
@@ -357,15 +390,30 @@ class IpoptModel:
         ``time_limit`` [s] ends this call (status "time_limit") at the first IPOPT iteration
         after it; the profile's ``max_wall_time`` still applies. Ctrl-C ends it the same way
         (status "interrupted").
+
+        ``fix_schedule`` (a model with the schedule as a variable): the schedule is held at
+        ``prob``'s (its variables' bounds both set to it, which IPOPT takes out of the problem,
+        and the schedule's rows left unbounded), so the program solved is the joint
+        trajectory-power one (the trajectory one without power variables) on this compiled
+        model, with no model of its own to build.
         """
         x0 = prob.pack()
         if prob.epi:
             x0[-1] = prob.eta0
         z0 = x0 / self.d
         lo, hi, z0 = self.bounds(prob, z0, radius)
+        lbg, ubg = self.lbg, self.ubg
+        if fix_schedule:
+            if not prob.use_a:
+                raise ValueError("IpoptModel.solve: fix_schedule needs the schedule as a variable")
+            sl = slice(prob.nq + prob.np_, prob.nq + prob.np_ + prob.na)
+            lo[sl] = hi[sl] = z0[sl] = np.clip(z0[sl], 0.0, 1.0)
+            if self.n_schedule_rows:
+                lbg, ubg = lbg.copy(), ubg.copy()
+                lbg[-self.n_schedule_rows:], ubg[-self.n_schedule_rows:] = -np.inf, np.inf
         self._stop.why = None
         self._stop.deadline = np.inf if time_limit is None else time.perf_counter() + float(time_limit)
-        res = self.solver(x0=z0, p=self.parameters(prob), lbx=lo, ubx=hi, lbg=self.lbg, ubg=self.ubg)
+        res = self.solver(x0=z0, p=self.parameters(prob), lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
         st = self.solver.stats()
         raw = str(st.get("return_status", "unknown"))
         z = np.asarray(res["x"]).ravel()

@@ -444,7 +444,7 @@ class _NonconvexBlock:
         self.ipopt_derivatives = check_derivatives(ipopt_derivatives)
         self._ipopt = None  # the compiled IPOPT model, built at the first call
 
-    def _run_ipopt(self, prob, radius, options, started=None):
+    def _run_ipopt(self, prob, radius, options, started=None, fix_schedule=False):
         """IPOPT on ``prob``; a ``max_wall_time`` in ``options`` counts from ``started``
         (default: now), so building the model (CasADi, the first call of a run) is inside it."""
         from .ipopt import IpoptModel
@@ -462,7 +462,7 @@ class _NonconvexBlock:
             model = self._ipopt
         if wall is not None:
             wall = max(float(wall) - (time.perf_counter() - started), 0.0)
-        info = model.solve(prob, radius=radius, time_limit=wall)
+        info = model.solve(prob, radius=radius, time_limit=wall, fix_schedule=fix_schedule)
         x = info["x"]
         if prob.use_a:  # the full block: its schedule, clipped to the schedule's exact limits
             from .scheduling import clean_schedule
@@ -473,9 +473,12 @@ class _NonconvexBlock:
         q[:, -1] = q[:, 0]
         return prob.iu.q_out(q), np.clip(p, 0.0, 1.0) * self.scenario.p_max, info
 
-    def solve(self, trajectory, power, schedule, radius=None, backend=None, options=None):
+    def solve(self, trajectory, power, schedule, radius=None, backend=None, options=None, fix_schedule=False):
         """Solve the block's NLP from the current point with ``backend`` ("ipopt" or
         "trust-constr"; default: the block's own).
+
+        ``fix_schedule`` (the full block only): the schedule held at ``schedule``
+        (:meth:`IpoptModel.solve`); see :meth:`NonconvexFullBlock.schedule_fixed`.
 
         ``radius`` (m for the trajectory, fraction of p_max for the power) is, in the solver's
         scaled variables (steps of V_max delta_t for positions, units of P_max for powers),
@@ -500,7 +503,7 @@ class _NonconvexBlock:
 
         def run():
             if backend == "ipopt":
-                q, p, info = self._run_ipopt(prob, radius, options, started=t0)
+                q, p, info = self._run_ipopt(prob, radius, options, started=t0, fix_schedule=fix_schedule)
                 status = info["status"]
             else:
                 q, p, info = prob.solve(initial_radius=radius, **(less_time_spent(options, t0) or {}))
@@ -581,3 +584,35 @@ class NonconvexFullBlock(_NonconvexBlock):
     def __init__(self, scenario, objective="min", power=True):
         super().__init__(scenario, objective, "ipopt", "ad")
         self.variables = ("q", "p", "a") if power else ("q", "a")
+
+    def schedule_fixed(self):
+        """This block with the schedule held where it is: the joint trajectory-power block
+        (the trajectory block without power variables) solved on this block's compiled IPOPT
+        model (:class:`ScheduleFixedView`), so a polish round that falls back to it builds
+        no model of its own."""
+        return ScheduleFixedView(self)
+
+
+class ScheduleFixedView:
+    """The joint trajectory-power program (trajectory only when the full block has no power
+    variables) solved on a :class:`NonconvexFullBlock`'s compiled IPOPT model with the
+    schedule fixed: the same program as :class:`NonconvexJointBlock`'s (or
+    :class:`NonconvexTrajectoryBlock`'s) with CasADi's automatic derivatives, at the cost of
+    a solve only once the full block has been built. Its results are named "joint" (or
+    "trajectory") with ``extras["model"] = "full"``; its value is ``(trajectory, power,
+    schedule)``, the schedule unchanged."""
+
+    nlp_solvers = ("ipopt",)
+    own_backend = "ipopt"
+
+    def __init__(self, full):
+        self.full = full
+        self.block = "joint" if "p" in full.variables else "trajectory"
+
+    def solve(self, trajectory, power, schedule, radius=None, backend=None, options=None):
+        value, res = self.full.solve(trajectory, power, schedule, radius, backend, options, fix_schedule=True)
+        res.block = self.block
+        res.extras["model"] = "full"
+        if value is not None:
+            value = (value[0], value[1], schedule)
+        return value, res
