@@ -4,7 +4,7 @@ trust-constr (the analytic derivatives), on the same block problems.
 
     python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
                                 (rows are appended as they finish; a rerun skips those there)
-    python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3] [--skip "VARIANT,..."]
+    python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3] [--skip "VARIANT"]...
 
 ``--end-to-end``: whole solves side by side, per layout one after the other in one process
 (K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish) and ``nonconvex``
@@ -253,12 +253,17 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--end-to-end", action="store_true")
     ap.add_argument("--uavs", default="2,3")
-    ap.add_argument("--skip", default="", help="--end-to-end: variants left out, comma-separated names")
+    ap.add_argument("--skip", action="append", default=[],
+                    help="--end-to-end: a variant left out (repeatable; a name without a comma may also "
+                         "be given in a comma-separated list)")
     args = ap.parse_args(argv)
     if args.end_to_end:
         out = args.out or RESULTS / ("bench_nlp_end_to_end_quick.csv" if args.quick else "bench_nlp_end_to_end.csv")
-        skip = {x.strip() for x in args.skip.split(",") if x.strip()}
-        unknown = skip - {v[0] for v in E2E_VARIANTS}
+        names = {v[0] for v in E2E_VARIANTS}
+        skip = set()
+        for val in args.skip:
+            skip |= {val.strip()} if val.strip() in names else {x.strip() for x in val.split(",") if x.strip()}
+        unknown = skip - names
         if unknown:
             ap.error(f"--skip: unknown variants {sorted(unknown)}")
         end_to_end(1 if args.quick else args.layouts, [int(x) for x in args.uavs.split(",")], out, skip)
