@@ -651,7 +651,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         others fixed, which for the max-min objective need not be a stationary point of the
         whole problem. Default (None): on when the NLP solver is IPOPT and M K N is at most
         :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`. With hybrid it replaces the joint
-        trajectory-power polish. With a ``time_limit`` it starts only if
+        trajectory-power polish. IPOPT's settings for it: ``[ipopt_full]`` over ``[ipopt]``
+        (a higher iteration cap). A round whose full step is rejected takes the joint
+        trajectory-power step instead, on the full NLP's compiled model with the schedule held
+        (:meth:`~uavcvx.blocks.nonconvex.NonconvexFullBlock.schedule_fixed`), and on the joint
+        block's own model only if that gives no usable point. With a ``time_limit`` it starts only if
         :data:`FULL_POLISH_ROOM` of the limit is left.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
