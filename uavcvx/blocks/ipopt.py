@@ -315,7 +315,7 @@ class IpoptModel:
         self.gain_par = derivatives == "ad" and not prob.use_q
         n_a, n_q, n_p = m * k * n, (m * k * n if self.gain_par else m * n * dim), m * n
         par = ca.SX.sym("par", n_a + n_q + n_p + 1)
-        qv = x[:prob.nq] if prob.use_q else par[n_a:n_a + n_q]
+        qv = x[:prob.nq] if prob.use_q else None  # the geometric rows exist only with positions
         if self.gain_par:
             q_sym = ca.SX.sym("q", m * n * dim)
             self._gains_fn = ca.Function("gains", [q_sym], [_gains_sx(prob, q_sym)])
