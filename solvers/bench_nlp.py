@@ -1,14 +1,17 @@
-"""The non-convex blocks' NLP solvers side by side: IPOPT (CasADi, automatic derivatives), IPOPT
-with the project's analytic rate derivatives as CasADi callbacks (``ipopt-analytic``), and SciPy
-trust-constr (the analytic derivatives), on the same block problems.
+"""The non-convex blocks' NLP solvers side by side: IPOPT (CasADi, slot-wise automatic
+derivatives, the default), IPOPT with CasADi's derivatives of the whole expression
+(``ipopt-whole``), IPOPT with the project's analytic rate derivatives as CasADi callbacks
+(``ipopt-analytic``), and SciPy trust-constr (the analytic derivatives), on the same block problems.
 
-    python -m solvers.bench_nlp [--quick] [--layouts 5] [--out solvers/results/bench_nlp.csv]
+    python -m solvers.bench_nlp [--quick] [--layouts 5] [--solvers ipopt,ipopt-whole,...]
+                                [--out solvers/results/bench_nlp.csv]
                                 (rows are appended as they finish; a rerun skips those there)
     python -m solvers.bench_nlp --end-to-end [--layouts 10] [--uavs 2,3] [--skip "VARIANT"]...
 
 ``--end-to-end``: whole solves side by side, per layout one after the other in one process
-(K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish) and ``nonconvex``
-(trust-constr) from the K-means + GA tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
+(K = 6, T = 90 s): ``nonconvex`` (IPOPT, with and without the full polish, and with the
+derivatives of the whole NLP expression, ``ipopt_derivatives="ad-whole"``, in place of the
+slot-wise default) and ``nonconvex`` (trust-constr) from the K-means + GA tour, ``sca`` from the same tour, and ``sca`` with its default start (the portfolio), each at
 most 60 iterations; time, iterations and objective (``results/bench_nlp_end_to_end.csv``). Also
 nonconvex and hybrid (from the portfolio) with the hand-off, their BCD stopped at ten times
 ``tol`` before the full polish (``bcd_tol=1e-3``). Rows are appended as they finish; a rerun
@@ -45,9 +48,11 @@ GRID = [(2, 6, 180), (3, 6, 180), (3, 10, 400)]
 QUICK_GRID = [(2, 4, 40)]
 FIELDS = ["M", "K", "N", "layout", "block", "solver", "build_s", "solve_s", "iterations", "status",
           "objective_start", "objective", "ad_eval_s", "analytic_eval_s"]
-#: IPOPT with CasADi's automatic derivatives, IPOPT with the analytic ones as callbacks
-#: (``ipopt_derivatives="analytic"``), and trust-constr
-SOLVERS = ("ipopt", "ipopt-analytic", "trust-constr")
+#: IPOPT with CasADi's slot-wise automatic derivatives (the default), with CasADi's derivatives
+#: of the whole expression (``ipopt_derivatives="ad-whole"``), with the analytic ones as callbacks
+#: (``ipopt_derivatives="analytic"``), and trust-constr: name -> (nlp_solver, ipopt_derivatives)
+SOLVERS = {"ipopt": ("ipopt", "ad"), "ipopt-whole": ("ipopt", "ad-whole"),
+           "ipopt-analytic": ("ipopt", "analytic"), "trust-constr": ("trust-constr", "ad")}
 BLOCKS = (("trajectory", NonconvexTrajectoryBlock, ("q",)), ("power", NonconvexPowerBlock, ("p",)),
           ("joint", NonconvexJointBlock, ("q", "p")))
 
@@ -100,16 +105,16 @@ def _read(out):
     return rows
 
 
-def run(grid, layouts, out):
-    """Solve every block problem with every solver; each row is appended to ``out`` as it
-    finishes, and a rerun skips the rows already there (a layout whose rows are all there is
-    not even started)."""
+def run(grid, layouts, out, solvers=tuple(SOLVERS)):
+    """Solve every block problem with every solver in ``solvers``; each row is appended to
+    ``out`` as it finishes, and a rerun skips the rows already there (a layout whose rows are
+    all there is not even started)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     rows = _read(out)
     done = {_key(r) for r in rows}
     for (m, k, n) in grid:
         for lay in range(layouts):
-            todo = [(name, cls, variables, solver) for name, cls, variables in BLOCKS for solver in SOLVERS
+            todo = [(name, cls, variables, solver) for name, cls, variables in BLOCKS for solver in solvers
                     if not (m == 1 and name != "trajectory") and (m, k, n, lay, name, solver) not in done]
             if not todo:
                 continue
@@ -121,8 +126,8 @@ def run(grid, layouts, out):
                 if name not in evals:
                     evals[name] = _eval_times(sc, q, p, a, variables)
                 ad, analytic = evals[name]
-                nlp, _, der = solver.partition("-analytic")
-                blk = cls(sc, "min", nlp, ipopt_derivatives="analytic" if solver != nlp else "ad")
+                nlp, der = SOLVERS[solver]
+                blk = cls(sc, "min", nlp, ipopt_derivatives=der)
                 t0 = time.perf_counter()
                 value, res = blk.solve(q, p, a)
                 total = time.perf_counter() - t0
@@ -161,6 +166,8 @@ def report(rows):
           "| IPOPT higher / lower / tie | IPOPT solved | AD / analytic eval |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for key, rs in g.items():
+        if not any(r["solver"] == "trust-constr" for r in rs):
+            continue
         ip, tc, ti, tt, hi, lo = _pair(rs, "ipopt", "trust-constr")
         ok = sum(r["status"] in ("optimal", "inaccurate") for r in ip)
         ev = np.median([r["ad_eval_s"] / r["analytic_eval_s"] for r in ip])
@@ -179,10 +186,24 @@ def report(rows):
               f"| {np.median([r['build_s'] for r in ad]):.2f} | {np.median([r['build_s'] for r in an]):.2f} "
               f"| {np.median([r['iterations'] for r in ad]):.0f} | {np.median([r['iterations'] for r in an]):.0f} "
               f"| {hi} / {lo} / {len(an) - hi - lo} |")
+    print("\n| M | K | N | block | calls | slot-wise build [s] | whole build [s] | build whole / slot-wise "
+          "| slot-wise solve [s] | whole solve [s] | solve whole / slot-wise | same iterations | slot-wise higher / lower / tie |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for key, rs in g.items():
+        if not any(r["solver"] == "ipopt-whole" for r in rs):
+            continue
+        sl, wh, ts, tw, hi, lo = _pair(rs, "ipopt", "ipopt-whole")
+        same = sum(a["iterations"] == b["iterations"] for a, b in zip(sl, wh))
+        print(f"| {key[0]} | {key[1]} | {key[2]} | {key[3]} | {len(sl)} "
+              f"| {np.median([r['build_s'] for r in sl]):.3f} | {np.median([r['build_s'] for r in wh]):.3f} "
+              f"| {np.median([b['build_s'] / a['build_s'] for a, b in zip(sl, wh)]):.1f} | {ts:.3f} | {tw:.3f} "
+              f"| {np.median([b['solve_s'] / a['solve_s'] for a, b in zip(sl, wh)]):.2f} | {same}/{len(sl)} "
+              f"| {hi} / {lo} / {len(sl) - hi - lo} |")
 
 
 E2E_FIELDS = ["M", "layout", "variant", "objective", "time_s", "iterations", "sca_steps", "polish_rounds"]
 E2E_VARIANTS = (("nonconvex (ipopt)", "nonconvex", {"nlp_solver": "ipopt"}),
+                ("nonconvex (ipopt, ad-whole)", "nonconvex", {"nlp_solver": "ipopt", "ipopt_derivatives": "ad-whole"}),
                 ("nonconvex (ipopt, hand-off)", "nonconvex", {"nlp_solver": "ipopt", "bcd_tol": 1e-3}),
                 ("nonconvex (ipopt, no full polish)", "nonconvex", {"nlp_solver": "ipopt", "full_polish": False}),
                 ("nonconvex (trust-constr)", "nonconvex", {"nlp_solver": "trust-constr"}),
@@ -253,6 +274,8 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--end-to-end", action="store_true")
     ap.add_argument("--uavs", default="2,3")
+    ap.add_argument("--solvers", default=",".join(SOLVERS),
+                    help=f"block problems: the solvers to run, comma-separated (of {', '.join(SOLVERS)})")
     ap.add_argument("--skip", action="append", default=[],
                     help="--end-to-end: a variant left out (repeatable; a name without a comma may also "
                          "be given in a comma-separated list)")
@@ -271,7 +294,10 @@ def main(argv=None):
         return
     grid = QUICK_GRID if args.quick else GRID
     out = args.out or RESULTS / ("bench_nlp_quick.csv" if args.quick else "bench_nlp.csv")
-    rows = run(grid, 1 if args.quick else args.layouts, out)
+    solvers = tuple(x.strip() for x in args.solvers.split(",") if x.strip())
+    if set(solvers) - set(SOLVERS):
+        ap.error(f"--solvers: unknown {sorted(set(solvers) - set(SOLVERS))}")
+    rows = run(grid, 1 if args.quick else args.layouts, out, solvers)
     report(rows)
     print(f"wrote {out}")
 

@@ -265,6 +265,59 @@ def test_analytic_callbacks_give_ipopt_the_automatic_derivatives(variables, obje
     np.testing.assert_allclose(model_rates(an, prob, x), prob.rates(x), rtol=1e-12, atol=1e-14)
 
 
+VARIABLE_SETS = [("q",), ("p",), ("q", "p"), ("q", "p", "a")]
+
+
+SLOT_CASES = ([(v, o, s, 2) for v in VARIABLE_SETS for o in ("min", "mean", "pf") for s in ("free-space", "urban-3d")]
+              + [(v, "min", "free-space", m) for v in VARIABLE_SETS for m in (1, 3)])
+
+
+@pytest.mark.parametrize("variables,objective,setting,m", SLOT_CASES,
+                         ids=[f"{''.join(v)}-{o}-{s}-M{m}" for v, o, s, m in SLOT_CASES])
+def test_slot_wise_derivatives_equal_the_whole_expressions(variables, objective, setting, m):
+    """The slot-wise automatic derivatives ("ad": one slot differentiated, mapped over the
+    slots) equal CasADi's derivatives of the whole NLP expression ("ad-whole") at a random
+    point and random multipliers: objective gradient, constraint values and Jacobian, and the
+    Lagrangian Hessian's upper triangle, every block (the full one too), objective, channel and
+    fleet size; and the rates equal RateModel's."""
+    kw = {} if setting == "free-space" else {"altitude": (60.0, 400.0), "channel": "urban"}
+    sc, prob = _problem(variables, m=m, objective=objective, **kw)
+    slot = IpoptModel(prob, derivatives="ad")
+    whole = IpoptModel(prob, derivatives="ad-whole")
+    assert slot.gain_par is whole.gain_par is (variables == ("p",))
+    assert slot.n_g == whole.n_g
+    np.testing.assert_array_equal(slot.lbg, whole.lbg)
+    np.testing.assert_array_equal(slot.ubg, whole.ubg)
+    rng = np.random.default_rng(m)
+    z = prob.pack(eta=0.3) / slot.d * (1 + 1e-2 * rng.normal(size=prob.size))
+    par = slot.parameters(prob)
+    np.testing.assert_array_equal(par, whole.parameters(prob))
+    lam_g = rng.normal(size=slot.n_g)
+    for name, args in (("nlp_grad_f", (z, par)), ("nlp_jac_g", (z, par)), ("nlp_hess_l", (z, par, 0.7, lam_g))):
+        a, b = slot.solver.get_function(name)(*args), whole.solver.get_function(name)(*args)
+        for u, v in zip(a if isinstance(a, (list, tuple)) else [a], b if isinstance(b, (list, tuple)) else [b]):
+            u, v = np.array(u), np.array(v)
+            if name == "nlp_hess_l":
+                u, v = np.triu(u), np.triu(v)
+            assert u.shape == v.shape
+            np.testing.assert_allclose(u, v, rtol=1e-11, atol=1e-12 * max(1.0, np.max(np.abs(v), initial=0.0)))
+    x = prob.pack(eta=0.3)
+    np.testing.assert_allclose(model_rates(slot, prob, x), prob.rates(x), rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("variables", [("q",), ("p",)])
+def test_slot_wise_derivatives_reach_the_whole_expressions_ipopt_solution(variables):
+    """Same derivatives, so IPOPT takes the same steps: same status, iterations and point.
+    (On long runs, as the full block's 170 iterations from a random point, round-off can take
+    the two to different local optima; the derivatives themselves are compared above.)"""
+    sc, prob = _problem(variables)
+    out = [IpoptModel(prob, derivatives=d).solve(prob, radius=None if "a" in variables else 2.0)
+           for d in ("ad", "ad-whole")]
+    assert out[0]["raw_status"] == out[1]["raw_status"] == "Solve_Succeeded"
+    assert out[0]["nit"] == out[1]["nit"]
+    np.testing.assert_allclose(out[0]["x"], out[1]["x"], rtol=1e-7, atol=1e-9)
+
+
 def test_analytic_callbacks_reach_the_same_ipopt_solution_on_the_power_block():
     """With exact Hessians both ways, IPOPT takes the same steps: same status, iterations and
     point (power block, max-min)."""
@@ -314,15 +367,28 @@ def test_nonconvex_with_analytic_derivatives_follows_the_automatic_run(m):
         uavcvx.solve(sc, "nonconvex", max_iter=1, ipopt_derivatives="symbolic")
 
 
-def test_ipopt_derivatives_default_is_analytic_only_under_a_time_limit():
-    """The default derivatives: CasADi's automatic ones, or under a time limit the analytic
-    ones (their model build is the cheap one); an explicit choice holds either way."""
+def test_ipopt_derivatives_default_is_slot_wise_with_or_without_a_time_limit():
+    """The default derivatives are the slot-wise automatic ones, under a time limit too (their
+    model build is as short as the analytic one's); an explicit choice holds either way, and
+    the whole-expression form runs the same BCD blocks."""
     sc = uavcvx.Scenario.random(4, 2, 10.0, side=1000.0, rng=1)
-    assert uavcvx.solve(sc, "nonconvex", max_iter=1).options["ipopt_derivatives"] == "ad"
+    free = uavcvx.solve(sc, "nonconvex", max_iter=2)
+    assert free.options["ipopt_derivatives"] == "ad"
     timed = uavcvx.solve(sc, "nonconvex", max_iter=1, time_limit=600.0)
-    assert timed.options["ipopt_derivatives"] == "analytic" and uavcvx.check(sc, timed).ok
-    forced = uavcvx.solve(sc, "nonconvex", max_iter=1, time_limit=600.0, ipopt_derivatives="ad")
-    assert forced.options["ipopt_derivatives"] == "ad"
+    assert timed.options["ipopt_derivatives"] == "ad" and uavcvx.check(sc, timed).ok
+    for name in ("analytic", "ad-whole"):
+        forced = uavcvx.solve(sc, "nonconvex", max_iter=2, time_limit=600.0, ipopt_derivatives=name)
+        assert forced.options["ipopt_derivatives"] == name and uavcvx.check(sc, forced).ok
+    # the BCD's first iteration takes the same steps both ways; later long IPOPT runs (here the
+    # second power block's 120-140 iterations) can part by round-off to nearby stationary points
+    runs = [uavcvx.solve(sc, "nonconvex", max_iter=2, full_polish=False, ipopt_derivatives=name)
+            for name in ("ad", "ad-whole")]
+    first = [{b: r.get("attempts", [r])[0]["objective"] for b, r in sol.history[1]["blocks"].items()}
+             for sol in runs]
+    assert first[0].keys() == first[1].keys() == {"schedule", "trajectory", "power"}
+    for b in first[0]:
+        assert first[1][b] == pytest.approx(first[0][b], rel=1e-9)
+    assert runs[1].objective == pytest.approx(runs[0].objective, rel=1e-3)
 
 
 def test_ipopt_iterate_at_its_iteration_limit_is_returned_feasible():

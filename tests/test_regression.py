@@ -32,6 +32,13 @@ One pin (nonconvex, pf, M = 1) moved by +1.9e-9 relative when the full polish's 
 to solve the same trajectory program on the full block's compiled model (the schedule held)
 instead of a model of its own: the same program, so the same optimum to round-off. It
 reproduced exactly on two runs.
+
+Four pf pins (nonconvex and hybrid, M = 1, 2) moved by at most 5.3e-8 relative when IPOPT's
+derivatives came to be built slot by slot (``ipopt_derivatives="ad"``,
+:mod:`uavcvx.blocks.ipopt_derivatives`): the same derivatives to round-off (1e-15 relative), but
+IPOPT's last iterations on the log objective differ by round-off. With
+``ipopt_derivatives="ad-whole"`` (the whole-expression form, the previous default) all four old
+values reproduce exactly; the new ones reproduced exactly on two runs.
 """
 import pytest
 
@@ -71,8 +78,8 @@ PINNED = {
     ('nonconvex', 'mean', 1): 2.491806564708998,
     ('nonconvex', 'mean', 2): 2.5684469329353083,
     ('nonconvex', 'mean', 3): 3.597633399848449,
-    ('nonconvex', 'pf', 1): 2.3136799578210576,
-    ('nonconvex', 'pf', 2): 3.4108861776310726,
+    ('nonconvex', 'pf', 1): 2.313680047180075,
+    ('nonconvex', 'pf', 2): 3.4108863018996973,
     ('nonconvex', 'pf', 3): 4.542630874303825,
     ('hybrid', 'min', 1): 1.7446657346157333,
     ('hybrid', 'min', 2): 2.295257987869883,
@@ -80,8 +87,8 @@ PINNED = {
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446932958077,
     ('hybrid', 'mean', 3): 3.597633367561592,
-    ('hybrid', 'pf', 1): 2.313679962319147,
-    ('hybrid', 'pf', 2): 3.4108863015535222,
+    ('hybrid', 'pf', 1): 2.313679958905008,
+    ('hybrid', 'pf', 2): 3.41088618170682,
     ('hybrid', 'pf', 3): 4.538765906480952,
 }
 

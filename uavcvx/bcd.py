@@ -635,14 +635,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
-    ipopt_derivatives : {"ad", "analytic"}, optional
-        Where IPOPT's rate derivatives come from: CasADi's automatic differentiation ("ad") or
-        the package's analytic ones as CasADi callbacks ("analytic",
-        :mod:`uavcvx.blocks.ipopt_analytic`; the same steps in the trajectory and power blocks,
-        the joint block's Hessian without the position-power cross terms). The analytic model
-        builds 10-90 times faster and solves 1.1-2 times slower (``solvers/README.md``).
-        Default: "ad", or "analytic" when a ``time_limit`` is given, since the model build is
-        the one phase the limit cannot cut short.
+    ipopt_derivatives : {"ad", "ad-whole", "analytic"}, optional
+        Where IPOPT's rate derivatives come from: CasADi's automatic differentiation of one
+        slot's rate contribution, mapped over the slots ("ad", the default,
+        :mod:`uavcvx.blocks.ipopt_derivatives`), CasADi's automatic differentiation of the
+        whole NLP expression ("ad-whole": the same derivatives to round-off, 5-15 times slower
+        to build, and far slower for pf, whose Hessian is dense), or the package's analytic
+        ones as CasADi callbacks ("analytic", :mod:`uavcvx.blocks.ipopt_analytic`; the same
+        steps in the trajectory and power blocks, the joint block's Hessian without the
+        position-power cross terms; 1.1-2 times slower per IPOPT iteration). See
+        ``solvers/README.md``.
     full_polish : bool, optional
         nonconvex and hybrid: end with the full polish, one IPOPT NLP over the schedule with
         the trajectory (and the power, with power control) from the BCD's end point
@@ -716,9 +718,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
     from .blocks.ipopt import check_derivatives
 
-    if ipopt_derivatives is None:
-        ipopt_derivatives = "ad" if time_limit is None else "analytic"
-    check_derivatives(ipopt_derivatives)
+    ipopt_derivatives = check_derivatives("ad" if ipopt_derivatives is None else ipopt_derivatives)
     from .sizing import check_size
 
     n_starts = 1
@@ -837,7 +837,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         from .blocks.nonconvex import NonconvexFullBlock
 
         joint = power_control and scenario.n_uavs > 1
-        full_block = NonconvexFullBlock(scenario, objective, power=joint)
+        full_block = NonconvexFullBlock(scenario, objective, power=joint, ipopt_derivatives=ipopt_derivatives)
         # a rejected full step falls back to the BCD's schedule: first on the full block's own
         # compiled model (no build), then, should that fail too, on the joint block's own model
         chain = [full_block, full_block.schedule_fixed(),

@@ -48,9 +48,9 @@ def _parser():
                    help="nonconvex, hybrid: end with one IPOPT NLP over schedule, trajectory and power "
                         "(auto: with IPOPT, up to M K N = 20000 links)")
     s.add_argument("--ipopt-derivatives", default=None, choices=DERIVATIVES,
-                   help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation) or analytic (the "
-                        "package's, as callbacks: a 10-90x cheaper model build); default ad, or analytic "
-                        "with --time-limit")
+                   help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation of one slot, "
+                        "mapped over the slots; default), ad-whole (of the whole NLP expression: slower "
+                        "to build) or analytic (the package's, as NumPy callbacks)")
     s.add_argument("--max-iter", type=int, default=60)
     s.add_argument("--tol", type=float, default=1e-4)
     s.add_argument("--bcd-tol", type=float, default=None,

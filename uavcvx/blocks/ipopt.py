@@ -2,9 +2,13 @@
 
 The program is that of :class:`uavcvx.blocks.nonconvex.NonconvexProblem` (same variables and
 variable scaling, the same constraints in the same order), with the constraints at their
-natural size (:data:`CONSTRAINT_UNIT`), written as a CasADi ``SX`` expression so
+natural size (:data:`CONSTRAINT_UNIT`), written with CasADi ``SX`` expressions so
 that CasADi's automatic differentiation gives IPOPT exact sparse first and second derivatives,
-including the trajectory-power cross terms of the joint block.
+including the trajectory-power cross terms of the joint block. By default
+(``derivatives="ad"``) CasADi differentiates one slot's rate contribution and maps it over the
+slots (:mod:`uavcvx.blocks.ipopt_derivatives`); ``"ad-whole"`` differentiates the whole NLP
+expression (the same derivatives to round-off; the reference form, 5-15 times slower to build,
+far slower for pf); ``"analytic"`` takes the package's own (:mod:`uavcvx.blocks.ipopt_analytic`).
 
 The channel gain is the scenario's own :meth:`uavcvx.channels.Channel.gain`, evaluated on CasADi
 symbols (its NumPy calls dispatch to CasADi), so no formula is written twice.
@@ -49,13 +53,17 @@ from ..profiles import profile
 from .nonconvex import NLP_MARGIN, SLACK_UNIT, stop_reason
 from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
+from .ipopt_derivatives import link_gains_sx, link_rates_sx
 
 __all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT", "DERIVATIVES",
            "check_derivatives"]
 
 #: Where the IPOPT model's rate derivatives come from (:class:`IpoptModel`'s ``derivatives``):
-#: CasADi's automatic differentiation, or the analytic ones as NumPy callbacks.
-DERIVATIVES = ("ad", "analytic")
+#: CasADi's automatic differentiation of one slot's rate contribution, mapped over the slots
+#: ("ad", :mod:`uavcvx.blocks.ipopt_derivatives`); CasADi's automatic differentiation of the
+#: whole NLP expression ("ad-whole", the reference form: same derivatives, slower to build);
+#: or the analytic ones as NumPy callbacks ("analytic").
+DERIVATIVES = ("ad", "ad-whole", "analytic")
 
 
 def check_derivatives(value, name="ipopt_derivatives"):
@@ -149,16 +157,11 @@ def _gains_sx(prob, qv):
     """The links' received SNR per unit power, ``snr_scale * gain`` [1/W] in the order (m, k, n),
     shape (M*K*N, 1), as a CasADi expression of the positions ``qv`` (M*N*dim, internal units,
     row-major (M, N, dim))."""
-    import casadi as ca
-
     sc, iu, dim = prob.sc, prob.iu, prob.dim
     mm, kk, nn = _link_index(prob)
     base = (mm * sc.n_slots + nn) * dim
-    xs, ys = qv[base.tolist()], qv[(base + 1).tolist()]
-    w = iu.users
-    u = (xs - ca.DM(w[kk, 0])) ** 2 + (ys - ca.DM(w[kk, 1])) ** 2          # [km^2]
     h = qv[(base + 2).tolist()] * LENGTH_SCALE if dim == 3 else iu.altitude  # [m]
-    return iu.snr_scale * sc.channel.gain(h, u * LENGTH_SCALE**2)
+    return link_gains_sx(prob, qv[base.tolist()], qv[(base + 1).tolist()], h, kk)
 
 
 def _rates_sx(prob, x, par, sizes, gain_par=False):
@@ -183,9 +186,7 @@ def _rates_sx(prob, x, par, sizes, gain_par=False):
     mm, kk, nn = _link_index(prob)
     s = pv[(mm * n + nn).tolist()] * g
     # D_kn = 1 + sum_m s_mkn; D_mkn without UAV m; rates per link in bps/Hz
-    s_mat = ca.reshape(s, k * n, m)  # column j: UAV j's links over (k, n)
-    total = 1.0 + ca.sum2(s_mat)
-    r = ca.vertcat(*[(ca.log(total) - ca.log(total - s_mat[:, j])) for j in range(m)]) / np.log(2.0)
+    r = link_rates_sx(ca.reshape(s, k * n, m))  # column j: UAV j's links over (k, n)
     # R_k = (1/N) sum_{m,n} a_mkn r_mkn
     pick = sp.csr_matrix((np.ones(m * k * n), (kk, np.arange(m * k * n))), shape=(k, m * k * n))
     return ca.mtimes(ca.DM(pick), a * r) / n
@@ -301,8 +302,8 @@ class IpoptModel:
         sc, iu = prob.sc, prob.iu
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
         dim = prob.dim
-        if prob.use_a and derivatives != "ad":
-            raise ValueError("IpoptModel: the schedule as a variable needs derivatives='ad'")
+        if prob.use_a and derivatives == "analytic":
+            raise ValueError("IpoptModel: the schedule as a variable needs automatic derivatives")
         self.structure = (prob.use_q, prob.use_p, prob.epi, dim, prob.use_a)
         self.derivatives = derivatives
         d = prob.variable_scale()
@@ -312,7 +313,7 @@ class IpoptModel:
         # with automatic derivatives and the trajectory fixed, the links' gains (M*K*N) in place
         # of the positions: the power block's expression then has no channel part, and builds
         # in a fraction of the time
-        self.gain_par = derivatives == "ad" and not prob.use_q
+        self.gain_par = derivatives != "analytic" and not prob.use_q
         n_a, n_q, n_p = m * k * n, (m * k * n if self.gain_par else m * n * dim), m * n
         par = ca.SX.sym("par", n_a + n_q + n_p + 1)
         qv = x[:prob.nq] if prob.use_q else None  # the geometric rows exist only with positions
@@ -327,6 +328,12 @@ class IpoptModel:
         self.sizes = (n_a, n_q, n_p)
         self.d = d
         if derivatives == "ad":
+            from .ipopt_derivatives import slot_nlp
+
+            nlp, extra, self.rates_fn, lbg, ubg, self._callbacks = slot_nlp(
+                prob, d, self.sizes, z, par, geo, self.gain_par)
+            gexpr = nlp["g"]
+        elif derivatives == "ad-whole":
             rates = _rates_sx(prob, x, par, self.sizes, self.gain_par)
             self.rates_fn = ca.Function("rates", [z, par], [rates])
             fobj, cons, lbg, ubg = _objective(prob, rates, x, par)

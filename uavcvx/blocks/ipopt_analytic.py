@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..derivatives import RateModel
+from .ipopt_derivatives import assemble_nlp
 
 __all__ = ["analytic_nlp"]
 
@@ -187,63 +188,16 @@ def analytic_nlp(prob, d, sizes, z_sx, par_sx, geo):
     j_cb = callback("uavcvx_rate_jac", [vec(nz), vec(npar)], [ca.Sparsity.dense(k, v)], ev.jacobian)
     h_cb = callback("uavcvx_rate_hess", [vec(nz), vec(npar), vec(k)], [ev.hess_sparsity], ev.hessian)
 
-    geo_g = ca.vertcat(*geo) if geo else ca.SX(0, 1)
-    lam_geo = ca.SX.sym("lam_geo", int(geo_g.shape[0]))
-    geo_fn = ca.Function("geo", [z_sx, par_sx], [geo_g])
-    geo_jac = ca.Function("geo_jac", [z_sx, par_sx], [ca.jacobian(geo_g, z_sx)])
-    geo_hess = ca.Function("geo_hess", [z_sx, par_sx, lam_geo],
-                           [ca.triu(ca.hessian(ca.dot(lam_geo, geo_g), z_sx)[0])])
-
     z, par = ca.MX.sym("z", nz), ca.MX.sym("par", npar)
-    lam_f = ca.MX.sym("lam_f")
-    n_rate = k if prob.epi else 0
-    lam_g = ca.MX.sym("lam_g", n_rate + int(geo_g.shape[0]))
-    rates, jac = r_cb(z, par), j_cb(z, par)
-    obj = prob.objective
-    c = ca.DM(obj.scales(k))
-    lbg, ubg = [], []
+    rates = r_cb(z, par)
+    jac = ca.horzcat(j_cb(z, par), ca.MX(k, nz - v)) if nz > v else j_cb(z, par)
 
-    def pad(h):  # (V, V) -> (nz, nz): the epigraph variable enters nothing nonlinearly
+    def hess(w):  # (V, V) -> (nz, nz): the epigraph variable enters nothing nonlinearly
+        h = h_cb(z, par, w)
         return ca.diagcat(h, ca.MX(nz - v, nz - v)) if nz > v else h
 
-    if prob.epi:
-        eta, f_rate = z[nz - 1], par[npar - 1]
-        f = -eta
-        grad = ca.MX(ca.DM(np.r_[np.zeros(nz - 1), -1.0]))
-        g_rate = [f_rate * (rates - c * eta)]
-        j_rate = [ca.horzcat(f_rate * jac, -f_rate * c)]
-        h_obj = pad(f_rate * h_cb(z, par, lam_g[:k]))
-        lbg, ubg = [np.zeros(k)], [np.full(k, np.inf)]
-    elif obj.kind == "log":
-        f = -ca.sum1(ca.log(rates))
-        grad = _pad_vec(-ca.mtimes(jac.T, 1.0 / rates), nz)
-        curv = ca.triu(ca.mtimes(jac.T, ca.mtimes(ca.diag(1.0 / rates**2), jac)))
-        h_obj = pad(-lam_f * (h_cb(z, par, 1.0 / rates) - curv))
-        g_rate, j_rate = [], []
-    else:
-        f = -ca.dot(c, rates)
-        grad = _pad_vec(-ca.mtimes(jac.T, c), nz)
-        h_obj = pad(-lam_f * h_cb(z, par, c))
-        g_rate, j_rate = [], []
-    g = ca.vertcat(*(g_rate + [geo_fn(z, par)]))
-    jg = ca.vertcat(*(j_rate + [geo_jac(z, par)]))
-    hess = h_obj + geo_hess(z, par, lam_g[n_rate:])
-    options = {
-        "grad_f": ca.Function("grad_f", [z, par], [f, grad]),
-        "jac_g": ca.Function("jac_g", [z, par], [g, jg]),
-        "hess_lag": ca.Function("hess_lag", [z, par, lam_f, lam_g], [hess]),
-        "calc_lam_p": False,  # would differentiate the callbacks (in the parameters)
-        "calc_lam_x": False, "calc_f": False, "calc_g": False,
-    }
+    nlp, options, lbg, ubg = assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess)
     rates_fn = ca.Function("rates", [z, par], [rates])
     # the callbacks must outlive the functions that call them: the caller keeps ``keep``
     keep = (r_cb, full, j_cb, h_cb, ev)
-    return {"x": z, "p": par, "f": f, "g": g}, options, rates_fn, lbg, ubg, keep
-
-
-def _pad_vec(col, size):
-    """A column of the first ``len(col)`` entries of a length-``size`` vector, zeros after."""
-    import casadi as ca
-
-    extra = size - int(col.shape[0])
-    return ca.vertcat(col, ca.MX(extra, 1)) if extra else col
+    return nlp, options, rates_fn, lbg, ubg, keep

@@ -437,8 +437,9 @@ class _NonconvexBlock:
         self.objective = scenario.objective(objective)
         #: the driver passes this block its own solver (never the SCA backend)
         self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
-        #: IPOPT's rate derivatives: CasADi's automatic ones ("ad") or the analytic ones as
-        #: callbacks ("analytic"; :data:`uavcvx.blocks.ipopt.DERIVATIVES`)
+        #: IPOPT's rate derivatives: CasADi's automatic ones, slot-wise ("ad") or of the whole
+        #: expression ("ad-whole"), or the analytic ones as callbacks ("analytic";
+        #: :data:`uavcvx.blocks.ipopt.DERIVATIVES`)
         from .ipopt import check_derivatives  # (ipopt imports this module)
 
         self.ipopt_derivatives = check_derivatives(ipopt_derivatives)
@@ -572,7 +573,8 @@ class NonconvexFullBlock(_NonconvexBlock):
     and one NLP over all the variables from that point goes on. Its value is
     ``(trajectory [m], power [W], schedule (M, K, N))``, the schedule clipped to its limits
     (:func:`~uavcvx.blocks.scheduling.clean_schedule`). The derivatives are CasADi's automatic
-    ones, whatever the run's ``ipopt_derivatives`` (the analytic callbacks have no schedule part).
+    ones: slot-wise ("ad"), or of the whole expression when ``ipopt_derivatives="ad-whole"`` (the
+    analytic callbacks have no schedule part, so "analytic" gives "ad" here).
     """
 
     block = "full"
@@ -581,8 +583,8 @@ class NonconvexFullBlock(_NonconvexBlock):
     #: climbs far; see solvers/profiles.toml)
     ipopt_profile = "ipopt_full"
 
-    def __init__(self, scenario, objective="min", power=True):
-        super().__init__(scenario, objective, "ipopt", "ad")
+    def __init__(self, scenario, objective="min", power=True, ipopt_derivatives="ad"):
+        super().__init__(scenario, objective, "ipopt", "ad-whole" if ipopt_derivatives == "ad-whole" else "ad")
         self.variables = ("q", "p", "a") if power else ("q", "a")
 
     def schedule_fixed(self):
