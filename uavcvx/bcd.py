@@ -639,7 +639,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         Where IPOPT's rate derivatives come from: CasADi's automatic differentiation of one
         slot's rate contribution, mapped over the slots ("ad", the default,
         :mod:`uavcvx.blocks.ipopt_derivatives`), CasADi's automatic differentiation of the
-        whole NLP expression ("ad-whole": the same derivatives to round-off, 5-15 times slower
+        whole NLP expression ("ad-whole": the same derivatives to round-off, 8-26 times slower
         to build, and far slower for pf, whose Hessian is dense), or the package's analytic
         ones as CasADi callbacks ("analytic", :mod:`uavcvx.blocks.ipopt_analytic`; the same
         steps in the trajectory and power blocks, the joint block's Hessian without the

@@ -7,7 +7,7 @@ that CasADi's automatic differentiation gives IPOPT exact sparse first and secon
 including the trajectory-power cross terms of the joint block. By default
 (``derivatives="ad"``) CasADi differentiates one slot's rate contribution and maps it over the
 slots (:mod:`uavcvx.blocks.ipopt_derivatives`); ``"ad-whole"`` differentiates the whole NLP
-expression (the same derivatives to round-off; the reference form, 5-15 times slower to build,
+expression (the same derivatives to round-off; the reference form, 8-26 times slower to build,
 far slower for pf); ``"analytic"`` takes the package's own (:mod:`uavcvx.blocks.ipopt_analytic`).
 
 The channel gain is the scenario's own :meth:`uavcvx.channels.Channel.gain`, evaluated on CasADi
