@@ -285,12 +285,14 @@ class IpoptModel:
     ----------
     prob : NonconvexProblem, any problem of the structure (its data is not kept)
     options : dict, IPOPT settings (the ``[ipopt]`` profile by default)
-    derivatives : {"ad", "analytic"}
+    derivatives : {"ad", "ad-whole", "analytic"}
         Where IPOPT's derivatives of the rates come from (:data:`DERIVATIVES`): CasADi's
-        automatic differentiation of the rate expression ("ad", the default), or the project's
-        analytic rate Jacobian and Hessian (:class:`uavcvx.derivatives.RateModel`) evaluated in
-        NumPy as CasADi callbacks (:mod:`uavcvx.blocks.ipopt_analytic`). The speed, periodicity,
-        climb and collision constraints are differentiated by CasADi in both.
+        automatic differentiation of one slot's rate contribution, mapped over the slots ("ad",
+        the default; :func:`uavcvx.blocks.ipopt_derivatives.slot_nlp`), CasADi's automatic
+        differentiation of the whole rate expression ("ad-whole"), or the project's analytic
+        rate Jacobian and Hessian (:class:`uavcvx.derivatives.RateModel`) evaluated in NumPy as
+        CasADi callbacks (:mod:`uavcvx.blocks.ipopt_analytic`). The speed, periodicity, climb,
+        collision and schedule rows are differentiated by CasADi as a whole in all three.
     """
 
     def __init__(self, prob, options=None, derivatives="ad"):
