@@ -4,8 +4,8 @@
                                        [--cases "default sca,20x100x400 sca"]
 
 Cases: the default scenario (M = 3, K = 6, T = 90 s) with sca from the start portfolio,
-nonconvex with IPOPT (its default derivatives under a time limit, the analytic ones, and
-CasADi's automatic ones named explicitly) and with trust-constr, and hybrid; M = 5, K = 20,
+nonconvex with IPOPT (its default derivatives, the slot-wise automatic ones; the analytic ones,
+the slot-wise and the whole-expression automatic ones named explicitly) and with trust-constr, and hybrid; M = 5, K = 20,
 N = 400, M = 10, K = 50, N = 400 and M = 20, K = 100, N = 400 (T = 200 s, users in a 2 km square,
 seed 2027) with sca from the portfolio and from K-means + GA (at M = 20 the start's
 construction and first schedule LP alone take longer than the limits). Each limit is below the case's unlimited run time, so every
@@ -50,6 +50,8 @@ def cases(quick):
                                                  "ipopt_derivatives": "analytic"}, [2.0, 5.0]),
         ("default nonconvex ipopt ad", d, {"method": "nonconvex", "nlp_solver": "ipopt",
                                            "ipopt_derivatives": "ad"}, [2.0, 5.0]),
+        ("default nonconvex ipopt ad-whole", d, {"method": "nonconvex", "nlp_solver": "ipopt",
+                                                 "ipopt_derivatives": "ad-whole"}, [2.0, 5.0]),
         ("default nonconvex trust-constr", d, {"method": "nonconvex", "nlp_solver": "trust-constr"}, [5.0, 20.0]),
         ("default hybrid", d, {"method": "hybrid"}, [5.0, 10.0]),
         ("5x20x400 sca", mid, {"method": "sca"}, [10.0, 30.0]),
