@@ -301,7 +301,7 @@ class IpoptModel:
         check_derivatives(derivatives, "derivatives")
         _numpy_mode()
         t0 = time.perf_counter()
-        sc, iu = prob.sc, prob.iu
+        sc = prob.sc
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
         dim = prob.dim
         if prob.use_a and derivatives == "analytic":
