@@ -26,6 +26,47 @@ def test_sca_with_soc_bound_monotone_and_feasible(objective, m):
         uavcvx.solve(sc, "sca", objective, max_iter=1, trajectory_bound="log")
 
 
+@pytest.mark.parametrize("objective", ["min", "pf"])
+@pytest.mark.parametrize("m", [2, 3])
+def test_staged_bound_follows_soc_then_steps_with_exp(objective, m, tmp_path):
+    """trajectory_bound="soc-exp": the soc run's path up to the iteration where its stopping
+    rule fires, the switch recorded there, exp steps after it; monotone, feasible, never below
+    the soc run's answer."""
+    sc = small(n_users=4, n_uavs=m, period=10.0, seed=m)
+    kw = dict(init="kmeans", max_iter=40, tol=1e-3, window=2)
+    soc = uavcvx.solve(sc, "sca", objective, trajectory_bound="soc", **kw)
+    staged = uavcvx.solve(sc, "sca", objective, trajectory_bound="soc-exp", **kw)
+    assert soc.history[-1]["stopped"] == "converged"
+    stop = soc.iterations
+    switches = [h["iteration"] for h in staged.history if h.get("bound_switch")]
+    assert switches == [stop] and staged.history[stop]["bound_switch"] == "exp"
+    assert staged.history[stop]["stopped"] is None and staged.iterations >= stop + 2
+    np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
+                               [h["objective"] for h in soc.history], rtol=1e-9)
+    bounds = [h["blocks"]["trajectory"]["attempts"][0]["extras"]["bound"] for h in staged.history[1:]]
+    assert bounds == ["soc"] * stop + ["exp"] * (staged.iterations - stop)
+    assert staged.options["trajectory_bound"] == "soc-exp"
+    assert _monotone(staged.history) and uavcvx.check(sc, staged).ok
+    assert staged.objective >= soc.objective * (1 - 1e-9)
+    staged.save(tmp_path / "s.json")
+    again = uavcvx.Solution.load(tmp_path / "s.json")
+    assert [h.get("bound_switch") for h in again.history] == [h.get("bound_switch") for h in staged.history]
+
+
+def test_staged_bound_is_not_a_step_bound():
+    """A single SCA step takes "exp" or "soc" only; the block walks a staged bound's stages."""
+    from uavcvx.blocks import SCATrajectoryBlock
+    from uavcvx.blocks.trajectory_model import bound_stages, check_bound
+
+    assert bound_stages("soc-exp") == ("soc", "exp") and bound_stages("exp") == ("exp",)
+    with pytest.raises(uavcvx.OptionsError, match="trajectory_bound"):
+        check_bound("soc-exp", staged=False)
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=2)
+    blk = SCATrajectoryBlock(sc, bound="soc-exp")
+    assert blk.bound == "soc" and blk.tighten() == "exp" and blk.bound == "exp" and blk.tighten() is None
+    assert SCATrajectoryBlock(sc, bound="exp").tighten() is None
+
+
 @pytest.mark.parametrize("backend", ["clarabel", "osqp"])
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 @pytest.mark.parametrize("m", [1, 2, 3])

@@ -337,6 +337,12 @@ class BCDDriver:
             return False
         return (now - before) / max(abs(before), 1e-12) < self.tol * w
 
+    def _tighten(self):
+        """A staged trajectory bound (``trajectory_bound="soc-exp"``) moves on to its next stage;
+        returns the new bound, or None (no staged bound, or at its last stage)."""
+        tighten = getattr(self.tblock, "tighten", None)
+        return tighten() if tighten is not None else None
+
     def _collapsed(self):
         """Has a trust region shrunk to 1/64 of its starting radius or less?"""
         rq0, rp0 = self._radius0
@@ -352,8 +358,10 @@ class BCDDriver:
         collapsed (to 1/64 of their starting radii or less), the slow progress may be the
         regions' doing, not the point's: they are reset to their starting radii (recorded as
         ``trust_region_reset`` in the history, at most ``max_resets`` times) and the run goes
-        on for at least another window. It also stops at ``max_iter`` iterations and after
-        ``time_limit`` seconds.
+        on for at least another window. With a staged trajectory bound
+        (``trajectory_bound="soc-exp"``) the rule moves the bound on to its next stage instead
+        of stopping, until the last (recorded as ``bound_switch``; the run goes on for at least
+        another window). It also stops at ``max_iter`` iterations and after ``time_limit`` seconds.
         """
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
@@ -378,12 +386,15 @@ class BCDDriver:
                     blocks["power"]["repeats"] = self._repeat_power(state, faults)
             self._since_reset += 1
             reset = False
+            switch = None
             if self._window_gain_small(state["objective"]):
                 if self._collapsed() and self._resets < self.max_resets:
                     self.radius_q, self.radius_p = self._radius0
                     self._resets += 1
                     self._since_reset = 0
                     reset = True
+                elif (switch := self._tighten()) is not None:
+                    self._since_reset = 0  # a staged bound's next stage: at least another window
                 else:
                     self.stopped = "converged"
             if interrupt.requested():
@@ -397,7 +408,7 @@ class BCDDriver:
                                   radius_q=self.radius_q, radius_p=self.radius_p, accepted=accepted,
                                   blocks=blocks, faults=tuple(faults), iteration_time=time.perf_counter() - t_it,
                                   time=time.perf_counter() - self.t_start, start=self.label,
-                                  stopped=self.stopped, trust_region_reset=reset)
+                                  stopped=self.stopped, trust_region_reset=reset, bound_switch=switch)
             self.history.append(rec.to_dict())
             if self.callback is not None and self.callback(rec) is False and self.stopped is None:
                 self.stopped = self.history[-1]["stopped"] = "callback"
@@ -626,12 +637,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
-    trajectory_bound : {"exp", "soc"}
+    trajectory_bound : {"exp", "soc", "soc-exp"}
         How the SCA trajectory step bounds each link's interference term
         (:data:`uavcvx.blocks.trajectory_model.BOUNDS`): "exp" ([23]'s bound, exponential cones;
         the default) or "soc" (the tangent of the log at the expansion point, rotated
         second-order cones: a looser bound with the same value and gradient there, and a
-        program several times cheaper at scale).
+        program several times cheaper at scale). "soc-exp" (staged,
+        :data:`~uavcvx.blocks.trajectory_model.STAGED_BOUNDS`): "soc" steps until the stopping
+        rule fires, then "exp" steps until it fires again (README, "Interference bound").
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.

@@ -9,7 +9,7 @@ from .objectives import objective_names
 from .errors import UavcvxError
 from .blocks.ipopt import DERIVATIVES
 from .blocks.nonconvex import NLP_SOLVERS
-from .blocks.trajectory_model import BOUNDS, MODELS
+from .blocks.trajectory_model import MODELS, TRAJECTORY_BOUNDS
 from .init import START_CHOICES
 
 
@@ -39,9 +39,10 @@ def _parser():
     s.add_argument("--trajectory-model", default="direct", choices=MODELS,
                    help="how the SCA trajectory and power programs are posed: assembled directly for "
                         "Clarabel (default) or as CVXPY models (the reference)")
-    s.add_argument("--trajectory-bound", default="exp", choices=BOUNDS,
-                   help="interference bound of the SCA trajectory step: exp ([23]'s, default) or soc "
-                        "(looser, second-order cones only; cheaper at scale)")
+    s.add_argument("--trajectory-bound", default="exp", choices=TRAJECTORY_BOUNDS,
+                   help="interference bound of the SCA trajectory step: exp ([23]'s, default), soc "
+                        "(looser, second-order cones only; cheaper at scale) or soc-exp (soc until "
+                        "the stopping rule fires, then exp)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),

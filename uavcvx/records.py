@@ -28,6 +28,9 @@ class IterationRecord:
     phase : str, "bcd" (an iteration of the alternation) or "polish" (a hybrid polish round)
     blocks : dict, block name -> that block's report (its attempts, each a BlockResult dict)
     trust_region_reset : bool, the trust regions were reset to their starting radii after it
+    bound_switch : str or None, with a staged trajectory bound (``trajectory_bound="soc-exp"``):
+        the bound the iterations after this one step with, when the stopping rule moved it on
+        here instead of stopping the run
     """
 
     iteration: int
@@ -44,6 +47,7 @@ class IterationRecord:
     phase: str = "bcd"
     blocks: dict = field(default_factory=dict)
     trust_region_reset: bool = False
+    bound_switch: str | None = None
 
     @classmethod
     def from_dict(cls, d):
@@ -54,7 +58,8 @@ class IterationRecord:
                    iteration_time=float(d.get("iteration_time", 0.0)), accepted=dict(d.get("accepted") or {}),
                    faults=tuple(d.get("faults") or ()), start=d.get("start"), stopped=d.get("stopped"),
                    phase=str(d.get("phase") or "bcd"), blocks=dict(d.get("blocks") or {}),
-                   trust_region_reset=bool(d.get("trust_region_reset", False)))
+                   trust_region_reset=bool(d.get("trust_region_reset", False)),
+                   bound_switch=d.get("bound_switch"))
 
     def attempts(self):
         """Every solver attempt of this iteration: ``(block name, attempt dict)`` pairs."""

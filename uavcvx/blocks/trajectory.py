@@ -34,8 +34,8 @@ from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult, OSQPWorkspace, back_to_feasible
 from .trajectory_cvxpy import CvxpyAssembler
 from .trajectory_direct import DirectAssembler
-from .trajectory_model import (BOUNDS, FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, check_bound, check_model,
-                               model_data, pairs)
+from .trajectory_model import (BOUNDS, FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, bound_stages, check_bound,
+                               check_model, model_data, pairs)
 
 __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
            "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "ASSEMBLERS", "check_model", "check_bound"]
@@ -66,7 +66,7 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
     -------
     ndarray (K,) [bps/Hz]
     """
-    check_bound(bound)
+    check_bound(bound, staged=False)
     iu = Internal.of(scenario)
     iu.require_inverse_square("the SCA trajectory bound of [23]")
     q = iu.q_in(trajectory)
@@ -128,22 +128,37 @@ class SCATrajectoryBlock:
         data (links with zero schedule weight dropped, which is exact); the reference that the
         direct program is tested against. Both pose the same program; the SCS backend always
         uses the CVXPY model.
-    bound : {"exp", "soc"}
+    bound : {"exp", "soc", "soc-exp"}
         The interference bound (:data:`~.trajectory_model.BOUNDS`): "exp" ([23]'s, the default)
-        or "soc" (looser away from the expansion point, no exponential cones).
+        or "soc" (looser away from the expansion point, no exponential cones); or a staged one
+        (:data:`~.trajectory_model.STAGED_BOUNDS`): "soc-exp" steps with "soc" until
+        :meth:`tighten` is called (by the BCD driver, when its stopping rule fires), then with
+        "exp". :attr:`bound` is the bound of the next step.
     """
 
     block = "trajectory"
 
     def __init__(self, scenario, objective="min", model="direct", bound="exp"):
         self.scenario = scenario
-        self.bound = check_bound(bound)
+        #: the per-step bounds the block runs through (one, unless ``bound`` is staged)
+        self.stages = bound_stages(bound)
+        #: the bound of the next step (:data:`~.trajectory_model.BOUNDS`)
+        self.bound = self.stages[0]
         self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
         self.iu.require_inverse_square("the SCA trajectory block (backend clarabel or scs)")
         self.model = check_model(model)
         self.build_time = 0.0
         self.layout = Layout(scenario.n_uavs, scenario.n_users, scenario.n_slots)
+
+    def tighten(self):
+        """Move on to the next stage of a staged bound; returns the new bound, or None if the
+        block is at its last (or only) stage."""
+        i = self.stages.index(self.bound)
+        if i + 1 >= len(self.stages):
+            return None
+        self.bound = self.stages[i + 1]
+        return self.bound
 
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One SCA step about ``trajectory`` (the expansion point).
@@ -178,6 +193,8 @@ class SCATrajectoryBlock:
             solve_time = att.solve_time - inside
             if direct_status is not None:
                 extras["direct_status"] = direct_status
+            if len(self.stages) > 1:  # a staged bound: which stage this step took
+                extras["bound"] = self.bound
             if x is not None:
                 return self._step(x, trajectory, power, a, backend, att, build, solve_time, extras)
             direct_status = att.status

@@ -21,7 +21,8 @@ from ..derivatives import RateModel
 from ..errors import OptionsError
 from ..units import LOG2E
 
-__all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "check_model", "check_bound",
+__all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "STAGED_BOUNDS", "TRAJECTORY_BOUNDS",
+           "check_model", "check_bound", "bound_stages",
            "TrajectoryModelData", "model_data", "pairs", "soc_interference"]
 
 #: Normalised power below which a UAV is treated as silent inside the exponential-cone model
@@ -43,12 +44,26 @@ MODELS = ("direct", "cvxpy")
 #: exponential cones, so each step is cheaper at scale.
 BOUNDS = ("exp", "soc")
 
+#: Staged bounds: a ``trajectory_bound=`` that names a sequence of :data:`BOUNDS`. The run steps
+#: with the first until the BCD's stopping rule fires, then goes on with the next (for at least
+#: another stopping window), and stops when the rule fires on the last. "soc-exp": the cheap
+#: "soc" steps for the long climb, [23]'s tighter "exp" steps to finish.
+STAGED_BOUNDS = {"soc-exp": ("soc", "exp")}
+#: Every value ``trajectory_bound=`` takes.
+TRAJECTORY_BOUNDS = BOUNDS + tuple(STAGED_BOUNDS)
 
-def check_bound(bound):
-    """Validate a ``trajectory_bound=`` option."""
-    if bound not in BOUNDS:
-        raise OptionsError(f"trajectory_bound: expected one of {', '.join(BOUNDS)}, got {bound!r}")
+
+def check_bound(bound, staged=True):
+    """Validate a ``trajectory_bound=`` option (``staged=False``: one step's bound, :data:`BOUNDS`)."""
+    allowed = TRAJECTORY_BOUNDS if staged else BOUNDS
+    if bound not in allowed:
+        raise OptionsError(f"trajectory_bound: expected one of {', '.join(allowed)}, got {bound!r}")
     return bound
+
+
+def bound_stages(bound):
+    """The per-step bounds (:data:`BOUNDS`) a ``trajectory_bound=`` value runs through, in order."""
+    return STAGED_BOUNDS.get(check_bound(bound), (bound,))
 
 
 def check_model(model):
@@ -203,7 +218,7 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp"):
     data = dict(m=m, k=k, n=n, users=w, h2=0.0 if var else iu.h2, max_step=iu.max_step, d_min=iu.d_min,
                 radius=float(radius), objective=objective, c0=c0, fs=fk, fx=2.0 * fk * w[:, :1],
                 fy=2.0 * fk * w[:, 1:], qrx=qr[:, :, 0].ravel(), qry=qr[:, :, 1].ravel(),
-                tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn, bound=check_bound(bound))
+                tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn, bound=check_bound(bound, staged=False))
     if var:
         data.update(hr=qr[:, :, 2].ravel(), h_min=iu.h_min, h_max=iu.h_max, max_climb=iu.max_climb)
     if m > 1:
