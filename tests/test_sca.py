@@ -53,6 +53,30 @@ def test_staged_bound_follows_soc_then_steps_with_exp(objective, m, tmp_path):
     assert [h.get("bound_switch") for h in again.history] == [h.get("bound_switch") for h in staged.history]
 
 
+def test_staged_bound_fallback_steps_at_the_blocks_stage(monkeypatch):
+    """After the switch to exp, a step that Clarabel fails is taken by the fallback backend (SCS)
+    with the exp bound too, not from the first stage of a fresh staged block."""
+    from uavcvx.blocks import SCATrajectoryBlock
+    from uavcvx.blocks.base import BlockResult
+    from uavcvx.status import Status
+
+    real = SCATrajectoryBlock.solve
+
+    def broken_after_switch(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
+        if backend == "clarabel" and self.bound == "exp":
+            return None, BlockResult(self.block, backend, Status.ERROR, False, extras={"bound": self.bound})
+        return real(self, trajectory, power, schedule, radius, backend, options)
+
+    monkeypatch.setattr(SCATrajectoryBlock, "solve", broken_after_switch)
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=2)
+    sol = uavcvx.solve(sc, "sca", init="kmeans", max_iter=40, tol=1e-3, window=2, trajectory_bound="soc-exp")
+    stop = next(h["iteration"] for h in sol.history if h.get("bound_switch"))
+    after = [h["blocks"]["trajectory"] for h in sol.history[stop + 1:]]
+    assert after and all(t["attempts"][-1]["backend"] == "scs" for t in after)
+    assert all(att["extras"]["bound"] == "exp" for t in after for att in t["attempts"])
+    assert _monotone(sol.history) and uavcvx.check(sc, sol).ok
+
+
 def test_staged_bound_is_not_a_step_bound():
     """A single SCA step takes "exp" or "soc" only; the block walks a staged bound's stages."""
     from uavcvx.blocks import SCATrajectoryBlock

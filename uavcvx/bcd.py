@@ -151,6 +151,8 @@ class BCDDriver:
         if self.fallback is not None:
             alt = self.fallback(kind)
             if alt is not None:
+                if getattr(alt[0], "stages", None) is not None and alt[0].stages == getattr(block, "stages", None):
+                    alt[0].bound = block.bound  # a staged bound: the fallback steps at the block's stage
                 ladder.append((alt[0], alt[1], radius / 4, None))
         if not retry:
             ladder = ladder[:1]
