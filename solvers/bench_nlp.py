@@ -245,8 +245,9 @@ def end_to_end(layouts, uavs, out, skip=()):
                 print(row, flush=True)
     rows = list(_done(out).values())
     print("\n| M | variant | layouts | median objective | median time [s] | time / sca (kmeans), median "
-          "| objective / nonconvex (ipopt), median [min, max] | higher / lower (by 1e-5) |")
-    print("|---|---|---|---|---|---|---|---|")
+          "of per-layout ratios | median time / sca (kmeans)'s | objective / nonconvex (ipopt), median "
+          "[min, max] | higher / lower (by 1e-5) |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for m in uavs:
         at = {(int(r["layout"]), r["variant"]): r for r in rows if int(r["M"]) == m}
         lays = sorted({k[0] for k in at})
@@ -261,9 +262,13 @@ def end_to_end(layouts, uavs, out, skip=()):
             hi = sum(x > 1 + 1e-5 for x in orat)
             lo = sum(x < 1 - 1e-5 for x in orat)
             rng = f"{np.median(orat):.4f} [{min(orat):.4f}, {max(orat):.4f}]" if orat else "-"
+            # the ratio of the two median times, over the layouts both ran
+            both = [lay for lay, _ in rs if (lay, "sca (kmeans)") in at]
+            med = (np.median([float(at[lay, name]["time_s"]) for lay in both])
+                   / np.median([float(at[lay, "sca (kmeans)"]["time_s"]) for lay in both])) if both else float("nan")
             print(f"| {m} | {name} | {len(rs)} | {np.median([float(r['objective']) for _, r in rs]):.4f} "
                   f"| {np.median([float(r['time_s']) for _, r in rs]):.1f} "
-                  f"| {np.median(tr) if tr else float('nan'):.2f} | {rng} | {hi} / {lo} |")
+                  f"| {np.median(tr) if tr else float('nan'):.2f} | {med:.2f} | {rng} | {hi} / {lo} |")
     return rows
 
 
