@@ -486,9 +486,10 @@ def test_full_polish_leaves_a_point_where_bcd_stops():
 
 
 def test_full_polish_runs_past_the_block_iteration_cap(monkeypatch):
-    """A layout where the full NLP from sca's end point needs more than [ipopt]'s 300 IPOPT
-    iterations (325 here): with [ipopt_full]'s cap it ends solved, and higher than when it is
-    stopped at 300 iterations; the other blocks keep [ipopt]'s cap."""
+    """The full NLP keeps its own cap ([ipopt_full]) over [ipopt]'s: with [ipopt]'s cap lowered
+    to 60 iterations, the full NLP from sca's end point on this layout still runs past it
+    (165-325 IPOPT iterations, depending on the machine's floating point) and ends solved,
+    higher than when [ipopt_full] stops it at 60 too; the other blocks keep [ipopt]'s cap."""
     from uavcvx import profiles
     from uavcvx.blocks import nonconvex
 
@@ -498,8 +499,10 @@ def test_full_polish_runs_past_the_block_iteration_cap(monkeypatch):
         pol = [h for h in sol.history if h.get("phase") == "polish"]
         return pol[0]["blocks"]["joint"]["attempts"][0]
 
-    cap = profiles.profile("ipopt")["max_iter"]
-    assert profiles.profile("ipopt_full")["max_iter"] > cap
+    assert profiles.profile("ipopt_full")["max_iter"] > profiles.profile("ipopt")["max_iter"]
+    cap = 60
+    monkeypatch.setitem(profiles._load()["ipopt"], "max_iter", cap)
+    assert profiles.profile("ipopt")["max_iter"] == cap < profiles.profile("ipopt_full")["max_iter"]
     blk = nonconvex.NonconvexFullBlock(sc, "min")
     assert blk.ipopt_profile == "ipopt_full" and nonconvex.NonconvexJointBlock.ipopt_profile is None
     sol = uavcvx.solve(sc, "hybrid", init="circle", max_iter=40, polish_rounds=1)
