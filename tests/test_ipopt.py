@@ -488,7 +488,7 @@ def test_full_polish_leaves_a_point_where_bcd_stops():
 def test_full_polish_runs_past_the_block_iteration_cap(monkeypatch):
     """The full NLP keeps its own cap ([ipopt_full]) over [ipopt]'s: with [ipopt]'s cap lowered
     to 60 iterations, the full NLP from sca's end point on this layout still runs past it
-    (165-325 IPOPT iterations, depending on the machine's floating point) and ends solved,
+    (325 IPOPT iterations on one machine, 165 on another with the same code) and ends solved,
     higher than when [ipopt_full] stops it at 60 too; the other blocks keep [ipopt]'s cap."""
     from uavcvx import profiles
     from uavcvx.blocks import nonconvex

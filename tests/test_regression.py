@@ -39,10 +39,21 @@ derivatives came to be built slot by slot (``ipopt_derivatives="ad"``,
 IPOPT's last iterations on the log objective differ by round-off. With
 ``ipopt_derivatives="ad-whole"`` (the whole-expression form, the previous default) all four old
 values reproduce exactly; the new ones reproduced exactly on two runs.
+
+The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on one machine,
+they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC
+processor) 43 of the 45 reproduced to 1e-9, and two pf pins (sca and hybrid, M = 2) differed by
+1.3e-6 and 2.9e-8 relative, with cvxpy 1.9.3 or 1.9.4 and highspy 1.15.1 or 1.16.1 alike (so
+not those versions; presumably the processors' floating point, which these BCD paths pass on). This is a weaker pin: the round-off-sized moves recorded above (1.9e-9, 5.3e-8,
+under 1e-7, the hybrid pf pin's under 1e-5) would now pass unseen; the changes of behaviour
+above (0.5 % to 30 %) would still fail it, as would any move of 1e-5 or more.
 """
 import pytest
 
 import uavcvx
+
+#: Relative tolerance of the pins (see the module docstring: machines' floating point differs).
+PIN_RTOL = 1e-5
 
 PINNED = {
     ('static', 'min', 1): 1.6571451602656142,
@@ -100,5 +111,5 @@ def test_pinned_objective(method, objective, m):
     if method == "hybrid":
         kw["polish_rounds"] = 1
     sol = uavcvx.solve(sc, method, objective, **kw)
-    assert sol.objective == pytest.approx(PINNED[(method, objective, m)], rel=1e-9)
+    assert sol.objective == pytest.approx(PINNED[(method, objective, m)], rel=PIN_RTOL)
     assert uavcvx.check(sc, sol).ok
