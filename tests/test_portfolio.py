@@ -75,37 +75,29 @@ def test_hover_tour_hovers_above_users():
         assert np.sum(np.linalg.norm(q - w, axis=1) < 1e-9) >= spare // 3
 
 
-@pytest.mark.parametrize("seed", [5, 12])
-def test_window_rule_follows_the_same_path_at_least_as_far(seed):
+def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
     """window=1 (stop at the first iteration of small gain, the old rule) against the default
     window of 5, from the same start with one power step per iteration ([23]'s BCD, the default
-    from a single start, where the slow power gains that stopped the old rule early are): the
-    same path up to the early stop, then at least as many iterations and an answer at least as
-    high, feasible."""
-    sc = small(n_users=4, n_uavs=2, period=12.0, seed=seed)
-    early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1)
-    full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1)
-    assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
-    assert full.iterations > early.iterations
-    for a, b in zip(early.history[:-1], full.history):  # the same path up to the early stop
-        assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
-    assert full.objective >= early.objective
-    last = [r["objective"] for r in full.history]
-    if full.history[-1]["stopped"] == "converged":
-        assert (last[-1] - last[-6]) / last[-6] < 5 * 1e-4
-    assert uavcvx.check(sc, full).ok
-
-
-def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
-    """Of the two cases above, at least one ends more than 1 % higher with the window: seed 12
+    from a single start, where the slow power gains that stopped the old rule early are). On
+    each case: the same path up to the early stop, then more iterations and an answer at least
+    as high, feasible. On at least one of the two the window ends more than 1 % higher: seed 12
     on one machine (19 against 35 iterations, +2.1 %), seed 5 on another (22 against 44, +1.5 %;
-    same code; presumably the processors' floating point differs, and these
-    long BCD paths pass it on)."""
+    same code; presumably the processors' floating point differs, and these long BCD paths pass
+    it on)."""
     gains = []
     for seed in (5, 12):
         sc = small(n_users=4, n_uavs=2, period=12.0, seed=seed)
         early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1)
         full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1)
+        assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
+        assert full.iterations > early.iterations
+        for a, b in zip(early.history[:-1], full.history):  # the same path up to the early stop
+            assert a["objective"] == pytest.approx(b["objective"], rel=1e-9)
+        assert full.objective >= early.objective
+        last = [r["objective"] for r in full.history]
+        if full.history[-1]["stopped"] == "converged":
+            assert (last[-1] - last[-6]) / last[-6] < 5 * 1e-4
+        assert uavcvx.check(sc, full).ok
         gains.append(full.objective / early.objective - 1)
     assert max(gains) > 0.01, gains
 

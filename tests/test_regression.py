@@ -44,9 +44,10 @@ The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on 
 they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC
 processor) 43 of the 45 reproduced to 1e-9, and two pf pins (sca and hybrid, M = 2) differed by
 1.3e-6 and 2.9e-8 relative, with cvxpy 1.9.3 or 1.9.4 and highspy 1.15.1 or 1.16.1 alike (so
-not those versions; presumably the processors' floating point, which these BCD paths pass on). This is a weaker pin: the round-off-sized moves recorded above (1.9e-9, 5.3e-8,
-under 1e-7, the hybrid pf pin's under 1e-5) would now pass unseen; the changes of behaviour
-above (0.5 % to 30 %) would still fail it, as would any move of 1e-5 or more.
+not those versions; presumably the processors' floating point, which these BCD paths pass on).
+This is a weaker pin: the round-off-sized moves recorded above (1.9e-9, 5.3e-8, under 1e-7, the
+hybrid pf pin's under 1e-5) would now pass unseen; the changes of behaviour above (0.5 % to
+30 %) would still fail it, as would any move of 1e-5 or more.
 """
 import pytest
 
