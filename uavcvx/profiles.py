@@ -35,7 +35,7 @@ DEFAULT_PROFILES = {
     "trust_constr": {"gtol": 1e-7, "xtol": 1e-10, "barrier_tol": 1e-8, "maxiter": 200,
                      "initial_barrier_parameter": 1e-4, "initial_barrier_tolerance": 1e-4},
     "ipopt": {"tol": 1e-7, "acceptable_tol": 1e-5, "max_iter": 300, "mu_init": 1e-4,
-              "bound_push": 1e-8, "bound_frac": 1e-8, "max_wall_time": 120.0},
+              "bound_push": 1e-8, "bound_frac": 1e-8, "max_wall_time": 120.0, "mumps_mem_percent": 100},
     # the full polish (schedule, trajectory and power in one NLP): over [ipopt], a higher cap
     "ipopt_full": {"max_iter": 3000},
 }
