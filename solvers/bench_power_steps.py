@@ -2,7 +2,7 @@
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans]
-                                        [--bounds exp,soc] [--out CSV]
+                                        [--bounds exp,soc] [--coarsen 1,2] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
@@ -14,7 +14,8 @@ with its range, wins / losses / ties (ties within 0.05 %), and the median time r
 the circle and kmeans single starts ran too, the portfolio against the better of them.
 ``--bounds`` runs each setting with each SCA trajectory bound (``solve(trajectory_bound=)``) in
 turn; a setting with a bound other than "exp" is reported as ``<steps> <bound>`` (rows from
-before the ``bound`` column are "exp").
+before the ``bound`` column are "exp"). ``--coarsen`` likewise runs each with each coarsening
+factor (``solve(coarsen=)``, 1: off), reported as ``<steps> coarsen <f>``.
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 """
@@ -31,18 +32,21 @@ import uavcvx
 from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
-FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "objective", "time_s", "iterations", "power_solves",
-          "status", "winner", "feasible"]
+FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "coarsen", "objective", "time_s", "iterations",
+          "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations"]
 TIE = 5e-4
 
 
 def _setting(row):
-    """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp"."""
+    """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp" and the
+    coarsening factor unless it is 1."""
     bound = row.get("bound") or "exp"
-    return row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
+    label = row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
+    factor = int(row.get("coarsen") or 1)
+    return label if factor == 1 else f"{label} coarsen {factor}"
 
 
-def run(steps, layouts, uavs, periods, init, out, bounds=("exp",)):
+def run(steps, layouts, uavs, periods, init, out, bounds=("exp",), coarsens=(1,)):
     done = set()
     if out.exists():
         with out.open() as fh:
@@ -52,22 +56,29 @@ def run(steps, layouts, uavs, periods, init, out, bounds=("exp",)):
         for m in uavs:
             for lay in range(layouts):
                 sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay)
-                for k, bound in ((k, b) for k in steps for b in bounds):
-                    if (lay, m, float(t), init, _setting({"power_steps": k, "bound": bound})) in done:
+                settings = [(k, b, f) for k in steps for b in bounds for f in coarsens]
+                if lay % 2:  # alternate the order, so that no setting always runs first
+                    settings = settings[::-1]
+                for k, bound, f in settings:
+                    if (lay, m, float(t), init, _setting({"power_steps": k, "bound": bound, "coarsen": f})) in done:
                         continue
                     t0 = time.perf_counter()
                     sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
-                                       trajectory_bound=bound)
+                                       trajectory_bound=bound, coarsen=None if f == 1 else f)
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
                     race = sol.options.get("portfolio") or {}
+                    coarse = sol.options.get("coarse") or {}
+                    race = coarse.get("portfolio") or sol.options.get("portfolio") or {}
                     row = {"layout": lay, "M": m, "T": t, "init": init, "power_steps": k, "bound": bound,
-                           "objective": round(float(sol.objective), 6), "time_s": round(wall, 3),
+                           "coarsen": f, "objective": round(float(sol.objective), 6), "time_s": round(wall, 3),
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,
-                           "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok)}
+                           "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok),
+                           "coarse_time_s": round(coarse.get("time", 0.0), 3),
+                           "coarse_iterations": coarse.get("iterations", "")}
                     append_row(out, FIELDS, row)
-                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s} {bound}  {sol.objective:.4f}  {wall:6.1f} s  "
+                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s} {bound} x{f}  {sol.objective:.4f}  {wall:6.1f} s  "
                           f"{sol.iterations:2d} it  {row['winner']}", flush=True)
 
 
@@ -174,6 +185,7 @@ def main(argv=None):
     ap.add_argument("--periods", default="90")
     ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
     ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
+    ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
     ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
@@ -189,9 +201,10 @@ def main(argv=None):
         layouts, uavs, periods = a.layouts, [int(x) for x in a.uavs.split(",")], [float(x) for x in a.periods.split(",")]
     out = Path(a.out) if a.out else RESULTS / ("bench_power_steps_quick.csv" if a.quick else "bench_power_steps.csv")
     bounds = a.bounds.split(",")
+    coarsens = [int(x) for x in a.coarsen.split(",")]
     for init in a.init.split(","):
-        run(steps, layouts, uavs, periods, init, out, bounds)
-    settings = [_setting({"power_steps": k, "bound": b}) for k in steps for b in bounds]
+        run(steps, layouts, uavs, periods, init, out, bounds, coarsens)
+    settings = [_setting({"power_steps": k, "bound": b, "coarsen": f}) for k in steps for b in bounds for f in coarsens]
     report(out, settings, a.base)
     singles_report(out, settings)
 

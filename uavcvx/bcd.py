@@ -581,7 +581,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
-          ipopt_derivatives=None, full_polish=None, bcd_tol=None) -> Solution:
+          ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -674,6 +674,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (:meth:`~uavcvx.blocks.nonconvex.NonconvexFullBlock.schedule_fixed`), and on the joint
         block's own model only if that gives no usable point. With a ``time_limit`` it starts only if
         :data:`FULL_POLISH_ROOM` of the limit is left.
+    coarsen : int, optional
+        sca and hybrid from a named start: first solve the scenario on ``ceil(N / coarsen)``
+        slots (the same start, the start portfolio by default, and the same options), then
+        interpolate that design onto the N slots and run the BCD there from it
+        (:mod:`uavcvx.multilevel`; the refined point is feasible by construction). The
+        coarse run is summarised in ``Solution.options["coarse"]``; ``Solution.history`` is the
+        fine run's. With a ``time_limit`` the coarse run gets :data:`COARSE_SHARE` of it. Not
+        applied (and recorded so) when the coarse scenario would have fewer than
+        :data:`~uavcvx.multilevel.MIN_COARSE_SLOTS` slots. Default (None) and 1: off.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -755,9 +764,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"callback: expected a callable or None, got {type(callback).__name__}")
     _check_positive_int("power_steps", power_steps, allow_none=True)
     _check_positive_int("threads", threads, allow_none=True)
+    _check_positive_int("coarsen", coarsen, allow_none=True)
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     portfolio = isinstance(init, str) and init == "portfolio"
+    given_power_steps = power_steps
     race_steps = power_steps
     if power_steps is None:
         power_steps = POWER_STEPS if portfolio else 1
@@ -766,7 +777,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   time_limit=time_limit, polish_rounds=polish_rounds, trajectory_model=trajectory_model,
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
-                  ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol)
+                  ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol,
+                  coarsen=coarsen)
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
@@ -783,6 +795,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     p0 = np.full((scenario.n_uavs, scenario.n_slots), scenario.p_max)
     options = {"method": method, "objective": objective,
                "init": init if isinstance(init, str) else "array", **common}
+    coarse_stop = None
+    if coarsen is not None and coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str):
+        refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
+                                        {**common, "power_steps": given_power_steps})
+        options["coarse"] = record
+        if refined is not None:
+            init, p0 = refined
+            race_steps = power_steps  # the fine run goes on as the coarse run's survivor did
+            coarse_stop = record["status"] if record["status"] in ("callback", "interrupted") else None
     if isinstance(init, str) and init == "portfolio":
         from .portfolio import member_builders
 
@@ -834,7 +855,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         options["portfolio"] = record
     else:
         winner = 0
-        drivers[0].advance()
+        if coarse_stop is None:
+            drivers[0].advance()
+        else:  # the user stopped the coarse run: the refined point is the answer
+            drivers[0].stopped = drivers[0].history[-1]["stopped"] = coarse_stop
     driver = drivers[winner]
     if driver.stopped is None:  # the race itself was cut short: say why on the returned run
         why = "interrupted" if interrupt.requested() else next(
@@ -866,6 +890,50 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                     objective=scenario.objective(objective).value(rates), objective_name=objective,
                     method=method, history=history, options=options,
                     solve_time=time.perf_counter() - t0)
+
+
+#: With ``coarsen`` and a ``time_limit``: the share of the limit the coarse run may take.
+COARSE_SHARE = 0.6
+
+
+def _coarse_start(scenario, objective, init, factor, callback, options):
+    """Solve the coarse scenario of ``coarsen=factor`` and refine its design onto the scenario's
+    slots (:mod:`uavcvx.multilevel`).
+
+    Returns ``((trajectory (M, N, D) [m], power (M, N) [W]) or None, record)``: None when the
+    coarsening is not applied (``record["applied"]`` False and ``record["why"]``); the record
+    (JSON-ready) has the coarse slots, separation, objective, iterations, status, time, and
+    the coarse race's record when it raced a portfolio.
+    """
+    from .multilevel import MIN_COARSE_SLOTS, coarse_scenario, coarse_slots, refine
+
+    nc = coarse_slots(scenario, factor)
+    record = {"factor": int(factor), "n_slots": nc, "applied": False}
+    if nc < MIN_COARSE_SLOTS:
+        record["why"] = f"{nc} coarse slots (fewer than {MIN_COARSE_SLOTS})"
+        return None, record
+    try:
+        coarse_sc = coarse_scenario(scenario, factor)
+    except ScenarioError as exc:
+        record["why"] = f"no coarse scenario: {exc}"
+        return None, record
+    t = time.perf_counter()
+    sub = dict(options, coarsen=None, full_polish=False)
+    if options.get("time_limit") is not None:
+        sub["time_limit"] = COARSE_SHARE * options["time_limit"]
+    coarse = _solve(coarse_sc, "sca", objective, init, callback=callback, **sub)
+    q, p = refine(coarse.trajectory, coarse.power, scenario.n_slots)
+    zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
+    record.update(d_min=float(coarse_sc.d_min), objective=float(coarse.objective),
+                  iterations=int(coarse.iterations), status=str(coarse.status),
+                  time=time.perf_counter() - t)
+    if "portfolio" in coarse.options:
+        record["portfolio"] = coarse.options["portfolio"]
+    if not check(scenario, trajectory=q, power=p, schedule=zero).ok:  # not expected (module docstring)
+        record["why"] = "the refined design failed the feasibility check"
+        return None, record
+    record["applied"] = True
+    return (q, p), record
 
 
 class IfFailed:
