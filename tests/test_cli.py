@@ -70,6 +70,17 @@ def test_cli_bcd_tol(tmp_path):
     assert sol.options["bcd_tol"] == 2e-3 and sol.options["tol"] == 1e-4
 
 
+def test_cli_coarsen_runs_coarse_to_fine_and_says_so(tmp_path, capsys):
+    path, out = _scenario_file(tmp_path, uavcvx.Scenario.random(4, 2, 20.0, side=1000.0, rng=2))
+    assert main(["solve", str(path), "--init", "kmeans", "--coarsen", "2", "--max-iter", "3", "-v",
+                 "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "first on 20 slots" in captured.out and "[coarse]" in captured.err
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["coarse"]["applied"] and sol.options["coarsen"] == 2
+    assert uavcvx.check(sol.scenario, sol).ok
+
+
 @pytest.mark.parametrize("args,needle", [
     (["solve", "--full-polish", "maybe"], "invalid choice"),
     (["solve", "--bcd-tol", "-1"], "bcd_tol"),

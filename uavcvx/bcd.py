@@ -8,6 +8,7 @@ value is kept. Every fault and what was done about it goes into the history.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import threading
 import time
@@ -680,7 +681,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         interpolate that design onto the N slots and run the BCD there from it
         (:mod:`uavcvx.multilevel`; the refined point is feasible by construction). The
         coarse run is summarised in ``Solution.options["coarse"]``; ``Solution.history`` is the
-        fine run's. With a ``time_limit`` the coarse run gets :data:`COARSE_SHARE` of it. Not
+        fine run's; ``max_iter`` bounds each of the two runs. With a ``time_limit`` the coarse
+        run gets :data:`COARSE_SHARE` of it. Not
         applied (and recorded so) when the coarse scenario would have fewer than
         :data:`~uavcvx.multilevel.MIN_COARSE_SLOTS` slots. Default (None) and 1: off.
     memory_limit : float [GB], optional
@@ -921,8 +923,13 @@ def _coarse_start(scenario, objective, init, factor, callback, options):
     sub = dict(options, coarsen=None, full_polish=False)
     if options.get("time_limit") is not None:
         sub["time_limit"] = COARSE_SHARE * options["time_limit"]
+    if callback is not None:  # the callback sees the coarse run's iterations as phase "coarse"
+        user_callback = callback
+
+        def callback(rec):
+            return user_callback(dataclasses.replace(rec, phase="coarse"))
     coarse = _solve(coarse_sc, "sca", objective, init, callback=callback, **sub)
-    q, p = refine(coarse.trajectory, coarse.power, scenario.n_slots)
+    q, p = refine(coarse.positions, coarse.power, scenario.n_slots)  # (M, N, 3) at a variable altitude
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
     record.update(d_min=float(coarse_sc.d_min), objective=float(coarse.objective),
                   iterations=int(coarse.iterations), status=str(coarse.status),

@@ -62,6 +62,8 @@ def _parser():
     s.add_argument("--power-steps", type=int, default=None,
                    help="SCA power steps per BCD iteration (default: 1 from a single start; with the start "
                         "portfolio 1 while its members are halved, then 6 for the finalists)")
+    s.add_argument("--coarsen", type=int, default=None,
+                   help="sca and hybrid: solve on N/F slots first, then refine onto the N slots (default: off)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
@@ -98,6 +100,8 @@ class _Progress:
     @staticmethod
     def line(rec):
         start = f"  [{rec.start}]" if rec.start else ""
+        if rec.phase == "coarse":
+            start = "  [coarse" + (f", {rec.start}]" if rec.start else "]")
         return (f"iter {rec.iteration:3d}  objective {rec.objective:.6f}  bound {rec.lower_bound:.6f}  "
                 f"radius {rec.radius_q:.1f} m / {rec.radius_p:.3g}  {rec.time:6.1f} s  "
                 f"faults {len(rec.faults)}{start}" + (f"  {rec.stopped}" if rec.stopped else ""))
@@ -181,7 +185,7 @@ def _run(args) -> int:
                     full_polish={"auto": None, "on": True, "off": False}[args.full_polish],
                     ipopt_derivatives=args.ipopt_derivatives,
                     trajectory_bound=args.trajectory_bound,
-                    memory_limit=args.memory_limit, threads=args.threads,
+                    memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:
         progress.close()

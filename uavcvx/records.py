@@ -25,7 +25,9 @@ class IterationRecord:
     start : str or None, the portfolio member this run started from, while starts race
     stopped : str or None, set on the last iteration: "converged", "max_iter", "time_limit",
         "callback" or "interrupted"
-    phase : str, "bcd" (an iteration of the alternation) or "polish" (a hybrid polish round)
+    phase : str, "bcd" (an iteration of the alternation), "polish" (a hybrid polish round) or,
+        as the ``callback`` of ``solve(coarsen=...)`` sees them, "coarse" (an iteration of the
+        coarse run)
     blocks : dict, block name -> that block's report (its attempts, each a BlockResult dict)
     trust_region_reset : bool, the trust regions were reset to their starting radii after it
     bound_switch : str or None, with a staged trajectory bound (``trajectory_bound="soc-exp"``):

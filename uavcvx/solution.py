@@ -131,9 +131,13 @@ class Solution:
         rep = check(self.scenario, self)
         rates = ", ".join(f"{r:.4f}" for r in self.user_rates)
         init = self.options.get("init")
-        race = self.options.get("portfolio")
+        coarse = self.options.get("coarse") if isinstance(self.options.get("coarse"), dict) else {}
+        race = self.options.get("portfolio") or (coarse.get("portfolio") if coarse.get("applied") else None)
         if isinstance(race, dict) and race.get("winner"):
             init = f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
+        if coarse.get("applied"):
+            init = (f"{init}; first on {coarse['n_slots']} slots: {coarse['objective']:.4f} in "
+                    f"{coarse['iterations']} iterations, {coarse['time']:.1f} s")
         nlp = self.options.get("nlp_solver") if self.method in ("nonconvex", "hybrid") else None
         return "\n".join([
             f"method     {self.method} (init {init}, objective {self.objective_name}"
