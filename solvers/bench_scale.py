@@ -1,7 +1,8 @@
 """Scale: sca on large networks, and the time per BCD iteration against M, K and N.
 
     python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
-                                  [--bounds exp,soc] [--sizes 5x20x400] [--out solvers/results/bench_scale.csv]
+                                  [--bounds exp,soc] [--coarsen 1,2] [--sizes 5x20x400]
+                                  [--out solvers/results/bench_scale.csv]
                                   [--timeout 3600]
 
 ``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
@@ -9,7 +10,9 @@ N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027)
 in its own process, so ``peak_mb`` is that process's peak resident memory.
 
 ``--bounds exp,soc`` runs the sca targets with each trajectory bound (``trajectory_bound``;
-method "sca-soc" in the CSV), one after the other.
+method "sca-soc" in the CSV), one after the other; ``--coarsen 1,2`` each of those with each
+coarsening factor (``solve(coarsen=)``; method "sca coarsen 2" in the CSV, its coarse run's time
+and iterations in ``coarse_s`` and ``coarse_iterations``; ``init_s`` then includes the coarse run).
 
 ``slopes``: three one-factor sweeps around M = 3, K = 10, N = 200 (N in 100-800, K in 5-40,
 M in 1-8), sca from the given start for 4 iterations; the time per iteration is the BCD loop's
@@ -32,7 +35,8 @@ from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["part", "M", "K", "N", "method", "init", "max_iter", "objective", "static_objective",
-          "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error"]
+          "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error",
+          "coarse_s", "coarse_iterations"]
 TARGETS = [(5, 20, 400), (10, 50, 400), (10, 100, 400)]
 QUICK_TARGETS = [(2, 6, 40)]
 BASE = (3, 10, 200)
@@ -45,9 +49,11 @@ from collections import defaultdict
 import uavcvx
 m, k, n, method, init, max_iter = json.loads(sys.argv[1])
 sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=2027)
+method, _, factor = method.partition(" coarsen ")  # "sca coarsen 2": sca with coarsen=2
 method, _, bound = method.partition("-")  # "sca-soc": sca with trajectory_bound="soc"
 t = time.perf_counter()
-sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **({"trajectory_bound": bound} if bound else {}))
+sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **({"trajectory_bound": bound} if bound else {}),
+                   **({"coarsen": int(factor)} if factor else {}))
 dt = time.perf_counter() - t
 blocks = defaultdict(float)
 for h in sol.history[1:]:
@@ -60,7 +66,9 @@ print(json.dumps({"objective": sol.objective, "time_s": dt, "init_s": sol.histor
                   "s_per_iteration": loop / max(sol.iterations, 1),
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                   "feasible": bool(uavcvx.check(sc, sol).ok),
-                  "blocks_s": {b: round(v, 2) for b, v in blocks.items()}}))
+                  "blocks_s": {b: round(v, 2) for b, v in blocks.items()},
+                  **({"coarse_s": sol.options["coarse"].get("time"), "coarse_iterations": sol.options["coarse"].get("iterations")}
+                     if "coarse" in sol.options else {})}))
 """
 
 
@@ -103,14 +111,16 @@ def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.
                                    "feasible", "error") if f in res}, flush=True)
 
 
-def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0):
+def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, coarsens=(1,)):
     targets = targets or (QUICK_TARGETS if quick else TARGETS)
     sweeps = QUICK_SWEEPS if quick else SWEEPS
     if "targets" in parts:
         for (m, k, n) in targets:
             _case(out, "targets", m, k, n, "static", "static", 60, timeout=timeout)
             for b in bounds:
-                _case(out, "targets", m, k, n, "sca" if b == "exp" else f"sca-{b}", init, 60, timeout=timeout)
+                for f in coarsens:
+                    label = ("sca" if b == "exp" else f"sca-{b}") + ("" if f == 1 else f" coarsen {f}")
+                    _case(out, "targets", m, k, n, label, init, 60, timeout=timeout)
     if "slopes" in parts:
         for var, values in sweeps.items():
             for v in values:
@@ -164,6 +174,7 @@ def main(argv=None):
     ap.add_argument("--init", default="kmeans", help="sca's start (default kmeans; 'portfolio' is the package default)")
     ap.add_argument("--bounds", default="exp",
                     help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV)")
+    ap.add_argument("--coarsen", default="1", help="coarsening factors of the sca targets, comma-separated (1: off)")
     ap.add_argument("--sizes", default=None, help="target sizes MxKxN,... (default: the three targets)")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--timeout", type=float, default=3600.0,
@@ -172,7 +183,8 @@ def main(argv=None):
     sizes = [tuple(int(v) for v in s_.split("x")) for s_ in args.sizes.split(",")] if args.sizes else None
     out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout)
+    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout,
+        tuple(int(x) for x in args.coarsen.split(",")))
     report(out)
     print(f"wrote {out}, {out.with_suffix('.png')}")
 
