@@ -68,7 +68,6 @@ def run(steps, layouts, uavs, periods, init, out, bounds=("exp",), coarsens=(1,)
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
-                    race = sol.options.get("portfolio") or {}
                     coarse = sol.options.get("coarse") or {}
                     race = coarse.get("portfolio") or sol.options.get("portfolio") or {}
                     row = {"layout": lay, "M": m, "T": t, "init": init, "power_steps": k, "bound": bound,

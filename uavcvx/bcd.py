@@ -682,9 +682,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (:mod:`uavcvx.multilevel`; the refined point is feasible by construction). The
         coarse run is summarised in ``Solution.options["coarse"]``; ``Solution.history`` is the
         fine run's; ``max_iter`` bounds each of the two runs. With a ``time_limit`` the coarse
-        run gets :data:`COARSE_SHARE` of it. Not
-        applied (and recorded so) when the coarse scenario would have fewer than
-        :data:`~uavcvx.multilevel.MIN_COARSE_SLOTS` slots. Default (None) and 1: off.
+        run gets :data:`COARSE_SHARE` of it. Not applied (and recorded so) when the coarse
+        scenario would have fewer than :data:`~uavcvx.multilevel.MIN_COARSE_SLOTS` slots.
+        Default (None) and 1: off.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
