@@ -16,7 +16,8 @@ and iterations in ``coarse_s`` and ``coarse_iterations``; ``init_s`` then includ
 
 ``slopes``: three one-factor sweeps around M = 3, K = 10, N = 200 (N in 100-800, K in 5-40,
 M in 1-8), sca from the given start for 4 iterations; the time per iteration is the BCD loop's
-time (history) divided by the iterations. Fits log-log slopes and draws them.
+time (history) divided by the iterations. Fits log-log slopes and draws them (the PNG beside
+the CSV; none when the CSV has no slope rows).
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 """
@@ -140,6 +141,8 @@ def report(out):
                   f"| {float(r['time_s'] or 'nan'):.1f} | {r['iterations']} | {float(r['s_per_iteration'] or 'nan'):.2f} "
                   f"| {float(r['peak_mb'] or 'nan'):.0f} | {r['feasible']} {r['error']} |")
     slopes = {}
+    if not any(r["part"].startswith("slope_") for r in rows):
+        return None  # targets only: no figure
     import matplotlib
 
     matplotlib.use("Agg")
@@ -161,10 +164,12 @@ def report(out):
         ax.legend()
     fig.tight_layout()
     fig.savefig(out.with_suffix(".png"), dpi=110)
+    plt.close(fig)
     print("\n| sweep | points | fitted slope (log time per iteration / log size) |")
     print("|---|---|---|")
     for var, s in slopes.items():
         print(f"| {var} | {sum(r['part'] == f'slope_{var}' for r in rows)} | {s:.2f} |")
+    return out.with_suffix(".png")
 
 
 def main(argv=None):
@@ -185,8 +190,8 @@ def main(argv=None):
     out.parent.mkdir(parents=True, exist_ok=True)
     run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout,
         tuple(int(x) for x in args.coarsen.split(",")))
-    report(out)
-    print(f"wrote {out}, {out.with_suffix('.png')}")
+    fig = report(out)
+    print(f"wrote {out}" + (f", {fig}" if fig else ""))
 
 
 if __name__ == "__main__":
