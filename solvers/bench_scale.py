@@ -2,12 +2,13 @@
 
     python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
                                   [--bounds exp,soc] [--coarsen 1,2] [--sizes 5x20x400]
-                                  [--out solvers/results/bench_scale.csv]
+                                  [--layouts 2027,1,2] [--out solvers/results/bench_scale.csv]
                                   [--timeout 3600]
 
 ``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
-N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027). Each solve runs
-in its own process, so ``peak_mb`` is that process's peak resident memory.
+N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027, or each seed of
+``--layouts``: column ``rng``). Each solve runs in its own process, so ``peak_mb`` is that
+process's peak resident memory.
 
 ``--bounds exp,soc`` runs the sca targets with each trajectory bound (``trajectory_bound``;
 method "sca-soc" in the CSV), one after the other; ``--coarsen 1,2`` each of those with each
@@ -37,19 +38,20 @@ from solvers._csv import append_row
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["part", "M", "K", "N", "method", "init", "max_iter", "objective", "static_objective",
           "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error",
-          "coarse_s", "coarse_iterations"]
+          "coarse_s", "coarse_iterations", "rng"]
 TARGETS = [(5, 20, 400), (10, 50, 400), (10, 100, 400)]
 QUICK_TARGETS = [(2, 6, 40)]
 BASE = (3, 10, 200)
 SWEEPS = {"N": [100, 200, 400, 800], "K": [5, 10, 20, 40], "M": [1, 2, 4, 8]}
 QUICK_SWEEPS = {"N": [20, 40], "K": [3, 6], "M": [1, 2]}
+LAYOUT = 2027  # the seed of Scenario.random's layout unless --layouts names others
 
 _CHILD = r"""
 import json, resource, sys, time
 from collections import defaultdict
 import uavcvx
-m, k, n, method, init, max_iter = json.loads(sys.argv[1])
-sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=2027)
+m, k, n, method, init, max_iter, rng = json.loads(sys.argv[1])
+sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=rng)
 method, _, factor = method.partition(" coarsen ")  # "sca coarsen 2": sca with coarsen=2
 method, _, bound = method.partition("-")  # "sca-soc": sca with trajectory_bound="soc"
 t = time.perf_counter()
@@ -73,9 +75,9 @@ print(json.dumps({"objective": sol.objective, "time_s": dt, "init_s": sol.histor
 """
 
 
-def _run(m, k, n, method, init, max_iter, timeout=3600.0):
+def _run(m, k, n, method, init, max_iter, timeout=3600.0, rng=LAYOUT):
     try:
-        proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps([m, k, n, method, init, max_iter])],
+        proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps([m, k, n, method, init, max_iter, rng])],
                               capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"error": f"stopped unfinished after the {timeout:.0f} s timeout"}
@@ -88,20 +90,24 @@ def _done(path):
     if not path.exists():
         return set()
     with path.open() as fh:
-        return {(r["part"], int(r["M"]), int(r["K"]), int(r["N"]), r["method"], r["init"], int(r["max_iter"]))
-                for r in csv.DictReader(fh)}
+        reader = csv.DictReader(fh)
+        if reader.fieldnames != FIELDS:
+            raise SystemExit(f"{path} has the columns of another version of this benchmark; "
+                             "give a new --out")
+        return {(r["part"], int(r["M"]), int(r["K"]), int(r["N"]), r["method"], r["init"], int(r["max_iter"]),
+                 int(r["rng"])) for r in reader}
 
 
 def _append(path, row):
     append_row(path, FIELDS, row)
 
 
-def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.0):
-    key = (part, m, k, n, method, init, max_iter)
+def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.0, rng=LAYOUT):
+    key = (part, m, k, n, method, init, max_iter, rng)
     if key in _done(path):
         return
-    res = _run(m, k, n, method, init, max_iter, timeout)
-    row = {"part": part, "M": m, "K": k, "N": n, "method": method, "init": init, "max_iter": max_iter,
+    res = _run(m, k, n, method, init, max_iter, timeout, rng)
+    row = {"part": part, "M": m, "K": k, "N": n, "method": method, "init": init, "max_iter": max_iter, "rng": rng,
            **{f: res.get(f, "") for f in FIELDS if f in res}, **(extra or {})}
     if isinstance(row.get("blocks_s"), dict):
         row["blocks_s"] = json.dumps(row["blocks_s"])
@@ -112,16 +118,17 @@ def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.
                                    "feasible", "error") if f in res}, flush=True)
 
 
-def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, coarsens=(1,)):
+def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, coarsens=(1,), layouts=(LAYOUT,)):
     targets = targets or (QUICK_TARGETS if quick else TARGETS)
     sweeps = QUICK_SWEEPS if quick else SWEEPS
     if "targets" in parts:
-        for (m, k, n) in targets:
-            _case(out, "targets", m, k, n, "static", "static", 60, timeout=timeout)
-            for b in bounds:
-                for f in coarsens:
-                    label = ("sca" if b == "exp" else f"sca-{b}") + ("" if f == 1 else f" coarsen {f}")
-                    _case(out, "targets", m, k, n, label, init, 60, timeout=timeout)
+        for rng in layouts:
+            for (m, k, n) in targets:
+                _case(out, "targets", m, k, n, "static", "static", 60, timeout=timeout, rng=rng)
+                for b in bounds:
+                    for f in coarsens:
+                        label = ("sca" if b == "exp" else f"sca-{b}") + ("" if f == 1 else f" coarsen {f}")
+                        _case(out, "targets", m, k, n, label, init, 60, timeout=timeout, rng=rng)
     if "slopes" in parts:
         for var, values in sweeps.items():
             for v in values:
@@ -133,11 +140,12 @@ def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, 
 def report(out):
     with out.open() as fh:
         rows = list(csv.DictReader(fh))
-    print("\n| M | K | N | method | init | objective | time [s] | iterations | s / iteration | peak [MB] | feasible |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| layout | M | K | N | method | init | objective | time [s] | iterations | s / iteration | peak [MB] | feasible |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if r["part"] == "targets":
-            print(f"| {r['M']} | {r['K']} | {r['N']} | {r['method']} | {r['init']} | {float(r['objective'] or 'nan'):.4f} "
+            print(f"| {r.get('rng', LAYOUT)} | {r['M']} | {r['K']} | {r['N']} | {r['method']} | {r['init']} "
+                  f"| {float(r['objective'] or 'nan'):.4f} "
                   f"| {float(r['time_s'] or 'nan'):.1f} | {r['iterations']} | {float(r['s_per_iteration'] or 'nan'):.2f} "
                   f"| {float(r['peak_mb'] or 'nan'):.0f} | {r['feasible']} {r['error']} |")
     slopes = {}
@@ -181,6 +189,8 @@ def main(argv=None):
                     help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV)")
     ap.add_argument("--coarsen", default="1", help="coarsening factors of the sca targets, comma-separated (1: off)")
     ap.add_argument("--sizes", default=None, help="target sizes MxKxN,... (default: the three targets)")
+    ap.add_argument("--layouts", default=str(LAYOUT),
+                    help=f"seeds of Scenario.random's layouts for the targets, comma-separated (default {LAYOUT})")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="seconds one solve's process may run before it is stopped and recorded unfinished")
@@ -189,7 +199,7 @@ def main(argv=None):
     out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
     run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout,
-        tuple(int(x) for x in args.coarsen.split(",")))
+        tuple(int(x) for x in args.coarsen.split(",")), tuple(int(x) for x in args.layouts.split(",")))
     fig = report(out)
     print(f"wrote {out}" + (f", {fig}" if fig else ""))
 
