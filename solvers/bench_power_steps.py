@@ -64,7 +64,7 @@ def run(steps, layouts, uavs, periods, init, out, bounds=("exp",), coarsens=(1,)
                         continue
                     t0 = time.perf_counter()
                     sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
-                                       trajectory_bound=bound, coarsen=None if f == 1 else f)
+                                       trajectory_bound=bound, coarsen=f)
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))

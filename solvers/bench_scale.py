@@ -3,6 +3,7 @@
     python -m solvers.bench_scale [--quick] [--parts targets,slopes] [--init kmeans]
                                   [--bounds exp,soc] [--coarsen 1,2] [--sizes 5x20x400]
                                   [--layouts 2027,1,2] [--out solvers/results/bench_scale.csv]
+                                  [--report-only]
                                   [--timeout 3600]
 
 ``targets``: sca (and ``static`` for reference) on M = 5, K = 20, N = 400; M = 10, K = 50,
@@ -11,7 +12,9 @@ N = 400; M = 10, K = 100, N = 400 (T = 200 s, users in a 2 km square, seed 2027,
 process's peak resident memory.
 
 ``--bounds exp,soc`` runs the sca targets with each trajectory bound (``trajectory_bound``;
-method "sca-soc" in the CSV), one after the other; ``--coarsen 1,2`` each of those with each
+method "sca-soc" in the CSV; "sca" is "exp"), one after the other, ``default`` with the
+package's defaults (method "sca (default)": ``coarsen=4`` from M K N = 40 000 links on, the
+soc bound from 200 000; ``uavcvx.bcd.scale_defaults``); ``--coarsen 1,2`` each but the default with each
 coarsening factor (``solve(coarsen=)``; method "sca coarsen 2" in the CSV, its coarse run's time
 and iterations in ``coarse_s`` and ``coarse_iterations``; ``init_s`` then includes the coarse run).
 
@@ -52,11 +55,15 @@ from collections import defaultdict
 import uavcvx
 m, k, n, method, init, max_iter, rng = json.loads(sys.argv[1])
 sc = uavcvx.Scenario.random(k, m, n / 2.0, rng=rng)
-method, _, factor = method.partition(" coarsen ")  # "sca coarsen 2": sca with coarsen=2
-method, _, bound = method.partition("-")  # "sca-soc": sca with trajectory_bound="soc"
+kw = {}
+if method == "sca (default)":  # the package's defaults (by size: uavcvx.bcd.scale_defaults)
+    method = "sca"
+elif method != "static":  # "sca", "sca-soc", "sca coarsen 2": each option named, 1 and exp if not
+    method, _, factor = method.partition(" coarsen ")
+    method, _, bound = method.partition("-")
+    kw = {"trajectory_bound": bound or "exp", "coarsen": int(factor or 1)}
 t = time.perf_counter()
-sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **({"trajectory_bound": bound} if bound else {}),
-                   **({"coarsen": int(factor)} if factor else {}))
+sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **kw)
 dt = time.perf_counter() - t
 blocks = defaultdict(float)
 for h in sol.history[1:]:
@@ -126,8 +133,9 @@ def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, 
             for (m, k, n) in targets:
                 _case(out, "targets", m, k, n, "static", "static", 60, timeout=timeout, rng=rng)
                 for b in bounds:
-                    for f in coarsens:
-                        label = ("sca" if b == "exp" else f"sca-{b}") + ("" if f == 1 else f" coarsen {f}")
+                    for f in coarsens if b != "default" else (1,):
+                        label = {"exp": "sca", "default": "sca (default)"}.get(b, f"sca-{b}") + (
+                            "" if f == 1 else f" coarsen {f}")
                         _case(out, "targets", m, k, n, label, init, 60, timeout=timeout, rng=rng)
     if "slopes" in parts:
         for var, values in sweeps.items():
@@ -135,6 +143,32 @@ def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, 
                 m, k, n = BASE if not quick else (2, 4, 40)
                 m, k, n = {"M": (v, k, n), "K": (m, v, n), "N": (m, k, v)}[var]
                 _case(out, f"slope_{var}", m, k, n, "sca", init, 4)
+
+
+def _ratios(rows, base="sca", tie=5e-4):
+    """Print, per size and method, its objective and time over ``base``'s on the same layout:
+    median [min, max], and the layouts where it is higher / lower by more than ``tie``."""
+    by = {}
+    for r in rows:
+        if r["objective"] and r["time_s"]:
+            by[(r["M"], r["K"], r["N"], r.get("rng", LAYOUT), r["method"])] = r
+    out = {}
+    for (m, k, n, rng, meth), r in by.items():
+        b = by.get((m, k, n, rng, base))
+        if b is None or meth in (base, "static"):
+            continue
+        out.setdefault((m, k, n, meth), []).append(
+            (float(r["objective"]) / float(b["objective"]), float(r["time_s"]) / float(b["time_s"])))
+    if not out:
+        return
+    print(f"\n| M | K | N | method | layouts | objective / {base}, median [min, max] | higher / lower "
+          f"| time / {base}, median [min, max] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (m, k, n, meth), v in sorted(out.items()):
+        o, t = np.array(v).T
+        print(f"| {m} | {k} | {n} | {meth} | {len(v)} | {np.median(o):.4f} [{o.min():.4f}, {o.max():.4f}] "
+              f"| {int((o > 1 + tie).sum())} / {int((o < 1 - tie).sum())} "
+              f"| {np.median(t):.2f} [{t.min():.2f}, {t.max():.2f}] |")
 
 
 def report(out):
@@ -148,6 +182,7 @@ def report(out):
                   f"| {float(r['objective'] or 'nan'):.4f} "
                   f"| {float(r['time_s'] or 'nan'):.1f} | {r['iterations']} | {float(r['s_per_iteration'] or 'nan'):.2f} "
                   f"| {float(r['peak_mb'] or 'nan'):.0f} | {r['feasible']} {r['error']} |")
+    _ratios([r for r in rows if r["part"] == "targets"])
     slopes = {}
     if not any(r["part"].startswith("slope_") for r in rows):
         return None  # targets only: no figure
@@ -186,22 +221,27 @@ def main(argv=None):
     ap.add_argument("--parts", default="targets,slopes")
     ap.add_argument("--init", default="kmeans", help="sca's start (default kmeans; 'portfolio' is the package default)")
     ap.add_argument("--bounds", default="exp",
-                    help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV)")
+                    help="trajectory bounds of the sca target runs, e.g. exp,soc (method 'sca-soc' in the CSV); "
+                         "'default': the package's defaults (method 'sca (default)')")
     ap.add_argument("--coarsen", default="1", help="coarsening factors of the sca targets, comma-separated (1: off)")
     ap.add_argument("--sizes", default=None, help="target sizes MxKxN,... (default: the three targets)")
     ap.add_argument("--layouts", default=str(LAYOUT),
                     help=f"seeds of Scenario.random's layouts for the targets, comma-separated (default {LAYOUT})")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--report-only", action="store_true", help="print the tables of --out's rows; run nothing")
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="seconds one solve's process may run before it is stopped and recorded unfinished")
     args = ap.parse_args(argv)
     sizes = [tuple(int(v) for v in s_.split("x")) for s_ in args.sizes.split(",")] if args.sizes else None
     out = args.out or RESULTS / ("bench_scale_quick.csv" if args.quick else "bench_scale.csv")
     out.parent.mkdir(parents=True, exist_ok=True)
-    run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout,
-        tuple(int(x) for x in args.coarsen.split(",")), tuple(int(x) for x in args.layouts.split(",")))
+    if not args.report_only:
+        run(args.parts.split(","), args.quick, args.init, out, tuple(args.bounds.split(",")), sizes, args.timeout,
+            tuple(int(x) for x in args.coarsen.split(",")), tuple(int(x) for x in args.layouts.split(",")))
     fig = report(out)
-    print(f"wrote {out}" + (f", {fig}" if fig else ""))
+    written = ([] if args.report_only else [str(out)]) + ([str(fig)] if fig else [])
+    if written:
+        print("wrote " + ", ".join(written))
 
 
 if __name__ == "__main__":

@@ -3,9 +3,13 @@
 K = 50 users uniform in a 2 km square, M = 1..10, T = 200 s (N = 400), 5 layouts; methods
 static hovering, circular ([23]'s circle packing) and sca from the default raced portfolio,
 each with the schedule (and, M > 1, power) optimised; with the upper bound
-min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). ``--bound soc`` runs sca with the
-second-order-cone interference bound (``trajectory_bound="soc"``), which is several times cheaper
-per step at this size.
+min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). sca runs with [23]'s interference bound
+and no coarsening, named explicitly (``trajectory_bound="exp", coarsen=1``: the package's
+defaults when the committed rows were made; now the defaults are ``coarsen=4`` from M K N =
+40 000 links on, M >= 2 here, and the soc bound from 200 000, M = 10;
+``uavcvx.bcd.scale_defaults``).
+``--bound soc`` runs sca with the second-order-cone interference bound
+(``trajectory_bound="soc"``), which is several times cheaper per step at this size.
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
 """
@@ -37,8 +41,7 @@ def cases(quick):
                 kw = {"max_iter": s["max_iter"]}
                 if meth == "sca":
                     kw["init"] = "portfolio"
-                    if BOUND != "exp":
-                        kw["options"] = {"trajectory_bound": BOUND}
+                    kw["options"] = {"trajectory_bound": BOUND, "coarsen": 1}
                 out.append(c.case(lay, s["users"], m, s["period"], meth, **kw))
     return out, s
 

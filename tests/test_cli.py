@@ -81,6 +81,24 @@ def test_cli_coarsen_runs_coarse_to_fine_and_says_so(tmp_path, capsys):
     assert uavcvx.check(sol.scenario, sol).ok
 
 
+def test_cli_says_which_options_a_large_network_took_by_size(tmp_path, capsys, monkeypatch):
+    import uavcvx.bcd as bcd
+
+    sc = uavcvx.Scenario.random(4, 2, 40.0, side=1000.0, rng=2)  # N = 80
+    monkeypatch.setattr(bcd, "COARSEN_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots)
+    monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots)
+    path, out = _scenario_file(tmp_path, sc)
+    assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0
+    assert "by size    trajectory_bound soc, coarsen 4" in capsys.readouterr().out
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"] and uavcvx.check(sc, sol).ok
+    # named on the command line, an option is the user's, not set by size
+    assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--trajectory-bound", "exp",
+                 "--coarsen", "1", "--out", str(out)]) == 0
+    assert "by size" not in capsys.readouterr().out
+    assert uavcvx.Solution.load(out).options["scale_defaults"] == []
+
+
 @pytest.mark.parametrize("args,needle", [
     (["solve", "--full-polish", "maybe"], "invalid choice"),
     (["solve", "--bcd-tol", "-1"], "bcd_tol"),

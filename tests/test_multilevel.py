@@ -144,3 +144,60 @@ def test_coarse_to_fine_in_3d_carries_the_altitude():
     cs = coarse_scenario(sc, 2)
     step = math.hypot(sc.v_max, sc.v_climb) * sc.period / cs.n_slots
     assert cs.d_min == pytest.approx(math.hypot(sc.d_min, step), rel=2e-3)
+
+
+# --- the large-network defaults (uavcvx.bcd.scale_defaults) ---------------------------------
+
+def _with_links(links):
+    """A scenario of exactly ``links`` links M K N (M = 2, K = 4, N = links / 8)."""
+    return uavcvx.Scenario(users=[[0, 0], [400, 0], [0, 400], [400, 400]], n_uavs=2, period=links / 16.0,
+                           n_slots=links // 8)
+
+
+def test_scale_defaults_switch_at_their_thresholds_for_sca_and_hybrid_only():
+    from uavcvx.bcd import COARSEN_MIN_LINKS, SCALE_BOUND, SCALE_COARSEN, SOC_MIN_LINKS, scale_defaults
+
+    assert COARSEN_MIN_LINKS < SOC_MIN_LINKS
+    coarse, below = _with_links(COARSEN_MIN_LINKS), _with_links(COARSEN_MIN_LINKS - 8)
+    soc, below_soc = _with_links(SOC_MIN_LINKS), _with_links(SOC_MIN_LINKS - 8)
+    for method in ("sca", "hybrid"):
+        assert scale_defaults(below, method) == ("exp", 1, [])
+        assert scale_defaults(coarse, method) == ("exp", SCALE_COARSEN, ["coarsen"])
+        assert scale_defaults(below_soc, method) == ("exp", SCALE_COARSEN, ["coarsen"])
+        assert scale_defaults(soc, method) == (SCALE_BOUND, SCALE_COARSEN, ["trajectory_bound", "coarsen"])
+    for method in ("static", "circular", "nonconvex"):
+        assert scale_defaults(soc, method) == ("exp", 1, [])
+    # what is given is kept, and only the rest is set by size
+    assert scale_defaults(soc, "sca", trajectory_bound="exp") == ("exp", SCALE_COARSEN, ["coarsen"])
+    assert scale_defaults(soc, "sca", coarsen=1) == (SCALE_BOUND, 1, ["trajectory_bound"])
+    assert scale_defaults(below, "sca", trajectory_bound="soc", coarsen=2) == ("soc", 2, [])
+    # the soc bound only where the sca block is Clarabel's [23] cone program; coarsening from named starts
+    assert scale_defaults(soc, "sca", "osqp") == ("exp", SCALE_COARSEN, ["coarsen"])
+    assert scale_defaults(soc.replace(channel="urban"), "sca")[:2] == ("exp", SCALE_COARSEN)
+    assert scale_defaults(soc, "sca", init=np.zeros((2, soc.n_slots, 2))) == (SCALE_BOUND, 1, ["trajectory_bound"])
+
+
+def test_a_large_network_default_solve_is_the_solve_with_those_options_named(monkeypatch):
+    import uavcvx.bcd as bcd
+
+    sc = small(n_users=4, n_uavs=2, period=40.0, seed=5)  # N = 80: 20 coarse slots at factor 4
+    links = sc.n_uavs * sc.n_users * sc.n_slots
+    monkeypatch.setattr(bcd, "COARSEN_MIN_LINKS", links)
+    monkeypatch.setattr(bcd, "SOC_MIN_LINKS", links)
+    auto = uavcvx.solve(sc, max_iter=4)
+    named = uavcvx.solve(sc, max_iter=4, trajectory_bound=bcd.SCALE_BOUND, coarsen=bcd.SCALE_COARSEN)
+    assert auto.options["scale_defaults"] == ["trajectory_bound", "coarsen"]
+    assert named.options["scale_defaults"] == []
+    assert auto.options["trajectory_bound"] == "soc" and auto.options["coarsen"] == 4
+    assert auto.options["coarse"]["applied"] and auto.options["coarse"]["n_slots"] == 20
+    assert uavcvx.check(sc, auto).ok
+    assert auto.objective == pytest.approx(named.objective, rel=1e-9)
+    np.testing.assert_allclose(auto.trajectory, named.trajectory, atol=1e-6)
+    assert "by size    trajectory_bound soc, coarsen 4" in auto.summary()
+    assert "by size" not in named.summary()
+    # one link fewer than the thresholds: the small-network defaults, recorded as not set by size
+    monkeypatch.setattr(bcd, "COARSEN_MIN_LINKS", links + 1)
+    monkeypatch.setattr(bcd, "SOC_MIN_LINKS", links + 1)
+    small_sol = uavcvx.solve(sc, max_iter=1)
+    assert small_sol.options["scale_defaults"] == [] and small_sol.options["trajectory_bound"] == "exp"
+    assert small_sol.options["coarsen"] == 1 and "coarse" not in small_sol.options

@@ -31,7 +31,7 @@ from .profiles import TIME_LIMIT_KEYS, profile
 from .scenario import Scenario, as_rng
 from .solution import Solution
 
-__all__ = ["METHODS", "BACKENDS", "solve", "BCDDriver"]
+__all__ = ["METHODS", "BACKENDS", "solve", "BCDDriver", "scale_defaults", "COARSEN_MIN_LINKS", "SOC_MIN_LINKS"]
 
 METHODS = ("static", "circular", "sca", "nonconvex", "hybrid")
 BACKENDS = ("clarabel", "osqp", "scs")
@@ -80,6 +80,18 @@ GREEDY_RESERVE = 0.08
 #: With a ``time_limit``: the full polish (``full_polish``) starts only if at least this share
 #: of the limit is left after the BCD (its IPOPT model build cannot be cut short).
 FULL_POLISH_ROOM = 0.25
+
+#: sca and hybrid from a named start, from M K N (UAV-user-slot links) this many on: the
+#: default of ``coarsen`` becomes :data:`SCALE_COARSEN` (:func:`scale_defaults`; README,
+#: "Large networks"). Below it the default is off.
+COARSEN_MIN_LINKS = 40_000
+#: The coarsening factor sca and hybrid use by default from :data:`COARSEN_MIN_LINKS` links on.
+SCALE_COARSEN = 4
+#: sca and hybrid from M K N this many links on: the default of ``trajectory_bound`` becomes
+#: :data:`SCALE_BOUND` (:func:`scale_defaults`). Below it the default is [23]'s "exp".
+SOC_MIN_LINKS = 200_000
+#: The trajectory bound sca and hybrid use by default from :data:`SOC_MIN_LINKS` links on.
+SCALE_BOUND = "soc"
 
 #: With the start portfolio and ``power_steps=None``: the power steps per iteration while the
 #: members are halved; the finalists then run on with :data:`POWER_STEPS`
@@ -581,7 +593,7 @@ def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_
 def _solve(scenario, method="sca", objective="min", init=None, *, backend="clarabel",
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
-          nlp_solver=None, memory_limit=None, trajectory_bound="exp", threads=None, power_steps=None,
+          nlp_solver=None, memory_limit=None, trajectory_bound=None, threads=None, power_steps=None,
           ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
@@ -640,14 +652,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         programs are the same. "direct" (default): assembled with SciPy sparse matrices and
         handed to Clarabel without CVXPY (a call that fails there is solved through CVXPY).
         "cvxpy": the CVXPY models, rebuilt at every call (the reference; SCS always uses it).
-    trajectory_bound : {"exp", "soc", "soc-exp"}
+    trajectory_bound : {"exp", "soc", "soc-exp"}, optional
         How the SCA trajectory step bounds each link's interference term
-        (:data:`uavcvx.blocks.trajectory_model.BOUNDS`): "exp" ([23]'s bound, exponential cones;
-        the default) or "soc" (the tangent of the log at the expansion point, rotated
-        second-order cones: a looser bound with the same value and gradient there, and a
-        program several times cheaper at scale). "soc-exp" (staged,
+        (:data:`uavcvx.blocks.trajectory_model.BOUNDS`): "exp" ([23]'s bound, exponential cones)
+        or "soc" (the tangent of the log at the expansion point, rotated second-order cones: a
+        looser bound with the same value and gradient there, and a program several times
+        cheaper at scale). "soc-exp" (staged,
         :data:`~uavcvx.blocks.trajectory_model.STAGED_BOUNDS`): "soc" steps until the stopping
         rule fires, then "exp" steps until it fires again (README, "Interference bound").
+        Default (None): "exp", or :data:`SCALE_BOUND` for sca and hybrid from
+        :data:`SOC_MIN_LINKS` links M K N on (:func:`scale_defaults`).
     nlp_solver : {"ipopt", "trust-constr"}, optional
         The NLP solver of the non-convex blocks (nonconvex, and the hybrid polish); default
         ``"ipopt"`` (through CasADi). A failing nonconvex block is retried with the other one.
@@ -684,7 +698,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         fine run's; ``max_iter`` bounds each of the two runs. With a ``time_limit`` the coarse
         run gets :data:`COARSE_SHARE` of it. Not applied (and recorded so) when the coarse
         scenario would have fewer than :data:`~uavcvx.multilevel.MIN_COARSE_SLOTS` slots.
-        Default (None) and 1: off.
+        1: off. Default (None): off, or :data:`SCALE_COARSEN` for sca and hybrid from a named
+        start from :data:`COARSEN_MIN_LINKS` links M K N on (:func:`scale_defaults`). The
+        options a solve took by size are named in ``Solution.options["scale_defaults"]``.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -738,7 +754,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if not isinstance(power_control, (bool, np.bool_)):
         raise OptionsError(f"power_control: expected True or False, got {power_control!r}")
     check_model(trajectory_model)
-    check_bound(trajectory_bound)
+    if trajectory_bound is not None:
+        check_bound(trajectory_bound)
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, check_nlp_solver
 
     nlp_solver = check_nlp_solver(DEFAULT_NLP_SOLVER if nlp_solver is None else nlp_solver)
@@ -769,6 +786,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     _check_positive_int("coarsen", coarsen, allow_none=True)
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
+    trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps
@@ -792,11 +810,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             if interrupt.requested():
                 break
         best.options["init"] = f"best ({best.options['init']})"
+        best.options["scale_defaults"] = by_size
         return best
     t0 = time.perf_counter()
     p0 = np.full((scenario.n_uavs, scenario.n_slots), scenario.p_max)
     options = {"method": method, "objective": objective,
-               "init": init if isinstance(init, str) else "array", **common}
+               "init": init if isinstance(init, str) else "array", **common, "scale_defaults": by_size}
     coarse_stop = None
     if coarsen is not None and coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str):
         refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
@@ -920,7 +939,7 @@ def _coarse_start(scenario, objective, init, factor, callback, options):
         record["why"] = f"no coarse scenario: {exc}"
         return None, record
     t = time.perf_counter()
-    sub = dict(options, coarsen=None, full_polish=False)
+    sub = dict(options, coarsen=1, full_polish=False)
     if options.get("time_limit") is not None:
         sub["time_limit"] = COARSE_SHARE * options["time_limit"]
     if callback is not None:  # the callback sees the coarse run's iterations as phase "coarse"
@@ -959,6 +978,31 @@ def _polish_block(scenario, objective, joint, nlp_solver, ipopt_derivatives):
 
     return (NonconvexJointBlock if joint else NonconvexTrajectoryBlock)(scenario, objective, nlp_solver,
                                                                        ipopt_derivatives)
+
+
+def scale_defaults(scenario, method, backend="clarabel", init="portfolio", trajectory_bound=None, coarsen=None):
+    """The trajectory bound and coarsening factor of a solve, the ones not given (None) set by
+    size: for sca and hybrid, :data:`SCALE_COARSEN` from a named start from
+    :data:`COARSEN_MIN_LINKS` links M K N on, and "soc" (:data:`SCALE_BOUND`; with Clarabel,
+    where [23]'s convex bound applies) from :data:`SOC_MIN_LINKS` on; otherwise 1 (off) and
+    "exp".
+
+    Returns ``(trajectory_bound, coarsen, by_size)``, ``by_size`` the names (of
+    "trajectory_bound", "coarsen") that took their large-network value here.
+    """
+    links = scenario.n_uavs * scenario.n_users * scenario.n_slots if method in ("sca", "hybrid") else 0
+    by_size = []
+    if trajectory_bound is None:
+        trajectory_bound = "exp"
+        if links >= SOC_MIN_LINKS and backend == "clarabel" and sca_bound_applies(scenario):
+            trajectory_bound = SCALE_BOUND
+            by_size.append("trajectory_bound")
+    if coarsen is None:
+        coarsen = 1
+        if links >= COARSEN_MIN_LINKS and isinstance(init, str):
+            coarsen = SCALE_COARSEN
+            by_size.append("coarsen")
+    return trajectory_bound, coarsen, by_size
 
 
 def _full_polish_applies(scenario, full_polish, nlp_solver):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .bcd import BACKENDS, METHODS
+from .bcd import BACKENDS, METHODS, COARSEN_MIN_LINKS, SCALE_BOUND, SCALE_COARSEN, SOC_MIN_LINKS
 from .objectives import objective_names
 from .errors import UavcvxError
 from .blocks.ipopt import DERIVATIVES
@@ -39,10 +39,11 @@ def _parser():
     s.add_argument("--trajectory-model", default="direct", choices=MODELS,
                    help="how the SCA trajectory and power programs are posed: assembled directly for "
                         "Clarabel (default) or as CVXPY models (the reference)")
-    s.add_argument("--trajectory-bound", default="exp", choices=TRAJECTORY_BOUNDS,
-                   help="interference bound of the SCA trajectory step: exp ([23]'s, default), soc "
+    s.add_argument("--trajectory-bound", default=None, choices=TRAJECTORY_BOUNDS,
+                   help="interference bound of the SCA trajectory step: exp ([23]'s), soc "
                         "(looser, second-order cones only; cheaper at scale) or soc-exp (soc until "
-                        "the stopping rule fires, then exp)")
+                        f"the stopping rule fires, then exp); default exp, {SCALE_BOUND} for sca and "
+                        f"hybrid from M K N = {SOC_MIN_LINKS} links on")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),
@@ -63,7 +64,8 @@ def _parser():
                    help="SCA power steps per BCD iteration (default: 1 from a single start; with the start "
                         "portfolio 1 while its members are halved, then 6 for the finalists)")
     s.add_argument("--coarsen", type=int, default=None,
-                   help="sca and hybrid: solve on N/F slots first, then refine onto the N slots (default: off)")
+                   help="sca and hybrid: solve on N/F slots first, then refine onto the N slots "
+                        f"(1: off; default off, {SCALE_COARSEN} from M K N = {COARSEN_MIN_LINKS} links on)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,

@@ -151,9 +151,20 @@ class Solution:
             f"min / mean {float(np.min(self.user_rates)):.4f} / {float(np.mean(self.user_rates)):.4f} bps/Hz"
             f" (upper bound {self.scenario.upper_bound:.4f})",
             f"iterations {self.iterations}, time {self.solve_time:.2f} s, faults {len(self.faults())}",
+            *self._scale_line(),
             *self._polish_line(),
             f"check      {rep}",
         ])
+
+    def _scale_line(self):
+        """The summary's line on the options the solve took by the network's size, if any."""
+        names = self.options.get("scale_defaults") or []
+        if not names:
+            return []
+        sc = self.scenario
+        given = ", ".join(f"{n} {self.options.get(n)}" for n in names)
+        return [f"by size    {given} (the large-network defaults at M K N = "
+                f"{sc.n_uavs * sc.n_users * sc.n_slots} links)"]
 
     def _polish_line(self):
         """The summary's line on the polish rounds (hybrid, the full polish), if any ran."""
