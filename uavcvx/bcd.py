@@ -990,7 +990,7 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
     Returns ``(trajectory_bound, coarsen, by_size)``, ``by_size`` the names (of
     "trajectory_bound", "coarsen") that took their large-network value here.
     """
-    links = scenario.n_uavs * scenario.n_users * scenario.n_slots if method in ("sca", "hybrid") else 0
+    links = scenario.n_links if method in ("sca", "hybrid") else 0
     by_size = []
     if trajectory_bound is None:
         trajectory_bound = "exp"
@@ -1012,7 +1012,7 @@ def _full_polish_applies(scenario, full_polish, nlp_solver):
     from .blocks.ipopt import casadi_available
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS
 
-    links = scenario.n_uavs * scenario.n_users * scenario.n_slots
+    links = scenario.n_links
     return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and links <= FULL_MAX_LINKS
 
 

@@ -226,6 +226,12 @@ class Scenario:
         return int(self.users.shape[0])
 
     @property
+    def n_links(self) -> int:
+        """Number of UAV-user-slot links M K N (the size that the thresholds of the solvers'
+        defaults are stated in)."""
+        return self.n_uavs * self.n_users * self.n_slots
+
+    @property
     def slot_length(self) -> float:
         """Slot length delta = T / N [s]."""
         return self.period / self.n_slots

@@ -161,10 +161,8 @@ class Solution:
         names = self.options.get("scale_defaults") or []
         if not names:
             return []
-        sc = self.scenario
         given = ", ".join(f"{n} {self.options.get(n)}" for n in names)
-        return [f"by size    {given} (the large-network defaults at M K N = "
-                f"{sc.n_uavs * sc.n_users * sc.n_slots} links)"]
+        return [f"by size    {given} (the large-network defaults at M K N = {self.scenario.n_links} links)"]
 
     def _polish_line(self):
         """The summary's line on the polish rounds (hybrid, the full polish), if any ran."""

@@ -98,8 +98,7 @@ class ScheduleBlock:
                                f"not {obj.name!r}")
         if solver == "auto":
             solver = obj.schedule_solver()
-            if solver == "highs" and obj.epigraph and \
-                    scenario.n_uavs * scenario.n_users * scenario.n_slots > COLGEN_MIN_LINKS:
+            if solver == "highs" and obj.epigraph and scenario.n_links > COLGEN_MIN_LINKS:
                 solver = "colgen"
         if solver == "highs" and not obj.epigraph:  # the direct LP is the epigraph form
             solver = "highs-cvxpy"
@@ -115,7 +114,7 @@ class ScheduleBlock:
     @property
     def parametrized(self):
         sc = self.scenario
-        return sc.n_uavs * sc.n_users * sc.n_slots <= DPP_MAX_LINKS
+        return sc.n_links <= DPP_MAX_LINKS
 
     def _build(self, rates=None):
         """Build the problem: with a rates parameter, or (``rates`` given) with constant rates."""
