@@ -201,3 +201,21 @@ def test_a_large_network_default_solve_is_the_solve_with_those_options_named(mon
     small_sol = uavcvx.solve(sc, max_iter=1)
     assert small_sol.options["scale_defaults"] == [] and small_sol.options["trajectory_bound"] == "exp"
     assert small_sol.options["coarsen"] == 1 and "coarse" not in small_sol.options
+
+
+def test_the_replayed_stopping_rule_ends_where_a_run_with_that_tol_ends():
+    # solvers/bench_fine_tol replays the rule on one recorded history for several tolerances:
+    # a run with a looser tol is a prefix of the tighter run, cut where the replay says
+    from solvers.bench_fine_tol import replay_stop
+
+    sc = small(n_users=4, n_uavs=2, period=20.0, seed=3)
+    tight = uavcvx.solve(sc, init="kmeans", tol=1e-5, max_iter=40)
+    loose = uavcvx.solve(sc, init="kmeans", tol=2e-3, max_iter=40)
+    assert loose.history[-1]["stopped"] == "converged"
+    assert not any(h.get("trust_region_reset") for h in tight.history)
+    obj_t = [h["objective"] for h in tight.history]
+    obj_l = [h["objective"] for h in loose.history]
+    stop = replay_stop(obj_t, 2e-3)
+    assert stop == len(obj_l) - 1 < len(obj_t) - 1
+    np.testing.assert_allclose(obj_l, obj_t[:stop + 1], rtol=1e-9)
+    assert replay_stop(obj_l, 2e-3) == len(obj_l) - 1
