@@ -288,3 +288,34 @@ def test_column_generation_tail_falls_back_to_the_one_lp(monkeypatch):
     assert res.backend == "highs" and res.extras["colgen"]["raw_status"] == "round limit"
     assert res.objective == pytest.approx(ref.objective, rel=1e-9)
     assert uavcvx.check(sc, trajectory=q, power=p, schedule=a).ok
+
+
+def test_a_warm_start_past_its_iteration_limit_is_abandoned_for_the_cold_optimum(monkeypatch):
+    """The direct LP's warm start runs at most WARM_ITERATION_SHARE of its basis's cold
+    iterations; past that it is solved cold, to the cold solve's optimum, and says so. A warm
+    start within the limit stays warm and keeps the cold count for the next one."""
+    from uavcvx.blocks import scheduling
+    from uavcvx.blocks.scheduling import maxmin_lp
+
+    sc = uavcvx.Scenario.random(8, 3, 30.0, side=1500.0, rng=5)
+    p = np.full((3, sc.n_slots), sc.p_max)
+    r1 = channel.rates(sc, initial_trajectory(sc, "circle", np.random.default_rng(0)), p)
+    r2 = channel.rates(sc, initial_trajectory(sc, "hover_tour", np.random.default_rng(0)), p)
+    ones = np.ones(8)
+    _, first = maxmin_lp(r1, ones)
+    assert first["warm_start"] is False and first["basis"][2] == first["iterations"] > 0
+    a_cold, cold = maxmin_lp(r2, ones)
+    value = np.einsum("mkn,mkn->k", a_cold, r2).min()
+    # within the limit: warm, the cold count carried on
+    a_warm, warm = maxmin_lp(r2 * (1 + 1e-3), ones, basis=first["basis"])
+    assert warm["warm_start"] is True and warm["basis"][2] == first["iterations"]
+    # a limit of one iteration: abandoned, then the cold optimum
+    monkeypatch.setattr(scheduling, "WARM_ITERATION_SHARE", 0.0)
+    monkeypatch.setattr(scheduling, "WARM_MIN_ITERATIONS", 1)
+    a, info = maxmin_lp(r2, ones, basis=first["basis"])
+    assert info["warm_start"] == "abandoned" and info["status"] == "optimal"
+    assert info["iterations"] == cold["iterations"] + 1
+    assert np.einsum("mkn,mkn->k", a, r2).min() == pytest.approx(value, rel=1e-7)
+    assert uavcvx.check(sc, trajectory=initial_trajectory(sc, "hover_tour", np.random.default_rng(0)),
+                        power=p, schedule=a).ok
+    assert info["basis"][2] == cold["iterations"]

@@ -245,6 +245,18 @@ class ScheduleBlock:
 #: with crossover 21.6 s, without 26.3 s.
 HIGHS_IPM_MIN_LINKS = 50_000
 
+#: A warm start may run at most this share of the simplex iterations of the cold solve its
+#: basis descends from (and at least :data:`WARM_MIN_ITERATIONS`); one that runs longer is
+#: abandoned and the LP solved cold. Most warm starts take a few hundred iterations, but after a
+#: large trajectory step one can take more than a cold start does, and each of its iterations
+#: costs more: at M = 5, K = 20, N = 400 (40 000 links, after a coarse run cut to 3
+#: iterations) one took 39 921 iterations and 33 s where the cold solve took 13 976 and 3 s; at
+#: N = 100, 4545 and 8455 iterations (0.58 and 0.65 s) against about 1750 (0.15 s) cold. An
+#: iteration count, not a time, so that the schedule (and the BCD's path) does not depend on the
+#: machine's speed.
+WARM_ITERATION_SHARE = 1.0
+WARM_MIN_ITERATIONS = 500
+
 
 def maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     from ..gateway import HIGHS_LOCK
@@ -269,13 +281,15 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     options : dict, further HiGHS options (the ``[highs]`` profile by default)
     basis : the ``info["basis"]`` of an earlier solve of an LP of the same shape (same links),
         or None; simplex then starts from it (a warm start: between BCD iterations only the
-        rates change)
+        rates change), for at most :data:`WARM_ITERATION_SHARE` of its cold solve's iterations
+        before the LP is solved cold instead (``info["warm_start"]`` is then "abandoned")
 
     Returns
     -------
     schedule : ndarray (M, K, N) or None
     info : dict with ``status`` (:data:`uavcvx.status.HIGHS_STATUS`), ``raw_status``,
-        ``iterations``, ``links`` (variables), ``build_time`` and ``solve_time`` [s]
+        ``iterations``, ``links`` (variables), ``build_time`` and ``solve_time`` [s],
+        ``warm_start`` (True, False or "abandoned"), and ``basis`` when optimal
     """
     import highspy
 
@@ -334,6 +348,10 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
             warm = h.setBasis(basis[1]) == highspy.HighsStatus.kOk
         except Exception:  # noqa: BLE001 - a basis HiGHS refuses: start cold
             warm = False
+    cold_its = basis[2] if warm and len(basis) > 2 else None  # the iterations of the basis's cold solve
+    if cold_its is not None and "simplex_iteration_limit" not in (options or {}):
+        h.setOptionValue("simplex_iteration_limit",
+                         int(max(WARM_MIN_ITERATIONS, WARM_ITERATION_SHARE * cold_its)))
     build = time.perf_counter() - t0
     t1 = time.perf_counter()
     try:
@@ -347,11 +365,18 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     status = map_status(HIGHS_STATUS, raw)
     info = h.getInfo()
     its = int(info.simplex_iteration_count) + int(info.ipm_iteration_count)
+    if cold_its is not None and raw == "kIterationLimit":  # a warm start gone astray: solve cold
+        left = None if time_limit is None else float(time_limit) - (time.perf_counter() - t0)
+        if left is None or left > 0:
+            a, out = _maxmin_lp(r, scales, left, options, None)
+            out.update(iterations=out["iterations"] + its, solve_time=out["solve_time"] + solve_time,
+                       build_time=out["build_time"] + build, warm_start="abandoned")
+            return a, out
     out = {"status": status, "raw_status": raw, "iterations": its, "links": nl, "build_time": build,
            "solve_time": solve_time, "warm_start": warm}
     if status is Status.OPTIMAL:
-        try:
-            out["basis"] = ((nl, n_rows), h.getBasis())
+        try:  # with the iterations of the cold solve it descends from (the next warm start's limit)
+            out["basis"] = ((nl, n_rows), h.getBasis(), cold_its if cold_its is not None else its)
         except Exception:  # noqa: BLE001
             pass
     sol = h.getSolution()
