@@ -13,3 +13,12 @@ def append_row(path, fields, row):
         if new:
             w.writeheader()
         w.writerow(row)
+
+
+def done_keys(path, key):
+    """The set of ``key(row)`` over the rows of the CSV at ``path`` (empty when there is no
+    file yet): what a resumed run skips."""
+    if not path.exists():
+        return set()
+    with path.open() as fh:
+        return {key(r) for r in csv.DictReader(fh)}

@@ -28,7 +28,7 @@ import time
 from pathlib import Path
 
 import uavcvx
-from solvers._csv import append_row
+from solvers._csv import append_row, done_keys
 from uavcvx.bcd import STOP_WINDOW
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -43,10 +43,7 @@ def _size(text):
 
 
 def run(sizes, layouts, out):
-    done = set()
-    if out.exists():
-        with out.open() as fh:
-            done = {(int(r["M"]), int(r["K"]), int(r["N"]), int(r["layout"])) for r in csv.DictReader(fh)}
+    done = done_keys(out, lambda r: (int(r["M"]), int(r["K"]), int(r["N"]), int(r["layout"])))
     for m, k, n in sizes:
         for lay in layouts:
             if (m, k, n, lay) in done:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 import uavcvx
-from solvers._csv import append_row
+from solvers._csv import append_row, done_keys
 from uavcvx.blocks.scheduling import maxmin_colgen, maxmin_lp
 from uavcvx.init import initial_trajectory
 
@@ -38,10 +38,7 @@ def _value(a, r):
 
 
 def run(sizes, layouts, out):
-    done = set()
-    if out.exists():
-        with out.open() as fh:
-            done = {(int(r["M"]), int(r["K"]), int(r["N"]), int(r["layout"])) for r in csv.DictReader(fh)}
+    done = done_keys(out, lambda r: (int(r["M"]), int(r["K"]), int(r["N"]), int(r["layout"])))
     for m, k, n in sizes:
         for lay in range(layouts):
             if (m, k, n, lay) in done:
