@@ -3,6 +3,7 @@ package, or with several sets of options, alternating, each run in a fresh inter
 
     python -m solvers.bench_default_solve --other PATH [--repeats 3]
     python -m solvers.bench_default_solve --options '{}' '{"coarsen": 4}' [--repeats 3]
+    python -m solvers.bench_default_solve --other PATH --random 5x20x200 --layouts 1,2,3 [--out CSV]
 
 ``PATH`` is another checkout of the repository (for example ``git worktree add /tmp/old
 <commit>``); this checkout is the one the command runs from. ``--options`` instead runs this
@@ -10,10 +11,17 @@ checkout once per JSON object of keyword arguments of :func:`uavcvx.solve` (``{}
 default). The runs take turns, ``--repeats`` times, so they share the machine's load. Printed
 per checkout or options: the median wall time of ``uavcvx.solve(default_scenario(), **options)``
 (imports excluded), every run's time, the objective and the returned run's iterations.
+
+``--random MxKxT`` solves ``Scenario.random(K, M, T, rng=layout)`` for each of ``--layouts``
+instead (users in a 2 km square), the checkouts (or options) taking turns per layout, the
+first in turn alternating from one layout to the next; each run is also checked feasible.
+``--out`` appends every run to a CSV (with the checkouts' commits) as it finishes, and a rerun
+skips the runs already there.
 """
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import statistics
@@ -21,17 +29,82 @@ import subprocess
 import sys
 from pathlib import Path
 
+from solvers._csv import append_row, done_keys
+
 _CODE = """
 import json, time
 import uavcvx
-from uavcvx.scenario import default_scenario
+from uavcvx.scenario import Scenario, default_scenario
 import sys
-sc = default_scenario()
 kw = json.loads(sys.argv[1]) if len(sys.argv) > 1 else {}
+if len(sys.argv) > 2:  # M, K, T, layout
+    m, k, period, layout = json.loads(sys.argv[2])
+    sc = Scenario.random(k, m, period, rng=layout)
+else:
+    sc = default_scenario()
 t = time.perf_counter()
 s = uavcvx.solve(sc, **kw)
-print(json.dumps([time.perf_counter() - t, float(s.objective), s.iterations]))
+el = time.perf_counter() - t
+print(json.dumps([el, float(s.objective), s.iterations, bool(uavcvx.check(sc, s).ok)]))
 """
+FIELDS = ["checkout", "commit", "options", "M", "K", "T", "layout", "time_s", "objective", "iterations",
+          "feasible"]
+
+
+def _commit(path):
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=path, capture_output=True, text=True)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=path,
+                           capture_output=True, text=True).stdout.strip()
+    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
+
+
+def _one(path, options, case=None):
+    env = {**os.environ, "PYTHONPATH": str(path)}
+    args = [sys.executable, "-c", _CODE, options] + ([json.dumps(case)] if case is not None else [])
+    out = subprocess.run(args, env=env, cwd=path, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def report_random(rows, tie=5e-4):
+    """Per (checkout, options) against the first one, over the layouts both ran: objective and
+    time ratios, median [min, max], and the layouts higher / lower by more than ``tie``."""
+    keys = list(dict.fromkeys((r["checkout"], r["options"]) for r in rows))
+    by = {(r["checkout"], r["options"], int(r["layout"])): r for r in rows}
+    ref = keys[0]
+    print(f"against {ref[0]} {ref[1]} ({by[next(k for k in by if k[:2] == ref)]['commit']}):")
+    for key in keys[1:]:
+        lays = sorted(k[2] for k in by if k[:2] == key and ref + (k[2],) in by)
+        if not lays:
+            continue
+        ro = [float(by[key + (l,)]["objective"]) / float(by[ref + (l,)]["objective"]) for l in lays]
+        rt = [float(by[key + (l,)]["time_s"]) / float(by[ref + (l,)]["time_s"]) for l in lays]
+        feas = all(str(by[k + (l,)]["feasible"]) == "True" for k in (key, ref) for l in lays)
+        print(f"  {key[0]} {key[1]} ({by[key + (lays[0],)]['commit']}), {len(lays)} layouts: objective "
+              f"{statistics.median(ro):.4f} [{min(ro):.4f}, {max(ro):.4f}], higher / lower "
+              f"{sum(v > 1 + tie for v in ro)} / {sum(v < 1 - tie for v in ro)}; time "
+              f"{statistics.median(rt):.2f} [{min(rt):.2f}, {max(rt):.2f}]; all feasible: {feas}")
+
+
+def run_random(paths, options, size, layouts, out=None):
+    """Each layout's default solve at every (checkout, options), in turns; rows to ``out``."""
+    m, k, period = size
+    cases = [(p, o) for p in paths for o in options]
+    commits = {p: _commit(p) for p in paths}
+    done = done_keys(out, lambda r: (r["checkout"], r["options"], int(r["layout"]))) if out else set()
+    rows = []
+    for i, lay in enumerate(layouts):
+        turn = cases[i % len(cases):] + cases[:i % len(cases)]
+        for p, o in turn:
+            if (str(p), o, lay) in done:
+                continue
+            t, obj, its, ok = _one(p, o, [m, k, period, lay])
+            row = {"checkout": str(p), "commit": commits[p], "options": o, "M": m, "K": k, "T": period,
+                   "layout": lay, "time_s": t, "objective": obj, "iterations": its, "feasible": ok}
+            rows.append(row)
+            if out:
+                append_row(out, FIELDS, row)
+            print(f"layout {lay} {p} {o}: {obj:.5f} in {t:.1f} s ({its} iterations, feasible {ok})", flush=True)
+    return rows
 
 
 def run(paths, repeats, options=("{}",)):
@@ -40,10 +113,7 @@ def run(paths, repeats, options=("{}",)):
     res = {c: [] for c in cases}
     for _ in range(repeats):
         for p, o in cases:
-            env = {**os.environ, "PYTHONPATH": str(p)}
-            out = subprocess.run([sys.executable, "-c", _CODE, o], env=env, cwd=p, capture_output=True,
-                                 text=True, check=True)
-            res[(p, o)].append(json.loads(out.stdout.strip().splitlines()[-1]))
+            res[(p, o)].append(_one(p, o))
     for (p, o), v in res.items():
         label = str(p) if len(options) == 1 else o
         print(f"{label:40s} median {statistics.median(x[0] for x in v):6.2f} s  runs "
@@ -57,7 +127,18 @@ def main(argv=None):
     ap.add_argument("--options", nargs="+", default=None, metavar="JSON",
                     help="keyword arguments of uavcvx.solve, one JSON object per variant ('{}': the default)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--random", default=None, metavar="MxKxT",
+                    help="solve Scenario.random layouts of M UAVs, K users, period T [s] instead")
+    ap.add_argument("--layouts", default="0", help="with --random: seeds, comma-separated")
+    ap.add_argument("--out", type=Path, default=None, help="with --random: append the runs to this CSV")
+    ap.add_argument("--report-only", action="store_true", help="print the ratios of --out's rows; run nothing")
     a = ap.parse_args(argv)
+    if a.report_only:
+        if a.out is None or not a.out.exists():
+            ap.error("--report-only needs an existing --out CSV")
+        with a.out.open() as fh:
+            report_random(list(csv.DictReader(fh)))
+        return
     if (a.other is None) == (a.options is None):
         ap.error("give either --other PATH or --options JSON [JSON ...]")
     for o in a.options or ():
@@ -68,7 +149,16 @@ def main(argv=None):
         if not ok:
             ap.error(f"--options: not a JSON object: {o!r}")
     here = Path(__file__).resolve().parent.parent
-    if a.options is not None:
+    if a.random is not None:
+        m, k, period = a.random.split("x")
+        paths = [here] if a.options is not None else [a.other.resolve(), here]
+        rows = run_random(paths, a.options or ["{}"], (int(m), int(k), float(period)),
+                          [int(v) for v in a.layouts.split(",")], a.out)
+        if a.out is not None:
+            with a.out.open() as fh:
+                rows = list(csv.DictReader(fh))
+        report_random([{**r, "checkout": str(r["checkout"])} for r in rows])
+    elif a.options is not None:
         run([here], a.repeats, a.options)
     else:
         run([a.other.resolve(), here], a.repeats)
