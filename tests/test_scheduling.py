@@ -319,3 +319,11 @@ def test_a_warm_start_past_its_iteration_limit_is_abandoned_for_the_cold_optimum
     assert uavcvx.check(sc, trajectory=initial_trajectory(sc, "hover_tour", np.random.default_rng(0)),
                         power=p, schedule=a).ok
     assert info["basis"][2] == cold["iterations"]
+    # an interior-point cold solve records no simplex count: its warm starts are not limited
+    _, ipm = maxmin_lp(r1, ones, options={"solver": "ipm", "run_crossover": "on", "presolve": "off"})
+    assert ipm["status"] == "optimal" and ipm["basis"][2] is None
+    _, free = maxmin_lp(r2, ones, basis=ipm["basis"])
+    assert free["warm_start"] is True and free["status"] == "optimal"
+    # nor is one under the caller's own iteration limit: that limit stands
+    _, own = maxmin_lp(r2, ones, basis=first["basis"], options={"simplex_iteration_limit": 1})
+    assert own["warm_start"] is True and own["status"] == "iteration_limit"

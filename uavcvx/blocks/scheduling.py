@@ -348,8 +348,11 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
             warm = h.setBasis(basis[1]) == highspy.HighsStatus.kOk
         except Exception:  # noqa: BLE001 - a basis HiGHS refuses: start cold
             warm = False
-    cold_its = basis[2] if warm and len(basis) > 2 else None  # the iterations of the basis's cold solve
-    if cold_its is not None and "simplex_iteration_limit" not in (options or {}):
+    # the simplex iterations of the cold solve the basis descends from (None: none recorded, or
+    # that solve was an interior-point one, whose count says nothing of simplex's)
+    cold_its = basis[2] if warm and len(basis) > 2 else None
+    limited = cold_its is not None and "simplex_iteration_limit" not in (options or {})
+    if limited:
         h.setOptionValue("simplex_iteration_limit",
                          int(max(WARM_MIN_ITERATIONS, WARM_ITERATION_SHARE * cold_its)))
     build = time.perf_counter() - t0
@@ -365,7 +368,7 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     status = map_status(HIGHS_STATUS, raw)
     info = h.getInfo()
     its = int(info.simplex_iteration_count) + int(info.ipm_iteration_count)
-    if cold_its is not None and raw == "kIterationLimit":  # a warm start gone astray: solve cold
+    if limited and raw == "kIterationLimit":  # a warm start gone astray: solve cold
         left = None if time_limit is None else float(time_limit) - (time.perf_counter() - t0)
         if left is None or left > 0:
             a, out = _maxmin_lp(r, scales, left, options, None)
@@ -375,8 +378,12 @@ def _maxmin_lp(r, scales, time_limit=None, options=None, basis=None):
     out = {"status": status, "raw_status": raw, "iterations": its, "links": nl, "build_time": build,
            "solve_time": solve_time, "warm_start": warm}
     if status is Status.OPTIMAL:
+        if warm:
+            cold = cold_its
+        else:
+            cold = its if int(info.ipm_iteration_count) == 0 else None
         try:  # with the iterations of the cold solve it descends from (the next warm start's limit)
-            out["basis"] = ((nl, n_rows), h.getBasis(), cold_its if cold_its is not None else its)
+            out["basis"] = ((nl, n_rows), h.getBasis(), cold)
         except Exception:  # noqa: BLE001
             pass
     sol = h.getSolution()
