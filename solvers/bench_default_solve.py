@@ -157,7 +157,7 @@ def main(argv=None):
         if a.out is not None:
             with a.out.open() as fh:
                 rows = list(csv.DictReader(fh))
-        report_random([{**r, "checkout": str(r["checkout"])} for r in rows])
+        report_random(rows)
     elif a.options is not None:
         run([here], a.repeats, a.options)
     else:
