@@ -61,7 +61,10 @@ def _commit(path):
 def _one(path, options, case=None):
     env = {**os.environ, "PYTHONPATH": str(path)}
     args = [sys.executable, "-c", _CODE, options] + ([json.dumps(case)] if case is not None else [])
-    out = subprocess.run(args, env=env, cwd=path, capture_output=True, text=True, check=True)
+    out = subprocess.run(args, env=env, cwd=path, capture_output=True, text=True)
+    if out.returncode != 0:  # say why: the run's own error, not only its exit status
+        tail = "\n".join(out.stderr.strip().splitlines()[-15:])
+        raise SystemExit(f"the run at {path} with {options} {case or ''} failed:\n{tail}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
