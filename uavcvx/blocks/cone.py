@@ -26,7 +26,8 @@ import scipy.sparse as sp
 from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
-__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "solve_clarabel"]
+__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "FIRST_WITHOUT_REFINEMENT",
+           "NOT_REPEATED", "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -37,6 +38,14 @@ ACCEPT_RESIDUAL = 1e-5
 SETUP_SECONDS_PER_NNZ = 1.5e-6
 SETUP_TIMED_NNZ = 100_000
 _setup = {"rate": SETUP_SECONDS_PER_NNZ}  # the setup rate used for predictions [s per nonzero]
+#: Solve first without Clarabel's iterative refinement of each linear-system solve, and repeat
+#: the solve with it (Clarabel's default) only if the first does not end "Solved": the
+#: refinement is about a third of Clarabel's time on the trajectory programs, and is rarely
+#: needed there (solvers/README.md, "Clarabel's iterative refinement").
+FIRST_WITHOUT_REFINEMENT = True
+#: Clarabel's ends after which a solve made without the refinement is not repeated: solved, out
+#: of time, or stopped by the user's interrupt.
+NOT_REPEATED = ("Solved", "MaxTime", "CallbackTerminated")
 
 
 class Variables:
@@ -135,6 +144,10 @@ def solve_clarabel(program, options=None):
     Clarabel's setup come off it before the iterations start, and a program whose setup is
     predicted (from the largest setup time per nonzero timed in this process, at first
     :data:`SETUP_SECONDS_PER_NNZ`) to outlast the limit is not started.
+
+    With :data:`FIRST_WITHOUT_REFINEMENT` the program is solved without Clarabel's iterative
+    refinement first; unless that ends in :data:`NOT_REPEATED`, it is solved again with the
+    refinement, within what is left of the time limit, and ``iterations`` counts both solves.
     """
     import clarabel
 
@@ -144,30 +157,46 @@ def solve_clarabel(program, options=None):
     settings.verbose = False
     for key, val in {**profile("clarabel"), **check_settings("clarabel", dict(options or {}), "solver options")}.items():
         setattr(settings, key, val)
-    n = program.x.n
-    limited = np.isfinite(settings.time_limit)
-    if limited and time.perf_counter() - started + _setup["rate"] * a.nnz > settings.time_limit:
+    limit = settings.time_limit
+    if np.isfinite(limit) and time.perf_counter() - started + _setup["rate"] * a.nnz > limit:
         return None, Status.TIME_LIMIT, 0, "NotStarted"  # its setup alone would overrun the limit
-    t_setup = time.perf_counter()
-    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
-    now = time.perf_counter()
-    if a.nnz >= SETUP_TIMED_NNZ:
-        _setup["rate"] = max(_setup["rate"], (now - t_setup) / a.nnz)
-    if limited:
-        # Clarabel's clock starts in solve(): the assembly and its own setup (equilibration, the
-        # analysis of the KKT factorisation; seconds on the largest programs) come off the limit
-        settings.time_limit = max(settings.time_limit - (now - started), 1e-3)
-        try:
-            solver.update(settings=settings)
-        except (AttributeError, TypeError):  # a Clarabel without settings updates: its own clock only
-            pass
-    sol = solver.solve()
+    quick = FIRST_WITHOUT_REFINEMENT and settings.iterative_refinement_enable
+    if quick:
+        settings.iterative_refinement_enable = False
+    sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+    first = 0
+    if quick and str(sol.status) not in NOT_REPEATED:  # again, with the refinement
+        first = int(sol.iterations)
+        settings.iterative_refinement_enable = True
+        sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
     raw = str(sol.status)
     status = map_status(CLARABEL_STATUS, raw)
     x = np.asarray(sol.x, dtype=float)
     if status is Status.STALLED:
         usable = np.isfinite(sol.r_prim) and sol.r_prim <= ACCEPT_RESIDUAL and np.all(np.isfinite(x))
         status = Status.INACCURATE if usable else Status.ERROR
+    iters = int(sol.iterations) + first
     if not status.usable:
-        return None, status, int(sol.iterations), raw
-    return x, status, int(sol.iterations), raw
+        return None, status, iters, raw
+    return x, status, iters, raw
+
+
+def _setup_and_solve(program, a, b, cones, settings, started, limit):
+    """Set Clarabel up and solve; a finite ``limit`` [s] counts from ``started``."""
+    import clarabel
+
+    n = program.x.n
+    t_setup = time.perf_counter()
+    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
+    now = time.perf_counter()
+    if a.nnz >= SETUP_TIMED_NNZ:
+        _setup["rate"] = max(_setup["rate"], (now - t_setup) / a.nnz)
+    if np.isfinite(limit):
+        # Clarabel's clock starts in solve(): the assembly and its own setup (equilibration, the
+        # analysis of the KKT factorisation; seconds on the largest programs) come off the limit
+        settings.time_limit = max(limit - (now - started), 1e-3)
+        try:
+            solver.update(settings=settings)
+        except (AttributeError, TypeError):  # a Clarabel without settings updates: its own clock only
+            pass
+    return solver.solve()
