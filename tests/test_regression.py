@@ -40,6 +40,12 @@ IPOPT's last iterations on the log objective differ by round-off. With
 ``ipopt_derivatives="ad-whole"`` (the whole-expression form, the previous default) all four old
 values reproduce exactly; the new ones reproduced exactly on two runs.
 
+Three pins (sca max-min and pf at M = 2, hybrid pf at M = 3) moved when the SCA trajectory
+programs came to be solved first without Clarabel's iterative refinement (repeated with it
+unless "Solved", ``uavcvx.blocks.trajectory_direct.QUICK_FIRST``): the optima differ by solver
+round-off (about 1e-6 relative), which these BCD paths carry on. They rose by 1.3e-5, 1.8e-5
+and 7.9e-4 relative. Each new value reproduced exactly on two runs.
+
 The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on one machine,
 they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC
 processor) 43 of the 45 reproduced to 1e-9, and two pf pins (sca and hybrid, M = 2) differed by
@@ -76,13 +82,13 @@ PINNED = {
     ('circular', 'pf', 2): -0.027026419168497184,
     ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206681941,
-    ('sca', 'min', 2): 1.767512796792331,
+    ('sca', 'min', 2): 1.7675354743405702,
     ('sca', 'min', 3): 2.3924807507453103,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
     ('sca', 'mean', 3): 3.5938670090672376,
     ('sca', 'pf', 1): 2.3126139908557803,
-    ('sca', 'pf', 2): 3.3017001183711687,
+    ('sca', 'pf', 2): 3.30176013353048,
     ('sca', 'pf', 3): 4.471061213295553,
     ('nonconvex', 'min', 1): 1.7474289885013221,
     ('nonconvex', 'min', 2): 2.33028169674977,
@@ -101,7 +107,7 @@ PINNED = {
     ('hybrid', 'mean', 3): 3.597633367561592,
     ('hybrid', 'pf', 1): 2.313679958905008,
     ('hybrid', 'pf', 2): 3.41088618170682,
-    ('hybrid', 'pf', 3): 4.538765906480952,
+    ('hybrid', 'pf', 3): 4.542329018352025,
 }
 
 

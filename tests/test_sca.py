@@ -420,3 +420,49 @@ def test_four_and_five_uavs(m, objective, method, backend):
     assert uavcvx.check(sc, sol).ok
     assert _monotone(sol.history)
     assert sol.objective >= sol.initial_objective
+
+
+def test_a_solve_without_refinement_that_is_not_solved_is_repeated_with_it(monkeypatch):
+    """``quick_first`` (the trajectory programs): Clarabel runs first without iterative refinement;
+    a first solve that does not end "Solved" is repeated with it and reaches the optimum, and its
+    iterations are counted."""
+    import clarabel
+
+    from uavcvx.blocks import cone
+    from uavcvx.blocks.cone import ConeProgram, Variables, solve_clarabel
+
+    x = Variables()
+    x.add("x", 2)
+    prog = ConeProgram(x)
+    prog.cones("soc", [(x.zeros(1), 1.0), (x.eye("x", [0]), 0.0), (x.eye("x", [1]), 0.0)])
+    prog.linear("zero", x.eye("x", [0]) - 2.0 * x.eye("x", [1]), 0.0)
+    prog.c[:] = -1.0  # max x1 + x2 on the unit disc with x1 = 2 x2: x = (2, 1) / sqrt(5)
+    real, built = clarabel.DefaultSolver, []
+
+    def recording(*args):
+        built.append(args[-1].iterative_refinement_enable)
+        return real(*args)
+
+    monkeypatch.setattr(clarabel, "DefaultSolver", recording)
+    sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
+    assert built == [False] and raw == "Solved"  # solved without it: not repeated
+    np.testing.assert_allclose(sol, np.array([2.0, 1.0]) / 5**0.5, atol=1e-6)
+    alone = iters
+
+    def cut_short(*args):  # a first solve without the refinement stops after one iteration
+        built.append(args[-1].iterative_refinement_enable)
+        args[-1].max_iter = 100 if args[-1].iterative_refinement_enable else 1  # (one settings object)
+        return real(*args)
+
+    built.clear()
+    monkeypatch.setattr(clarabel, "DefaultSolver", cut_short)
+    sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
+    assert built == [False, True] and raw == "Solved" and status == "optimal"
+    np.testing.assert_allclose(sol, np.array([2.0, 1.0]) / 5**0.5, atol=1e-6)
+    assert iters >= alone + 1  # the cut-short solve's one iteration is counted
+    # an interrupt or the time limit is not repeated; without quick_first (the default: the
+    # power block, the tests above) the one solve has the refinement
+    assert {"MaxTime", "CallbackTerminated", "Solved"} <= set(cone.NOT_REPEATED)
+    built.clear()
+    sol, status, iters, raw = solve_clarabel(prog)
+    assert built == [True] and raw == "Solved"

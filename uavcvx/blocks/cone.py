@@ -26,8 +26,8 @@ import scipy.sparse as sp
 from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
-__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "FIRST_WITHOUT_REFINEMENT",
-           "NOT_REPEATED", "solve_clarabel"]
+__all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "NOT_REPEATED",
+           "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -38,13 +38,8 @@ ACCEPT_RESIDUAL = 1e-5
 SETUP_SECONDS_PER_NNZ = 1.5e-6
 SETUP_TIMED_NNZ = 100_000
 _setup = {"rate": SETUP_SECONDS_PER_NNZ}  # the setup rate used for predictions [s per nonzero]
-#: Solve first without Clarabel's iterative refinement of each linear-system solve, and repeat
-#: the solve with it (Clarabel's default) only if the first does not end "Solved": the
-#: refinement is about a third of Clarabel's time on the trajectory programs, and is rarely
-#: needed there (solvers/README.md, "Clarabel's iterative refinement").
-FIRST_WITHOUT_REFINEMENT = True
-#: Clarabel's ends after which a solve made without the refinement is not repeated: solved, out
-#: of time, or stopped by the user's interrupt.
+#: Clarabel's ends after which a ``quick_first`` solve (:func:`solve_clarabel`) is not repeated
+#: with the refinement: solved, out of time, or stopped by the user's interrupt.
 NOT_REPEATED = ("Solved", "MaxTime", "CallbackTerminated")
 
 
@@ -127,7 +122,7 @@ class ConeProgram:
         return a, b, cones
 
 
-def solve_clarabel(program, options=None):
+def solve_clarabel(program, options=None, quick_first=False):
     """Solve a :class:`ConeProgram` with Clarabel under the "clarabel" profile.
 
     Returns
@@ -145,9 +140,10 @@ def solve_clarabel(program, options=None):
     predicted (from the largest setup time per nonzero timed in this process, at first
     :data:`SETUP_SECONDS_PER_NNZ`) to outlast the limit is not started.
 
-    With :data:`FIRST_WITHOUT_REFINEMENT` the program is solved without Clarabel's iterative
-    refinement first; unless that ends in :data:`NOT_REPEATED`, it is solved again with the
-    refinement, within what is left of the time limit, and ``iterations`` counts both solves.
+    ``quick_first``: solve first without Clarabel's iterative refinement of its linear-system
+    solves (unless the settings have it off already); unless that ends in :data:`NOT_REPEATED`,
+    solve again with the refinement, within what is left of the time limit, ``iterations``
+    counting both solves.
     """
     import clarabel
 
@@ -160,7 +156,7 @@ def solve_clarabel(program, options=None):
     limit = settings.time_limit
     if np.isfinite(limit) and time.perf_counter() - started + _setup["rate"] * a.nnz > limit:
         return None, Status.TIME_LIMIT, 0, "NotStarted"  # its setup alone would overrun the limit
-    quick = FIRST_WITHOUT_REFINEMENT and settings.iterative_refinement_enable
+    quick = quick_first and settings.iterative_refinement_enable
     if quick:
         settings.iterative_refinement_enable = False
     sol = _setup_and_solve(program, a, b, cones, settings, started, limit)

@@ -26,7 +26,13 @@ from ..profiles import less_time_spent
 from .cone import ConeProgram, Variables, solve_clarabel
 from .trajectory_model import FEAS_MARGIN, soc_interference
 
-__all__ = ["build", "DirectAssembler"]
+__all__ = ["build", "DirectAssembler", "QUICK_FIRST"]
+
+#: Solve the trajectory programs first without Clarabel's iterative refinement, and again with it
+#: (Clarabel's default) only if that does not end "Solved" (``solve_clarabel(quick_first=True)``):
+#: the refinement was about a third of Clarabel's time on these programs and is rarely needed
+#: (README, "Design notes"; solvers/README.md, "Clarabel's iterative refinement").
+QUICK_FIRST = True
 
 
 def build(V):
@@ -145,7 +151,7 @@ def solve_program(prog, options=None, info=None):
 
     ``info``, a dict, receives Clarabel's raw status under ``"raw_status"``.
     """
-    xs, status, iters, raw = solve_clarabel(prog, options)
+    xs, status, iters, raw = solve_clarabel(prog, options, quick_first=QUICK_FIRST)
     if info is not None:
         info["raw_status"] = raw
     if xs is None:
