@@ -424,19 +424,25 @@ def test_four_and_five_uavs(m, objective, method, backend):
 
 def test_a_solve_without_refinement_that_is_not_solved_is_repeated_with_it(monkeypatch):
     """``quick_first`` (the trajectory programs): Clarabel runs first without iterative refinement;
-    a first solve that does not end "Solved" is repeated with it and reaches the optimum, and its
-    iterations are counted."""
+    a first solve that does not end "Solved" and whose point is off the constraints is repeated
+    with the refinement, and its iterations are counted; one that ends feasible to ``tol_feas``
+    is kept as it is."""
     import clarabel
 
     from uavcvx.blocks import cone
     from uavcvx.blocks.cone import ConeProgram, Variables, solve_clarabel
 
-    x = Variables()
-    x.add("x", 2)
-    prog = ConeProgram(x)
-    prog.cones("soc", [(x.zeros(1), 1.0), (x.eye("x", [0]), 0.0), (x.eye("x", [1]), 0.0)])
-    prog.linear("zero", x.eye("x", [0]) - 2.0 * x.eye("x", [1]), 0.0)
-    prog.c[:] = -1.0  # max x1 + x2 on the unit disc with x1 = 2 x2: x = (2, 1) / sqrt(5)
+    def disc(chord):
+        x = Variables()
+        x.add("x", 2)
+        prog = ConeProgram(x)
+        prog.cones("soc", [(x.zeros(1), 1.0), (x.eye("x", [0]), 0.0), (x.eye("x", [1]), 0.0)])
+        prog.linear("zero", x.eye("x", [0]) - 2.0 * x.eye("x", [1]), 0.0)  # x1 = 2 x2
+        if chord:
+            prog.linear("nonneg", -x.eye("x", [0]), 0.8)  # x1 <= 0.8
+        prog.c[:] = -1.0  # max x1 + x2
+        return prog
+
     real, built = clarabel.DefaultSolver, []
 
     def recording(*args):
@@ -444,25 +450,52 @@ def test_a_solve_without_refinement_that_is_not_solved_is_repeated_with_it(monke
         return real(*args)
 
     monkeypatch.setattr(clarabel, "DefaultSolver", recording)
-    sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
+    sol, status, iters, raw = solve_clarabel(disc(False), quick_first=True)
     assert built == [False] and raw == "Solved"  # solved without it: not repeated
     np.testing.assert_allclose(sol, np.array([2.0, 1.0]) / 5**0.5, atol=1e-6)
-    alone = iters
 
     def cut_short(*args):  # a first solve without the refinement stops after one iteration
         built.append(args[-1].iterative_refinement_enable)
         args[-1].max_iter = 100 if args[-1].iterative_refinement_enable else 1  # (one settings object)
         return real(*args)
 
-    built.clear()
     monkeypatch.setattr(clarabel, "DefaultSolver", cut_short)
-    sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
-    assert built == [False, True] and raw == "Solved" and status == "optimal"
-    np.testing.assert_allclose(sol, np.array([2.0, 1.0]) / 5**0.5, atol=1e-6)
-    assert iters >= alone + 1  # the cut-short solve's one iteration is counted
+    for chord in (False, True):
+        prog = disc(chord)
+        built.clear()
+        a, b, cones = prog.assemble()
+        first = real(sp_zero(prog), prog.c, a, b, cones, _settings(max_iter=1, refine=False)).solve()
+        sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
+        if first.r_prim <= 1e-7:  # feasible to tol_feas after one iteration: kept as it ended
+            assert built == [False] and raw == str(first.status) and iters == 1
+        else:  # off the constraints: solved again, with the refinement, to the optimum
+            assert built == [False, True] and raw == "Solved" and status == "optimal" and iters > 1
+            opt = np.array([0.8, 0.4]) if chord else np.array([2.0, 1.0]) / 5**0.5
+            np.testing.assert_allclose(sol, opt, atol=1e-6)
+    assert built == [False, True], "the second program should have needed the repeat"
     # an interrupt or the time limit is not repeated; without quick_first (the default: the
     # power block, the tests above) the one solve has the refinement
     assert {"MaxTime", "CallbackTerminated", "Solved"} <= set(cone.NOT_REPEATED)
     built.clear()
-    sol, status, iters, raw = solve_clarabel(prog)
+    monkeypatch.setattr(clarabel, "DefaultSolver", recording)
+    sol, status, iters, raw = solve_clarabel(disc(False))
     assert built == [True] and raw == "Solved"
+
+
+def sp_zero(prog):
+    import scipy.sparse as sp
+
+    return sp.csc_matrix((prog.x.n, prog.x.n))
+
+
+def _settings(max_iter, refine):
+    import clarabel
+
+    from uavcvx.profiles import profile
+
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    for key, val in profile("clarabel").items():
+        setattr(st, key, val)
+    st.max_iter, st.iterative_refinement_enable = max_iter, refine
+    return st

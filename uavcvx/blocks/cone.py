@@ -141,9 +141,9 @@ def solve_clarabel(program, options=None, quick_first=False):
     :data:`SETUP_SECONDS_PER_NNZ`) to outlast the limit is not started.
 
     ``quick_first``: solve first without Clarabel's iterative refinement of its linear-system
-    solves (unless the settings have it off already); unless that ends in :data:`NOT_REPEATED`,
-    solve again with the refinement, within what is left of the time limit, ``iterations``
-    counting both solves.
+    solves (unless the settings have it off already). Unless that ends in :data:`NOT_REPEATED`
+    or with a primal residual within ``tol_feas``, solve again with the refinement, within what
+    is left of the time limit, ``iterations`` counting both solves.
     """
     import clarabel
 
@@ -161,7 +161,9 @@ def solve_clarabel(program, options=None, quick_first=False):
         settings.iterative_refinement_enable = False
     sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
     first = 0
-    if quick and str(sol.status) not in NOT_REPEATED:  # again, with the refinement
+    if quick and str(sol.status) not in NOT_REPEATED and not sol.r_prim <= settings.tol_feas:
+        # again, with the refinement: what it buys is feasibility; a point feasible to Clarabel's own
+        # tolerance is kept as it ended (the driver checks it and its exact objective)
         first = int(sol.iterations)
         settings.iterative_refinement_enable = True
         sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
