@@ -42,9 +42,11 @@ values reproduce exactly; the new ones reproduced exactly on two runs.
 
 Three pins (sca max-min and pf at M = 2, hybrid pf at M = 3) moved when the SCA trajectory
 programs came to be solved first without Clarabel's iterative refinement (repeated with it
-unless "Solved", ``uavcvx.blocks.trajectory_direct.QUICK_FIRST``): the optima differ by solver
-round-off (about 1e-6 relative), which these BCD paths carry on. They rose by 1.3e-5, 1.8e-5
-and 7.9e-4 relative. Each new value reproduced exactly on two runs.
+only if that ends neither "Solved" nor feasible to ``tol_feas``,
+``uavcvx.blocks.trajectory_direct.QUICK_FIRST``): the optima differ by solver round-off (about
+1e-6 relative), which these BCD paths carry on. They rose by 1.3e-5, 1.8e-5 and 7.9e-4
+relative; a fourth (sca, max-min, M = 3) moved by 3.1e-6, within the tolerance, and is kept.
+Each new value reproduced exactly on two runs.
 
 The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on one machine,
 they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC

@@ -422,7 +422,7 @@ def test_four_and_five_uavs(m, objective, method, backend):
     assert sol.objective >= sol.initial_objective
 
 
-def test_a_solve_without_refinement_that_is_not_solved_is_repeated_with_it(monkeypatch):
+def test_a_solve_without_refinement_is_repeated_with_it_only_if_off_the_constraints(monkeypatch):
     """``quick_first`` (the trajectory programs): Clarabel runs first without iterative refinement;
     a first solve that does not end "Solved" and whose point is off the constraints is repeated
     with the refinement, and its iterations are counted; one that ends feasible to ``tol_feas``
@@ -460,19 +460,23 @@ def test_a_solve_without_refinement_that_is_not_solved_is_repeated_with_it(monke
         return real(*args)
 
     monkeypatch.setattr(clarabel, "DefaultSolver", cut_short)
+    paths = []
     for chord in (False, True):
         prog = disc(chord)
         built.clear()
         a, b, cones = prog.assemble()
         first = real(sp_zero(prog), prog.c, a, b, cones, _settings(max_iter=1, refine=False)).solve()
         sol, status, iters, raw = solve_clarabel(prog, quick_first=True)
+        paths.append("kept" if first.r_prim <= 1e-7 else "repeated")
         if first.r_prim <= 1e-7:  # feasible to tol_feas after one iteration: kept as it ended
-            assert built == [False] and raw == str(first.status) and iters == 1
+            assert raw != "Solved" and built == [False] and raw == str(first.status) and iters == 1
+            np.testing.assert_allclose(sol, np.asarray(first.x), rtol=0, atol=0)
         else:  # off the constraints: solved again, with the refinement, to the optimum
             assert built == [False, True] and raw == "Solved" and status == "optimal" and iters > 1
             opt = np.array([0.8, 0.4]) if chord else np.array([2.0, 1.0]) / 5**0.5
             np.testing.assert_allclose(sol, opt, atol=1e-6)
-    assert built == [False, True], "the second program should have needed the repeat"
+    assert paths == ["kept", "repeated"], paths  # each way taken once (the disc's first point is
+    # feasible after one iteration, the chord's is not)
     # an interrupt or the time limit is not repeated; without quick_first (the default: the
     # power block, the tests above) the one solve has the refinement
     assert {"MaxTime", "CallbackTerminated", "Solved"} <= set(cone.NOT_REPEATED)

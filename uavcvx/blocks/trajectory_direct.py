@@ -29,8 +29,9 @@ from .trajectory_model import FEAS_MARGIN, soc_interference
 __all__ = ["build", "DirectAssembler", "QUICK_FIRST"]
 
 #: Solve the trajectory programs first without Clarabel's iterative refinement, and again with it
-#: (Clarabel's default) only if that does not end "Solved" (``solve_clarabel(quick_first=True)``):
-#: the refinement was about a third of Clarabel's time on these programs and is rarely needed
+#: (Clarabel's default) only if that ends neither "Solved" nor with its point feasible to
+#: ``tol_feas`` (``solve_clarabel(quick_first=True)``): the refinement was about a third of
+#: Clarabel's time on these programs, and what it buys is feasibility, which the 3-D programs need
 #: (README, "Design notes"; solvers/README.md, "Clarabel's iterative refinement").
 QUICK_FIRST = True
 
