@@ -4,6 +4,7 @@
                                         [--periods 90] [--init portfolio,circle,kmeans]
                                         [--bounds exp,soc] [--coarsen 1,2] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
+    python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
 layout index, N = 2T), max-min objective, Clarabel, power control, max_iter 60. For each case
@@ -18,6 +19,9 @@ before the ``bound`` column are "exp"). ``--coarsen`` likewise runs each with ea
 factor (``solve(coarsen=)``, 1: off), reported as ``<steps> coarsen <f>``.
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
+
+``--pair`` compares two CSVs of the same grid, made by two checkouts (each run from its own
+checkout): OTHER's objective and time against BASE's, case by case, per M and T.
 """
 from __future__ import annotations
 
@@ -174,6 +178,36 @@ def race_report(paths, within=5e-3):
                   f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} / {len(keys) - hi - lo} |")
 
 
+def pair_report(base_path, other_path):
+    """Two CSVs of the same grid made by two checkouts (or profiles): per M and T, the objective
+    and time ratios of ``other_path``'s rows against ``base_path``'s for the same case and
+    setting, median [min, max], and the cases higher / lower / tied (``TIE``)."""
+    def load(path):
+        with Path(path).open() as fh:
+            return {(r["layout"], r["M"], r["T"], r["init"], _setting(r)): r for r in csv.DictReader(fh)}
+
+    base, other = load(base_path), load(other_path)
+    keys = sorted(set(base) & set(other), key=lambda k: (int(k[1]), float(k[2]), int(k[0])))
+    print(f"\n{other_path} against {base_path}:")
+    print("| M | T [s] | cases | objective ratio, median [min, max] | higher / lower / tied (0.05 %) "
+          "| time ratio, median [min, max] | median time base / other [s] | median iterations base / other "
+          "| all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    cells = sorted({(int(k[1]), float(k[2])) for k in keys}) + [None]
+    for cell in cells:
+        ks = [k for k in keys if cell is None or (int(k[1]), float(k[2])) == cell]
+        ro = np.array([float(other[k]["objective"]) / float(base[k]["objective"]) for k in ks])
+        rt = np.array([float(other[k]["time_s"]) / float(base[k]["time_s"]) for k in ks])
+        hi, lo = int(np.sum(ro > 1 + TIE)), int(np.sum(ro < 1 - TIE))
+        tb, to = (np.median([float(d[k]["time_s"]) for k in ks]) for d in (base, other))
+        ib, io = (np.median([int(d[k]["iterations"]) for k in ks]) for d in (base, other))
+        feas = all(d[k]["feasible"] == "True" for k in ks for d in (base, other))
+        m, t = ("all", "all") if cell is None else (cell[0], f"{cell[1]:g}")
+        print(f"| {m} | {t} | {len(ks)} | {np.median(ro):.4f} [{ro.min():.4f}, {ro.max():.4f}] | {hi} / {lo} / "
+              f"{len(ks) - hi - lo} | {np.median(rt):.2f} [{rt.min():.2f}, {rt.max():.2f}] | {tb:.1f} / {to:.1f} "
+              f"| {ib:g} / {io:g} | {'yes' if feas else 'no'} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -189,7 +223,12 @@ def main(argv=None):
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the portfolio rows of these CSVs against results/bench_race.csv")
+    ap.add_argument("--pair", nargs=2, default=None, metavar=("BASE", "OTHER"),
+                    help="only report: OTHER's rows against BASE's, case by case (two checkouts' runs of one grid)")
     a = ap.parse_args(argv)
+    if a.pair:
+        pair_report(*a.pair)
+        return
     if a.race_report:
         race_report(a.race_report)
         return
