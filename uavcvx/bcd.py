@@ -42,6 +42,10 @@ _DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "portfolio",
 #: Relative decrease of the true objective treated as solver noise: a block whose optimal step
 #: changes the objective by less than this has converged, and is not retried.
 STALL = 1e-6
+#: The SCA blocks: convex programs, so their fallback (the same program on the other backend) can
+#: only differ from a working backend's optimum by accuracy. After feasible points lower than the
+#: current one at every radius of the retry ladder, the fallback is not tried (``_try_block``).
+CONVEX_BLOCKS = (SCATrajectoryBlock, SCAPowerBlock)
 
 #: Iterations over which the relative gain is measured for the stopping rule.
 STOP_WINDOW = 5
@@ -172,8 +176,18 @@ class BCDDriver:
         q, p, a = state["q"], state["p"], state["a"]
         cur = state["objective"]
         record = {"attempts": []}
+        only_lower = True  # every attempt so far gave a feasible point, lower than the current one
+        same_program = isinstance(block, CONVEX_BLOCKS) and type(ladder[-1][0]) is type(block)
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
+                break
+            if blk is not block and only_lower and same_program:
+                # the own backend works (feasible points at every radius) and found no gain: the
+                # other backend, on the same convex program, is for its failures, not for a
+                # block at its optimum (it spent up to 7 s a call for nothing; solvers/README.md)
+                record["fallback_skipped"] = "own backend: feasible and lower at every radius"
+                if faults and faults[-1]["block"] == kind and faults[-1]["action"] == "retry":
+                    faults[-1]["action"] = "kept previous"
                 break
             rem = self.remaining()
             if rem is not None:
@@ -194,6 +208,7 @@ class BCDDriver:
                 entry["options"] = dict(options)
             record["attempts"].append(entry)
             if value is None:
+                only_lower = False
                 if res.status is Status.ERROR and blk is block:
                     # the backend broke down at this radius: do not grow back to it in this run
                     if kind == "trajectory":
@@ -237,6 +252,7 @@ class BCDDriver:
                 record.update(accepted=False, surrogate=float("nan"), converged=True)
                 return record, False
             reason = "infeasible by check: " + rep.message if not rep.ok else "objective decreased"
+            only_lower = only_lower and rep.ok and np.isfinite(new)
             if res.status is not Status.OPTIMAL or not rep.ok:
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
