@@ -306,12 +306,13 @@ def test_trajectory_out_of_time_tries_nothing_more(monkeypatch):
     assert any(f["action"] == "kept previous (time limit)" for f in faults)
 
 
-@pytest.mark.parametrize("own", ["lower", "failed"])
+@pytest.mark.parametrize("own", ["lower", "failed", "lower on scs"])
 def test_the_fallback_backend_is_for_failures_not_for_a_block_at_its_optimum(monkeypatch, own):
     """SCA power block: when Clarabel gives a feasible point at every radius of the retry ladder,
     each lower than the current one ("AlmostSolved" near the optimum), the same convex program
-    is not handed to SCS (it cannot do better than a working backend but by accuracy); when
-    Clarabel fails (no point), SCS is still tried."""
+    is not handed to SCS (it cannot do better than a working Clarabel but by accuracy); when
+    Clarabel fails (no point), SCS is still tried; and from SCS (``backend="scs"``), lower at
+    every radius, Clarabel is still tried."""
     from uavcvx.blocks import SCAPowerBlock
     from uavcvx.blocks.base import BlockResult
     from uavcvx.status import Status
@@ -319,9 +320,12 @@ def test_the_fallback_backend_is_for_failures_not_for_a_block_at_its_optimum(mon
     real = SCAPowerBlock.solve
     calls = []
 
+    mine = "scs" if own == "lower on scs" else "clarabel"
+    other = "clarabel" if mine == "scs" else "scs"
+
     def fake(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         calls.append(backend)
-        if backend != "clarabel":
+        if backend != mine:
             return real(self, trajectory, power, schedule, radius, backend, options)
         if own == "failed":
             return None, BlockResult("power", backend, Status.ERROR, False)
@@ -330,16 +334,16 @@ def test_the_fallback_backend_is_for_failures_not_for_a_block_at_its_optimum(mon
 
     monkeypatch.setattr(SCAPowerBlock, "solve", fake)
     sc = _scenario()
-    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, power_steps=1)
+    sol = uavcvx.solve(sc, "sca", init="circle", backend=mine, max_iter=2, power_steps=1)
     assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective
     recs = [h["blocks"]["power"] for h in sol.history[1:]]
     assert recs
     backends = [[a["backend"] for a in r["attempts"]] for r in recs]
     if own == "lower":
         assert not any(r.get("accepted") for r in recs)
-        assert all(b == ["clarabel"] * 3 for b in backends), backends
-        assert all(r["fallback_skipped"] for r in recs) and "scs" not in calls
+        assert all(b == [mine] * 3 for b in backends), backends
+        assert all(r["fallback_skipped"] for r in recs) and other not in calls
         assert all(a["rejected"] == "objective decreased" for r in recs for a in r["attempts"])
     else:
-        assert all(b == ["clarabel"] * 3 + ["scs"] for b in backends), backends
-        assert not any("fallback_skipped" in r for r in recs) and "scs" in calls
+        assert all(b == [mine] * 3 + [other] for b in backends), backends
+        assert not any("fallback_skipped" in r for r in recs) and other in calls

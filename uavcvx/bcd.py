@@ -42,8 +42,8 @@ _DEFAULT_INIT = {"static": "static", "circular": "circle", "sca": "portfolio",
 #: Relative decrease of the true objective treated as solver noise: a block whose optimal step
 #: changes the objective by less than this has converged, and is not retried.
 STALL = 1e-6
-#: The SCA blocks: convex programs, so their fallback (the same program on the other backend) can
-#: only differ from a working backend's optimum by accuracy. After feasible points lower than the
+#: The SCA blocks: convex programs, so their fallback (the same program on SCS) can only differ
+#: from a working Clarabel's optimum by accuracy. After Clarabel's feasible points lower than the
 #: current one at every radius of the retry ladder, the fallback is not tried (``_try_block``).
 CONVEX_BLOCKS = (SCATrajectoryBlock, SCAPowerBlock)
 
@@ -177,7 +177,9 @@ class BCDDriver:
         cur = state["objective"]
         record = {"attempts": []}
         only_lower = True  # every attempt so far gave a feasible point, lower than the current one
-        same_program = isinstance(block, CONVEX_BLOCKS) and type(ladder[-1][0]) is type(block)
+        # (only from Clarabel: from SCS, Clarabel's more accurate solve may still find the ascent)
+        same_program = (isinstance(block, CONVEX_BLOCKS) and type(ladder[-1][0]) is type(block)
+                        and ladder[0][1] == "clarabel")
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
                 break
