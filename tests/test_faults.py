@@ -344,6 +344,8 @@ def test_the_fallback_backend_is_for_failures_not_for_a_block_at_its_optimum(mon
         assert all(b == [mine] * 3 for b in backends), backends
         assert all(r["fallback_skipped"] for r in recs) and other not in calls
         assert all(a["rejected"] == "objective decreased" for r in recs for a in r["attempts"])
+        power = [f["action"] for h in sol.history[1:] for f in h["faults"] if f["block"] == "power"]
+        assert power == ["retry", "retry", "kept previous"] * len(recs), power
     else:
         assert all(b == [mine] * 3 + [other] for b in backends), backends
         assert not any("fallback_skipped" in r for r in recs) and other in calls

@@ -188,7 +188,8 @@ class BCDDriver:
                 # other backend, on the same convex program, is for its failures, not for a
                 # block at its optimum (it spent up to 7 s a call for nothing; solvers/README.md)
                 record["fallback_skipped"] = "own backend: feasible and lower at every radius"
-                if faults and faults[-1]["block"] == kind and faults[-1]["action"] == "retry":
+                # the last attempt logged a fault (not "optimal") saying "retry": nothing follows it
+                if record["attempts"][-1]["status"] != Status.OPTIMAL and faults[-1]["action"] == "retry":
                     faults[-1]["action"] = "kept previous"
                 break
             rem = self.remaining()
