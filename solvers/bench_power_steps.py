@@ -8,8 +8,9 @@
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
 layout index, N = 2T), max-min objective, Clarabel, power control, max_iter 60. For each case
-every setting runs one after the other (so they share the machine's load), from each start of
-``--init`` in turn (default: the start portfolio, the package's default start). Reported per
+every setting from each start of ``--init`` (default: the start portfolio, the package's default
+start) runs one after the other, the order reversed on odd layouts (so they share the machine's
+load; before ``--init`` took turns within each case, each start ran the whole grid in turn). Reported per
 setting against ``power_steps = 1`` ([23]'s BCD, one power step): the median objective ratio
 with its range, wins / losses / ties (ties within 0.05 %), and the median time ratio; and, where
 the circle and kmeans single starts ran too, the portfolio against the better of them.
@@ -50,7 +51,10 @@ def _setting(row):
     return label if factor == 1 else f"{label} coarsen {factor}"
 
 
-def run(steps, layouts, uavs, periods, init, out, bounds=("exp",), coarsens=(1,)):
+def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,)):
+    """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
+    case the starts and settings take turns (their order reversed on odd layouts), so they share
+    the machine's load."""
     done = set()
     if out.exists():
         with out.open() as fh:
@@ -60,10 +64,10 @@ def run(steps, layouts, uavs, periods, init, out, bounds=("exp",), coarsens=(1,)
         for m in uavs:
             for lay in range(layouts):
                 sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay)
-                settings = [(k, b, f) for k in steps for b in bounds for f in coarsens]
+                settings = [(init, k, b, f) for init in inits for k in steps for b in bounds for f in coarsens]
                 if lay % 2:  # alternate the order, so that no setting always runs first
                     settings = settings[::-1]
-                for k, bound, f in settings:
+                for init, k, bound, f in settings:
                     if (lay, m, float(t), init, _setting({"power_steps": k, "bound": bound, "coarsen": f})) in done:
                         continue
                     t0 = time.perf_counter()
@@ -118,10 +122,14 @@ def singles_report(out, steps, within=5e-3):
         rows = list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        by.setdefault((r["layout"], r["M"], r["T"]), {})[(r["init"], _setting(r))] = r
+        setting = _setting(r)
+        if r["init"] != "portfolio" and setting == "default":
+            setting = "1"  # a single start's default is one power step: the same run
+        by.setdefault((r["layout"], r["M"], r["T"]), {})[(r["init"], setting)] = r
     print("\nthe portfolio against the better of the circle and kmeans single starts (one power step):")
-    print("| power_steps | cases | within 0.5 % or above | median gain [min, max] | median time / slower single |")
-    print("|---|---|---|---|---|")
+    print("| power_steps | cases | within 0.5 % or above | median gain [min, max] | median gain over circle "
+          "(the earlier default) | median time / slower single [min, max] |")
+    print("|---|---|---|---|---|---|")
     for k in steps:
         need = {("portfolio", k), ("circle", "1"), ("kmeans", "1")}
         cases = [c for c in by.values() if need <= set(c)]
@@ -133,8 +141,11 @@ def singles_report(out, steps, within=5e-3):
         slow = np.array([max(float(c[ci]["time_s"]), float(c[km]["time_s"])) for c in cases])
         tp = np.array([float(c[po]["time_s"]) for c in cases])
         gain = port / best - 1
+        over_circle = port / np.array([float(c[ci]["objective"]) for c in cases]) - 1
+        ratio = tp / slow
         print(f"| {k} | {len(cases)} | {int(np.sum(gain >= -within))} | {100 * np.median(gain):+.2f} % "
-              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {np.median(tp / slow):.2f} |")
+              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {100 * np.median(over_circle):+.2f} % | "
+              f"{np.median(ratio):.2f} [{ratio.min():.2f}, {ratio.max():.2f}] |")
 
 
 def race_report(paths, within=5e-3):
@@ -240,8 +251,7 @@ def main(argv=None):
     out = Path(a.out) if a.out else RESULTS / ("bench_power_steps_quick.csv" if a.quick else "bench_power_steps.csv")
     bounds = a.bounds.split(",")
     coarsens = [int(x) for x in a.coarsen.split(",")]
-    for init in a.init.split(","):
-        run(steps, layouts, uavs, periods, init, out, bounds, coarsens)
+    run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens)
     settings = [_setting({"power_steps": k, "bound": b, "coarsen": f}) for k in steps for b in bounds for f in coarsens]
     report(out, settings, a.base)
     singles_report(out, settings)
