@@ -109,6 +109,11 @@ def test_weighted_sum_with_unit_weights_is_k_times_mean():
     wsum = uavcvx.solve(sc, "sca", "weighted-sum", init="circle", max_iter=4)
     assert wsum.objective == pytest.approx(4 * mean.objective, rel=1e-4)
     assert uavcvx.check(sc, wsum).ok
+    # both on the direct cone programs (a weighted sum's cost vector once failed to assemble,
+    # so every call went on to the CVXPY model)
+    for sol in (mean, wsum):
+        att = [a for r in sol.history[1:] for b in ("trajectory", "power") for a in r["blocks"][b]["attempts"]]
+        assert att and all(a["extras"]["direct"] and "direct_status" not in a["extras"] for a in att)
 
 
 def test_weighted_sum_assignment_uses_the_weights():

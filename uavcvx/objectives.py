@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import cvxpy as cp
 import numpy as np
-import scipy.sparse as sp
 
 from .errors import OptionsError
 from .registry import Registry
@@ -236,7 +235,7 @@ class LinearObjective(Objective):
 
     def cone_rows(self, variables, lb, lb_const):
         k = lb.shape[0]
-        return None, None, -np.asarray(sp.csr_matrix(self.scales(k)[None, :]) @ lb).ravel()
+        return None, None, -np.asarray(lb.T @ self.scales(k)).ravel()
 
     def assignment_weights(self, k):
         return self.scales(k)
