@@ -212,7 +212,8 @@ def test_real_time_limit(monkeypatch):
 @pytest.mark.parametrize("mode", ["raise", "numerical"])
 def test_direct_clarabel_failure_falls_back_to_cvxpy_then_scs(monkeypatch, mode):
     """Clarabel itself broken: the direct programs fail, then the CVXPY models (also Clarabel),
-    then SCS takes the step; every failure is in the history."""
+    then SCS takes the step; every failure is in the history. ([23]'s trajectory step: the
+    joint step has no CVXPY model; its failures go to [23]'s step on SCS, tests/test_joint.py.)"""
     import clarabel
 
     real = clarabel.DefaultSolver
@@ -230,7 +231,7 @@ def test_direct_clarabel_failure_falls_back_to_cvxpy_then_scs(monkeypatch, mode)
 
     monkeypatch.setattr(clarabel, "DefaultSolver", Broken)
     sc = _scenario()
-    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2)
+    sol = uavcvx.solve(sc, "sca", init="circle", max_iter=2, joint_step=False)
     assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective - 1e-12
     first = sol.history[1]["blocks"]["trajectory"]["attempts"]
     assert first[0]["backend"] == "clarabel" and first[0]["extras"]["direct_status"] == "error"

@@ -87,8 +87,8 @@ def test_window_rule_goes_on_where_one_small_gain_stopped_the_run():
     gains = []
     for seed in (5, 12):
         sc = small(n_users=4, n_uavs=2, period=12.0, seed=seed)
-        early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1)
-        full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1)
+        early = uavcvx.solve(sc, "sca", "min", init="circle", window=1, max_iter=60, power_steps=1, joint_step=False)
+        full = uavcvx.solve(sc, "sca", "min", init="circle", max_iter=60, power_steps=1, joint_step=False)
         assert early.history[-1]["stopped"] == "converged" and early.iterations < 40
         assert full.iterations > early.iterations
         for a, b in zip(early.history[:-1], full.history):  # the same path up to the early stop

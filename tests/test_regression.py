@@ -48,6 +48,13 @@ only if that ends neither "Solved" nor feasible to ``tol_feas``,
 relative; a fourth (sca, max-min, M = 3) moved by 3.1e-6, within the tolerance, and is kept.
 Each new value reproduced exactly on two runs.
 
+Eight pins (sca and hybrid at M = 2, 3) moved when the SCA trajectory step came to move the
+power as well by default (the joint trajectory-power step, ``joint_step``,
+:mod:`uavcvx.blocks.joint`): sca max-min +25.1 % and +17.4 %, sca pf +3.2 % and +1.0 %, sca mean
+(M = 3) +0.064 %, hybrid max-min +1.1 % and +1.6 %, hybrid pf (M = 3) -0.078 %; the other four
+moved by under 1e-7 relative and are kept. With ``joint_step=False`` the earlier values are
+[23]'s BCD's. Each new value reproduced exactly on two runs.
+
 The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on one machine,
 they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC
 processor) 43 of the 45 reproduced to 1e-9, and two pf pins (sca and hybrid, M = 2) differed by
@@ -84,14 +91,14 @@ PINNED = {
     ('circular', 'pf', 2): -0.027026419168497184,
     ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206681941,
-    ('sca', 'min', 2): 1.7675354743405702,
-    ('sca', 'min', 3): 2.3924807507453103,
+    ('sca', 'min', 2): 2.2117064232090136,
+    ('sca', 'min', 3): 2.808869051630207,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
-    ('sca', 'mean', 3): 3.5938670090672376,
+    ('sca', 'mean', 3): 3.5961772894962376,
     ('sca', 'pf', 1): 2.3126139908557803,
-    ('sca', 'pf', 2): 3.30176013353048,
-    ('sca', 'pf', 3): 4.471061213295553,
+    ('sca', 'pf', 2): 3.4065156102238636,
+    ('sca', 'pf', 3): 4.5145129515314935,
     ('nonconvex', 'min', 1): 1.7474289885013221,
     ('nonconvex', 'min', 2): 2.33028169674977,
     ('nonconvex', 'min', 3): 3.013212815642737,
@@ -102,14 +109,14 @@ PINNED = {
     ('nonconvex', 'pf', 2): 3.4108863018996973,
     ('nonconvex', 'pf', 3): 4.542630874303825,
     ('hybrid', 'min', 1): 1.7446657346157333,
-    ('hybrid', 'min', 2): 2.295257987869883,
-    ('hybrid', 'min', 3): 2.9480905743261645,
+    ('hybrid', 'min', 2): 2.319488818795062,
+    ('hybrid', 'min', 3): 2.995089938697776,
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446932958077,
     ('hybrid', 'mean', 3): 3.597633367561592,
     ('hybrid', 'pf', 1): 2.313679958905008,
     ('hybrid', 'pf', 2): 3.41088618170682,
-    ('hybrid', 'pf', 3): 4.542329018352025,
+    ('hybrid', 'pf', 3): 4.538765906609152,
 }
 
 

@@ -175,7 +175,8 @@ def test_cvxpy_model_value_matches_numpy_bound():
 
 @pytest.mark.parametrize("objective", ["min", "pf"])
 def test_solve_with_cvxpy_models_matches_default(objective):
-    """trajectory_model="cvxpy" (the reference models) follows the direct programs' iterates.
+    """trajectory_model="cvxpy" (the reference models) follows the direct programs' iterates
+    ([23]'s BCD: the joint step, on by default, has no CVXPY model).
 
     To 1e-3 for the first five iterations and 1 % after six: max-min optimisers are not unique,
     so the paths drift apart from the solvers' tolerance on (measured: 1e-5 after five
@@ -184,11 +185,11 @@ def test_solve_with_cvxpy_models_matches_default(objective):
     solvers' differences further (pf: 2e-3 by the fifth iteration), so there only the final
     objectives are compared."""
     sc = small(n_users=3, n_uavs=2, period=8.0, seed=5)
-    ref6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=6)
+    ref6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=6, joint_step=False)
     sol6 = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy", power_steps=6)
     assert uavcvx.check(sc, sol6).ok and _monotone(sol6.history)
     assert sol6.objective == pytest.approx(ref6.objective, rel=1e-2)
-    ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=1)
+    ref = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, power_steps=1, joint_step=False)
     sol = uavcvx.solve(sc, "sca", objective, init="circle", max_iter=6, trajectory_model="cvxpy", power_steps=1)
     assert sol.options["trajectory_model"] == "cvxpy" and ref.options["trajectory_model"] == "direct"
     assert uavcvx.check(sc, sol).ok and _monotone(sol.history)

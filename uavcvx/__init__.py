@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from . import channel, channels, objectives, units
 from .bcd import BACKENDS, METHODS, solve
-from .blocks import (BlockResult, QPPowerBlock, QPTrajectoryBlock, SCAPowerBlock,
+from .blocks import (BlockResult, QPPowerBlock, QPTrajectoryBlock, SCAJointBlock, SCAPowerBlock,
                      SCATrajectoryBlock, ScheduleBlock, binary_schedule, integer_schedule,
                      optimize_schedule)
 from .channel import objective_value, rates, sinr, user_rates
@@ -27,7 +27,7 @@ __all__ = [
     "Scenario", "default_scenario", "solve", "Solution", "check", "CheckReport",
     "METHODS", "OBJECTIVES", "BACKENDS", "INITS", "initial_trajectory",
     "ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
-    "SCATrajectoryBlock", "QPTrajectoryBlock", "SCAPowerBlock", "QPPowerBlock", "BlockResult",
+    "SCATrajectoryBlock", "QPTrajectoryBlock", "SCAJointBlock", "SCAPowerBlock", "QPPowerBlock", "BlockResult",
     "rates", "sinr", "user_rates", "objective_value", "channel", "units",
     "objectives", "Objective", "channels", "Channel", "FreeSpace", "CHANNELS",
     "UavcvxError", "ScenarioError", "OptionsError", "ResultFileError", "IterationRecord", "__version__",

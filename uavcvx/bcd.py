@@ -18,6 +18,7 @@ import numpy as np
 from . import channel
 from .blocks.power import QPPowerBlock, SCAPowerBlock
 from .blocks.scheduling import ScheduleBlock
+from .blocks.joint import SCAJointBlock, start_radius
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
@@ -144,7 +145,7 @@ class BCDDriver:
         self.halt = lambda: False
         self.schedule = schedule_block if schedule_block is not None else ScheduleBlock(scenario, self.objective)
         sc = scenario
-        self.radius_q = max(0.2 * sc.user_radius, 10 * sc.max_step, sc.h_max)
+        self.radius_q = start_radius(sc)
         self.radius_q_max = max(sc.user_radius, 40 * sc.max_step, 2 * sc.h_max)
         self.radius_p = 0.5
         self.radius_p_max = 1.0
@@ -177,9 +178,12 @@ class BCDDriver:
         cur = state["objective"]
         record = {"attempts": []}
         only_lower = True  # every attempt so far gave a feasible point, lower than the current one
-        # (only from Clarabel: from SCS, Clarabel's more accurate solve may still find the ascent)
-        same_program = (isinstance(block, CONVEX_BLOCKS) and type(ladder[-1][0]) is type(block)
-                        and ladder[0][1] == "clarabel")
+        # (only from Clarabel: from SCS, Clarabel's more accurate solve may still find the ascent).
+        # The joint step's fallback, [23]'s trajectory step, counts as the same program: the joint
+        # program contains it (the log-power at its expansion point), so it cannot gain where the
+        # joint step found no gain
+        same_program = (isinstance(block, CONVEX_BLOCKS) and isinstance(ladder[-1][0], CONVEX_BLOCKS)
+                        and type(ladder[-1][0]).block == type(block).block and ladder[0][1] == "clarabel")
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
                 break
@@ -229,7 +233,10 @@ class BCDDriver:
                 if out_of_time:
                     break
                 continue
-            q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
+            if getattr(blk, "moves_power", False):  # the joint step: (trajectory, power)
+                q_new, p_new = value
+            else:
+                q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
             rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a)
             new = _true_objective(self.sc, self.objective, q_new, p_new, a)
             if rep.ok and _not_worse(new, cur):
@@ -545,7 +552,7 @@ def _validate(scenario, method, objective, backend, init):
 
 
 def _blocks(scenario, objective, method, backend, power_control, trajectory_model="direct",
-            nlp_solver=None, trajectory_bound="exp", ipopt_derivatives="ad"):
+            nlp_solver=None, trajectory_bound="exp", ipopt_derivatives="ad", joint_step=False):
     m = scenario.n_uavs
     use_power = power_control and m > 1
     if method in ("static", "circular"):
@@ -556,6 +563,8 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
         tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver, ipopt_derivatives)
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
+    elif joint_step:
+        tb = SCAJointBlock(scenario, objective)
     else:
         tb = SCATrajectoryBlock(scenario, objective, model=trajectory_model, bound=trajectory_bound)
     if not use_power:
@@ -581,11 +590,30 @@ def sca_bound_applies(scenario):
     return scenario.channel.inverse_square is not None
 
 
+def joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound):
+    """Why the joint trajectory-power step (:class:`~uavcvx.blocks.joint.SCAJointBlock`) does
+    not apply to a solve, or None where it does: sca and hybrid with Clarabel, power control,
+    M > 1, a free-space channel, the "exp" trajectory bound and the direct assembly."""
+    if method not in ("sca", "hybrid"):
+        return f"method {method!r}: sca and hybrid only"
+    if backend != "clarabel":
+        return f"backend {backend!r}: clarabel only"
+    if not power_control or scenario.n_uavs < 2:
+        return "no power control (power_control=False or one UAV)"
+    if not sca_bound_applies(scenario):
+        return "the channel is not free space ([23]'s bound)"
+    if trajectory_bound != "exp":
+        return f"trajectory_bound {trajectory_bound!r}: the exp bound only"
+    if trajectory_model != "direct":
+        return f"trajectory_model {trajectory_model!r}: the direct assembly only"
+    return None
+
+
 def _fallback_factory(scenario, objective, method, backend, model="direct", nlp_solver=None, bound="exp",
-                      ipopt_derivatives="ad"):
-    """The alternative for a failing block. sca and hybrid: the SCA block on another backend.
-    nonconvex: the same non-convex block on the other NLP solver, never an SCA step (the
-    method stays the seed's direct approach)."""
+                      ipopt_derivatives="ad", joint_step=False):
+    """The alternative for a failing block. sca and hybrid: the SCA block on another backend
+    (for the joint step, [23]'s trajectory step on SCS). nonconvex: the same non-convex block on
+    the other NLP solver, never an SCA step (the method stays the seed's direct approach)."""
     cache = {}
 
     def fallback(kind):
@@ -613,7 +641,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound=None, threads=None, power_steps=None,
-          ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None) -> Solution:
+          ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None, joint_step=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -720,6 +748,13 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         1: off. Default (None): off, or :data:`SCALE_COARSEN` for sca and hybrid from a named
         start from :data:`COARSEN_MIN_LINKS` links M K N on (:func:`scale_defaults`). The
         options a solve took by size are named in ``Solution.options["scale_defaults"]``.
+    joint_step : bool, optional
+        sca and hybrid: the SCA trajectory step moves the power too, in one convex step in
+        the trajectory and the log-power (:class:`~uavcvx.blocks.joint.SCAJointBlock`; [23]'s
+        power step still follows it in each iteration). Default (None): on wherever it applies
+        (:func:`joint_step_excluded`: Clarabel, power control, M > 1, a free-space channel, the
+        "exp" trajectory bound, the direct assembly); False gives [23]'s BCD, the trajectory
+        with the power fixed. True where it does not apply raises ``OptionsError``.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -806,6 +841,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
+    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)):
+        raise OptionsError(f"joint_step: expected True, False or None, got {joint_step!r}")
+    why_not = joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound)
+    if joint_step and why_not:
+        raise OptionsError(f"joint_step: the joint trajectory-power step does not apply here ({why_not})")
+    joint_step = bool(joint_step) if joint_step is not None else (why_not is None and method in ("sca", "hybrid"))
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps
@@ -817,7 +858,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol,
-                  coarsen=coarsen)
+                  coarsen=coarsen, joint_step=joint_step)
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
@@ -867,10 +908,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             continue
         starts.append((name, q0))
         tb, pb = _blocks(scenario, objective, base_method, backend, power_control, trajectory_model,
-                         nlp_solver, trajectory_bound, ipopt_derivatives)
+                         nlp_solver, trajectory_bound, ipopt_derivatives, joint_step)
         drv = BCDDriver(scenario, objective, tb, pb, backend,
                         fallback=_fallback_factory(scenario, objective, base_method, backend, trajectory_model,
-                                                   nlp_solver, trajectory_bound, ipopt_derivatives),
+                                                   nlp_solver, trajectory_bound, ipopt_derivatives, joint_step),
                         tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps)

@@ -45,7 +45,7 @@ __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
 ASSEMBLERS = {"direct": DirectAssembler(), "cvxpy": CvxpyAssembler()}
 
 
-def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule, bound="exp"):
+def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule, bound="exp", ref_power=None):
     """The SCA lower bound ``R^lb_k(Q)`` of [23] eq. (28) about ``ref_trajectory`` [bps/Hz].
 
     Evaluated in NumPy with the slack at its largest value (the linearised distance). Equals the
@@ -61,19 +61,27 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
     bound : {"exp", "soc"}
         "exp": [23]'s bound. "soc": the interference term's log replaced by its tangent at the
         expansion point, ``log(1 + I^r) + (I - I^r) / (1 + I^r)`` (:data:`BOUNDS`); below "exp".
+    ref_power : ndarray (M, N) [W], optional
+        The joint step's bound ``R^lb_k(Q, P)`` (:mod:`.joint`, "exp" only): ``power`` is then
+        the new power and ``ref_power`` the expansion point's. The all-UAV log, convex in
+        ``(log p, u)``, is replaced by its tangent in both; the interference term takes the
+        new power.
 
     Returns
     -------
     ndarray (K,) [bps/Hz]
     """
     check_bound(bound, staged=False)
+    if ref_power is not None and bound != "exp":
+        raise OptionsError("trajectory_lower_bound: the joint bound (ref_power) is the exp bound's")
     iu = Internal.of(scenario)
     iu.require_inverse_square("the SCA trajectory bound of [23]")
     q = iu.q_in(trajectory)
     qr = iu.q_in(ref_trajectory)
     p = np.maximum(np.asarray(power, dtype=float) / scenario.p_max, POWER_FLOOR)
+    pr = p if ref_power is None else np.maximum(np.asarray(ref_power, dtype=float) / scenario.p_max, POWER_FLOOR)
     a = np.asarray(schedule, dtype=float)
-    ref = RateModel(iu, qr, p, a)
+    ref = RateModel(iu, qr, pr, a)
     w = iu.users
     # all-UAV term: tangent in u
     big = ref.s.sum(axis=0)                          # (K, N)
@@ -90,6 +98,8 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
     else:
         ref_u = ref.u
     rhat = LOG2E * (np.log1p(big) - np.sum(dterm * (u - ref_u), axis=0))  # (K, N)
+    if ref_power is not None:  # the tangent in log p as well
+        rhat = rhat + LOG2E * np.sum(ref.s * (np.log(p) - np.log(pr))[:, None], axis=0) / (1.0 + big)
     # interference term with S = linearised distance
     valid = h2 + lin > 0
     sj = np.where(valid, p[:, None] * iu.gain / np.where(valid, h2 + lin, 1.0), 0.0)

@@ -5,7 +5,8 @@ as ``min c'x  s.t.  A x + s = b, s in K`` with SciPy sparse matrices, so no CVXP
 canonicalisation runs. Every cone entry is an affine expression ``e = a'x + d``; it becomes the
 row ``-a`` of ``A`` and the entry ``d`` of ``b``.
 
-Variables, in order: ``qx, qy, s`` (M N each; ``s >= qx^2 + qy^2``), and for M > 1 ``slack, z``
+Variables, in order: ``qx, qy, s`` (M N each; ``s >= qx^2 + qy^2``), ``h`` (M N, a variable
+altitude only), ``rho`` (M N, the joint step's log-power, :mod:`.joint`), and for M > 1 ``slack, z``
 (one per needed link; ``slack <=`` the linearised squared distance, ``log(H^2 + slack) >=
 log(p g) - z``), ``t`` (one per kept link: ``t >= log(1 + sum of exp(z) over the interferers)``)
 and ``u`` (M per kept link, the exponentials of that log-sum-exp); with the "soc" bound
@@ -45,6 +46,9 @@ def build(V):
         x.add(name, mn)
     if V.variable:
         x.add("h", mn)
+    J = V.joint
+    if J is not None:
+        x.add("rho", mn)
     soc = m > 1 and V.bound == "soc"
     if m > 1:
         zi = V.zidx
@@ -60,6 +64,9 @@ def build(V):
     # rate lower bounds R^lb (K rows): c0 - fs s + fx qx + fy qy - wt t
     lb = x.put("s", -sp.csr_matrix(V.fs)) + x.put("qx", sp.csr_matrix(V.fx)) + x.put("qy", sp.csr_matrix(V.fy))
     lb_const = np.asarray(V.c0, dtype=float)
+    if J is not None:  # the all-UAV log's tangent in the log-power: + grho (rho - rho^r)
+        lb = lb + x.put("rho", sp.csr_matrix(J.grho))
+        lb_const = lb_const - J.grho @ J.rho_r
     if soc:
         c_e, we, const_e = soc_interference(V)
         lb = lb - x.put("e", we)
@@ -107,6 +114,9 @@ def build(V):
         lin_rows += [x.eye("h"), -x.eye("h"), dh, -dh]
         lin_const += [np.full(mn, -V.h_min), np.full(mn, V.h_max), np.full(len(steps_h), climb),
                       np.full(len(steps_h), climb)]
+    if J is not None:  # the log-power's box: its bounds and trust region
+        lin_rows += [x.eye("rho"), -x.eye("rho")]
+        lin_const += [-J.lo, J.hi]
     if obj_rows is not None:
         lin_rows.append(obj_rows[0])
         lin_const.append(obj_rows[1])
@@ -134,7 +144,9 @@ def build(V):
     if m > 1 and not soc:
         nz = len(zi)
         zrows = sp.csr_matrix((nz, x.n))
-        prog.cones("exp", [(-x.eye("z"), V.cz[jn]), (zrows, 1.0), (x.eye("slack"), V.h2)])
+        # z >= log(p g) - log(H^2 + slack); in the joint step log p = rho is a variable
+        zarg = (-x.eye("z"), V.cz[jn]) if J is None else (-x.eye("z") + x.eye("rho", jn), V.cz[jn] - J.rho_r[jn])
+        prog.cones("exp", [zarg, (zrows, 1.0), (x.eye("slack"), V.h2)])
         nt = len(V.terms)
         if nt:
             args = [x.put("z", sel) for sel in V.sels] + [sp.csr_matrix((nt, x.n))]
@@ -148,7 +160,8 @@ def build(V):
 
 
 def solve_program(prog, options=None, info=None):
-    """Solve a :func:`build` result with Clarabel: ``(concatenated qx, qy or None, status, iterations)``.
+    """Solve a :func:`build` result with Clarabel: ``(concatenated qx, qy [, h] [, rho] or None,
+    status, iterations)``.
 
     ``info``, a dict, receives Clarabel's raw status under ``"raw_status"``.
     """
@@ -158,7 +171,7 @@ def solve_program(prog, options=None, info=None):
     if xs is None:
         return None, status, iters
     x = prog.x
-    parts = [x.get("qx", xs), x.get("qy", xs)] + ([x.get("h", xs)] if "h" in x.offset else [])
+    parts = [x.get(name, xs) for name in ("qx", "qy", "h", "rho") if name in x.offset]
     return np.concatenate(parts), status, iters
 
 

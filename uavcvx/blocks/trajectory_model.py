@@ -103,6 +103,8 @@ class TrajectoryModelData:
         h_min, h_max, max_climb [km]
     Interference bound
         bound : "exp" or "soc" (:data:`BOUNDS`)
+    Joint step (:class:`~uavcvx.blocks.joint.SCAJointBlock`; None for the trajectory step)
+        joint : :class:`~uavcvx.blocks.joint.JointPowerData`, the log-power variable's data
     """
 
     m: int
@@ -140,6 +142,7 @@ class TrajectoryModelData:
     h_max: float = np.nan
     max_climb: float = np.nan
     bound: str = "exp"
+    joint: object = None
 
     @property
     def variable(self):
