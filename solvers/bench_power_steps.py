@@ -2,7 +2,7 @@
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans]
-                                        [--bounds exp,soc] [--coarsen 1,2] [--out CSV]
+                                        [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
     python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
 
@@ -38,23 +38,26 @@ from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "coarsen", "objective", "time_s", "iterations",
-          "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations"]
+          "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations", "joint"]
 TIE = 5e-4
 
 
 def _setting(row):
-    """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp" and the
-    coarsening factor unless it is 1."""
+    """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp", the
+    coarsening factor unless it is 1, and "nojoint" for ``joint_step=False`` (rows from before
+    the ``joint`` column ran before the joint step existed: [23]'s BCD, labelled as they were)."""
     bound = row.get("bound") or "exp"
     label = row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
     factor = int(row.get("coarsen") or 1)
-    return label if factor == 1 else f"{label} coarsen {factor}"
+    label = label if factor == 1 else f"{label} coarsen {factor}"
+    return f"{label} nojoint" if row.get("joint") == "off" else label
 
 
-def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,)):
+def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,), joints=("auto",)):
     """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
     case the starts and settings take turns (their order reversed on odd layouts), so they share
-    the machine's load."""
+    the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False) apply to the
+    portfolio; the single starts take the first only."""
     done = set()
     if out.exists():
         with out.open() as fh:
@@ -64,15 +67,17 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
         for m in uavs:
             for lay in range(layouts):
                 sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay)
-                settings = [(init, k, b, f) for init in inits for k in steps for b in bounds for f in coarsens]
+                settings = [(init, k, b, f, j) for init in inits for k in steps for b in bounds for f in coarsens
+                            for j in (joints if init == "portfolio" else joints[:1])]
                 if lay % 2:  # alternate the order, so that no setting always runs first
                     settings = settings[::-1]
-                for init, k, bound, f in settings:
-                    if (lay, m, float(t), init, _setting({"power_steps": k, "bound": bound, "coarsen": f})) in done:
+                for init, k, bound, f, j in settings:
+                    label = _setting({"power_steps": k, "bound": bound, "coarsen": f, "joint": j})
+                    if (lay, m, float(t), init, label) in done:
                         continue
                     t0 = time.perf_counter()
                     sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
-                                       trajectory_bound=bound, coarsen=f)
+                                       trajectory_bound=bound, coarsen=f, joint_step=False if j == "off" else None)
                     wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
@@ -83,9 +88,9 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,
                            "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok),
                            "coarse_time_s": round(coarse.get("time", 0.0), 3),
-                           "coarse_iterations": coarse.get("iterations", "")}
+                           "coarse_iterations": coarse.get("iterations", ""), "joint": j}
                     append_row(out, FIELDS, row)
-                    print(f"layout {lay:2d} M {m} T {t:5.0f}  steps {k:>7s} {bound} x{f}  {sol.objective:.4f}  {wall:6.1f} s  "
+                    print(f"layout {lay:2d} M {m} T {t:5.0f}  {init:9s} {label:>14s} x{f}  {sol.objective:.4f}  {wall:6.1f} s  "
                           f"{sol.iterations:2d} it  {row['winner']}", flush=True)
 
 
@@ -230,6 +235,8 @@ def main(argv=None):
     ap.add_argument("--init", default="portfolio", help="starts, comma-separated (e.g. portfolio,circle,kmeans)")
     ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
     ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
+    ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
+                    "auto (the default), off ([23]'s BCD); the single starts take the first")
     ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
@@ -251,8 +258,10 @@ def main(argv=None):
     out = Path(a.out) if a.out else RESULTS / ("bench_power_steps_quick.csv" if a.quick else "bench_power_steps.csv")
     bounds = a.bounds.split(",")
     coarsens = [int(x) for x in a.coarsen.split(",")]
-    run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens)
-    settings = [_setting({"power_steps": k, "bound": b, "coarsen": f}) for k in steps for b in bounds for f in coarsens]
+    joints = a.joint.split(",")
+    run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens, joints)
+    settings = [_setting({"power_steps": k, "bound": b, "coarsen": f, "joint": j})
+                for k in steps for b in bounds for f in coarsens for j in joints]
     report(out, settings, a.base)
     singles_report(out, settings)
 
