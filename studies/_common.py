@@ -39,9 +39,16 @@ def case(index, n_users, n_uavs, period, method, **kw):
     package's default start is the raced portfolio, which a study asks for by name
     (``init="portfolio"``). Rows written before the portfolio existed, when circles were the
     default, were relabelled ``init="circle"`` (see studies/README.md).
+
+    sca and hybrid cases take [23]'s steps (``joint_step=False``) unless their ``options`` say
+    otherwise: every committed row was made before the joint trajectory-power step existed, and
+    such a case keeps its identity (:attr:`uavcvx.sweep.Case.case_id`); a study asks for the
+    joint step by name (``options={"joint_step": None}``, the package's default).
     """
     if method in ("sca", "hybrid") and kw.get("init") is None:
         kw["init"] = "circle"
+    if method in ("sca", "hybrid"):
+        kw["options"] = {"joint_step": False, **dict(kw.get("options") or {})}
     tags = dict(kw.pop("tags", {}))
     tags.setdefault("layout", int(index))
     return Case(scenario=layout(index, n_users, n_uavs, period), method=method, tags=tags, **kw)

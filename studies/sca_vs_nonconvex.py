@@ -3,8 +3,9 @@
 Per layout (K = 6 users in a 2 km square, M = 2, T = 40 s, N = 80; 50 layouts): the max-min rate,
 time and iterations of ``sca`` (from [23]'s circles), ``sca_kmeans`` (sca from the K-means + GA
 tour), ``nonconvex`` (the seed's method from K-means + GA), ``hybrid`` (sca from circles, then the
-joint trust-constr polish) and ``sca_portfolio`` (sca from the raced start portfolio, the
-package's default). Figure: the distributions of objective and time, and each method against sca
+joint trust-constr polish), ``sca_portfolio`` (sca from the raced start portfolio with [23]'s
+steps) and ``sca_joint`` (the same with the joint trajectory-power step: the package's default).
+The sca and hybrid columns other than ``sca_joint`` take [23]'s steps (``joint_step=False``). Figure: the distributions of objective and time, and each method against sca
 per layout. Table: summary and win/loss counts.
 
     python -m studies.sca_vs_nonconvex [--quick] [--scheduler ADDRESS] [--workers N]
@@ -19,7 +20,7 @@ NAME = "sca_vs_nonconvex"
 #: (key, method, init): sca is run from [23]'s circles and also from the K-means + GA tour the
 #: non-convex method starts from, to separate the effect of the start from that of the solver
 VARIANTS = (("sca", "sca", None), ("sca_kmeans", "sca", "kmeans"), ("nonconvex", "nonconvex", None),
-            ("hybrid", "hybrid", None), ("sca_portfolio", "sca", "portfolio"))
+            ("hybrid", "hybrid", None), ("sca_portfolio", "sca", "portfolio"), ("sca_joint", "sca", "portfolio"))
 METHODS = tuple(v[0] for v in VARIANTS)
 #: relative difference below which two objectives count as a tie
 TIE = 1e-3
@@ -40,6 +41,8 @@ def cases(quick):
         for key, meth, init in VARIANTS:
             it = s["nonconvex_max_iter"] if meth == "nonconvex" else s["max_iter"]
             opts = {"time_limit": s["time_limit"]}
+            if key == "sca_joint":
+                opts["joint_step"] = None  # the package's default: the joint step
             if meth in ("nonconvex", "hybrid"):
                 opts["nlp_solver"] = s["nlp_solver"]
             out.append(c.case(lay, s["n_users"], s["n_uavs"], s["period"], meth, init=init, max_iter=it,
@@ -73,7 +76,7 @@ def plot(rows, out_dir):
     ax = axes[0][2]
     x = np.array([c.fnum(v["sca"], "objective") for v in per.values()])
     for m, col in (("nonconvex", "tab:red"), ("hybrid", "tab:purple"), ("sca_kmeans", "tab:green"),
-                   ("sca_portfolio", "tab:orange")):
+                   ("sca_portfolio", "tab:orange"), ("sca_joint", "tab:brown")):
         ax.scatter(x, [c.fnum(v[m], "objective") for v in per.values()], s=12, label=m, color=col)
     if x.size:
         lo, hi = float(np.nanmin(x)) * 0.9, float(np.nanmax(x)) * 1.3
@@ -104,7 +107,8 @@ def table(rows):
     wl = []
     for a, b in (("nonconvex", "sca"), ("nonconvex", "sca_kmeans"), ("sca_kmeans", "sca"),
                  ("hybrid", "sca"), ("nonconvex", "hybrid"), ("sca_portfolio", "sca"),
-                 ("sca_portfolio", "sca_kmeans"), ("sca_portfolio", "nonconvex"), ("sca_portfolio", "hybrid")):
+                 ("sca_portfolio", "sca_kmeans"), ("sca_portfolio", "nonconvex"), ("sca_portfolio", "hybrid"),
+                 ("sca_joint", "sca_portfolio"), ("sca_joint", "nonconvex"), ("sca_joint", "hybrid")):
         w, l, t = _wins(per, a, b)
         wl.append([f"{a} vs {b}", w, l, t])
     text += "\n" + c.md_table(["pair", "wins", "losses", f"ties (within {TIE:g} relative)"], wl)

@@ -266,3 +266,19 @@ def test_dask_worker_killed_mid_sweep_each_case_once(tmp_path):
     ids = [r["case_id"] for r in csv.DictReader(open(out))]
     assert sorted(ids) == sorted(c.case_id for c in cases)  # each exactly once
     assert all(r["feasible"] == "True" for r in rows)
+
+
+def test_a_case_without_the_joint_step_keeps_the_identity_of_the_rows_made_before_it():
+    """Rows made before the joint trajectory-power step existed ran [23]'s steps: a case with
+    ``joint_step=False`` hashes as such a case did; the joint step (None, True) is a new case."""
+    sc = uavcvx.Scenario.random(3, 2, 4.0, side=600.0, rng=0).to_dict()
+    before = Case(scenario=sc, init="circle", options={"tol": 1e-4})
+    off = Case(scenario=sc, init="circle", options={"joint_step": False, "tol": 1e-4})
+    assert off.case_id == before.case_id
+    ids = {Case(scenario=sc, init="circle", options={"joint_step": j, "tol": 1e-4}).case_id for j in (None, True)}
+    assert len(ids) == 2 and before.case_id not in ids
+    from studies import _common
+    case = _common.case(0, 3, 2, 4.0, "sca")
+    assert case.options["joint_step"] is False
+    assert _common.case(0, 3, 2, 4.0, "sca", options={"joint_step": None}).options["joint_step"] is None
+    assert "joint_step" not in _common.case(0, 3, 2, 4.0, "nonconvex").options

@@ -77,7 +77,13 @@ class Case:
 
     @property
     def case_id(self) -> str:
-        blob = json.dumps(asdict(self), sort_keys=True, default=float)
+        """A hash of every field. ``options["joint_step"] = False`` is left out of it: the rows
+        made before the joint trajectory-power step existed ran without it, so a case that
+        turns it off keeps their identity (and their rows)."""
+        d = asdict(self)
+        if d["options"].get("joint_step") is False:
+            d["options"] = {k: v for k, v in d["options"].items() if k != "joint_step"}
+        blob = json.dumps(d, sort_keys=True, default=float)
         return hashlib.sha1(blob.encode()).hexdigest()[:16]
 
 
