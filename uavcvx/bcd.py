@@ -67,7 +67,7 @@ def _not_worse(new, old):
 
 #: SCA power steps per BCD iteration of the start portfolio's finalists by default
 #: (``solve(power_steps=None)``; the members are halved at :data:`RACE_POWER_STEPS`); a single
-#: start takes 1, [23]'s BCD. Measured (``solvers/bench_power_steps.py``, ``solvers/README.md``):
+#: start takes 1, as in [23]. Measured (``solvers/bench_power_steps.py``, ``solvers/README.md``):
 #: six steps for the finalists gave a median +0.18 % over one step on 40 layouts, with all 40
 #: within 0.5 % of the better single start; six throughout gave +0.66 % but 3 of 40 more than
 #: 0.5 % below it; from [23]'s circles alone six steps gave -2.7 %.
@@ -763,7 +763,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         more are taken at the same trajectory and schedule while each is accepted and gains at
         least ``tol``. Default: with the start portfolio, :data:`RACE_POWER_STEPS` (1) while
         the members are halved and :data:`POWER_STEPS` (6) for the finalists from then on; 1
-        ([23]'s BCD) from a single start, where more lower the circle start's result. An
+        (as in [23]) from a single start, where more lower the circle start's result. An
         explicit value holds for the whole run. nonconvex solves its power block as an NLP and
         always takes one.
     threads : int, optional
