@@ -1,4 +1,6 @@
 """The joint trajectory-power SCA step (uavcvx.blocks.joint): its bound, its program, the BCD with it."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -87,7 +89,7 @@ def test_joint_program_optimum_equals_the_numpy_bound_at_its_point(m, objective,
     radius = 200.0
     qr = iu.q_in(q)
     data = model_data(iu, Layout(m, 4, sc.n_slots), obj, qr, p / sc.p_max, a, radius / LENGTH_SCALE)
-    data = data.__class__(**{**data.__dict__, "joint": joint_power_data(iu, qr, p / sc.p_max, a, blk.rho_radius(radius))})
+    data = dataclasses.replace(data, joint=joint_power_data(iu, qr, p / sc.p_max, a, blk.rho_radius(radius)))
     prog = build(data)
     xs, status, _, _ = solve_clarabel(prog)
     assert xs is not None

@@ -183,7 +183,7 @@ class BCDDriver:
         # program contains it (the log-power at its expansion point), so it cannot gain where the
         # joint step found no gain
         same_program = (isinstance(block, CONVEX_BLOCKS) and isinstance(ladder[-1][0], CONVEX_BLOCKS)
-                        and type(ladder[-1][0]).block == type(block).block and ladder[0][1] == "clarabel")
+                        and ladder[-1][0].block == block.block and ladder[0][1] == "clarabel")
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
                 break
@@ -846,7 +846,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     why_not = joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound)
     if joint_step and why_not:
         raise OptionsError(f"joint_step: the joint trajectory-power step does not apply here ({why_not})")
-    joint_step = bool(joint_step) if joint_step is not None else (why_not is None and method in ("sca", "hybrid"))
+    joint_step = why_not is None if joint_step is None else bool(joint_step)
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps

@@ -24,6 +24,8 @@ The program is [23]'s exponential-cone trajectory program with the M N ``rho`` c
 """
 from __future__ import annotations
 
+import dataclasses
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +34,7 @@ from ..derivatives import RateModel
 from ..errors import OptionsError
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult
-from .trajectory import ASSEMBLERS, SCATrajectoryBlock, trajectory_lower_bound
+from .trajectory import ASSEMBLERS, SCATrajectoryBlock
 from .trajectory_model import POWER_FLOOR, model_data
 
 __all__ = ["SCAJointBlock", "JointPowerData", "joint_power_data", "RHO_RADIUS", "start_radius"]
@@ -120,8 +122,6 @@ class SCAJointBlock(SCATrajectoryBlock):
         radius : float [m], the trajectory's trust radius
         backend : "clarabel"
         """
-        import time
-
         if backend != "clarabel":
             raise OptionsError(f"backend: the joint SCA step takes clarabel, got {backend!r}")
         t0 = time.perf_counter()
@@ -131,7 +131,7 @@ class SCAJointBlock(SCATrajectoryBlock):
         qr = iu.q_in(trajectory)
         joint = joint_power_data(iu, qr, p, a, self.rho_radius(radius))
         data = model_data(iu, self.layout, self.objective, qr, p, a, float(radius) / LENGTH_SCALE, bound="exp")
-        data = data.__class__(**{**data.__dict__, "joint": joint})
+        data = dataclasses.replace(data, joint=joint)
         x, att, extras, t_asm = ASSEMBLERS["direct"].solve(data, backend, options, started=t0)
         build = time.perf_counter() - t0 - att.wall_time + t_asm
         solve_time = att.solve_time - t_asm
@@ -140,10 +140,7 @@ class SCAJointBlock(SCATrajectoryBlock):
                                      solve_time=solve_time, extras=extras)
         mn = sc.n_uavs * sc.n_slots
         new_p = np.clip(np.exp(x[-mn:]).reshape(sc.n_uavs, sc.n_slots), 0.0, 1.0) * sc.p_max
-        q_m, res = self._step(x[:-mn], trajectory, power, a, backend, att, build, solve_time, extras)
-        lb = trajectory_lower_bound(sc, q_m, trajectory, new_p, a, ref_power=power)
-        res = BlockResult(res.block, res.backend, res.status, True, objective=self.objective.value(lb),
-                          build_time=res.build_time, solve_time=res.solve_time, iterations=res.iterations,
-                          extras=dict(res.extras, joint=True))
+        q_m, res = self._step(x[:-mn], trajectory, new_p, a, backend, att, build, solve_time,
+                              dict(extras, joint=True), ref_power=power)
         return (q_m, new_p), res
 
