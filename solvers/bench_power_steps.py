@@ -4,6 +4,7 @@
                                         [--periods 90] [--init portfolio,circle,kmeans]
                                         [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
+    python -m solvers.bench_power_steps --joint-report CSV [CSV ...]
     python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
@@ -20,6 +21,10 @@ before the ``bound`` column are "exp"). ``--coarsen`` likewise runs each with ea
 factor (``solve(coarsen=)``, 1: off), reported as ``<steps> coarsen <f>``.
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
+
+``--joint-report`` reads a grid run with ``--steps default --init portfolio,circle,kmeans
+--joint auto,off`` and compares the default with the old default ([23]'s steps) and with the
+better single start, per M and T (the table in solvers/README.md).
 
 ``--pair`` compares two CSVs of the same grid, made by two checkouts (each run from its own
 checkout): OTHER's objective and time against BASE's, case by case, per M and T.
@@ -194,6 +199,48 @@ def race_report(paths, within=5e-3):
                   f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} / {len(keys) - hi - lo} |")
 
 
+def joint_report(paths, within=5e-3):
+    """The grid run with ``--steps default --init portfolio,circle,kmeans --joint auto,off``
+    (rows of the CSVs ``paths``), per M and T: the default (the portfolio, ``joint`` "auto")
+    and the old default (``joint`` "off", [23]'s steps) against the better of the circle and
+    kmeans single starts (issue 14's race target: within ``within`` or above, and the median
+    gain), the default against the old default case by case (objective ratio, higher / lower
+    beyond ``TIE``, time ratio), the median over cases of the default's time over the slower
+    single start's, and the median times. Cases missing any of the four runs are left out."""
+    rows = []
+    for path in paths:
+        with Path(path).open() as fh:
+            rows += list(csv.DictReader(fh))
+    by = {}
+    for r in rows:
+        run = r["init"] if r["init"] != "portfolio" else ("old" if r.get("joint") == "off" else "default")
+        by.setdefault((int(r["M"]), float(r["T"]), int(r["layout"])), {})[run] = r
+    need = ("default", "old", "circle", "kmeans")
+    cases = {k: v for k, v in by.items() if all(n in v for n in need)}
+    print("\nthe default against the old default and the better single start:")
+    print("| M | T [s] | cases | default within 0.5 % of the better single start | default's gain over it, "
+          "median [min, max] | old default within 0.5 % | default / old default objective, median [min, max] "
+          "| higher / lower (0.05 %) | time default / old default, median [min, max] | time default / slower "
+          "single, median | median time default / old [s] | all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    cells = sorted({k[:2] for k in cases}, key=lambda c: (c[1], c[0])) + [None]
+    for cell in cells:
+        cs = [v for k, v in sorted(cases.items()) if cell is None or k[:2] == cell]
+        f = lambda run, col: np.array([float(c[run][col]) for c in cs])  # noqa: E731
+        best = np.maximum(f("circle", "objective"), f("kmeans", "objective"))
+        slow = np.maximum(f("circle", "time_s"), f("kmeans", "time_s"))
+        gain, old_gain = f("default", "objective") / best - 1, f("old", "objective") / best - 1
+        ratio, tr = f("default", "objective") / f("old", "objective"), f("default", "time_s") / f("old", "time_s")
+        hi, lo = int(np.sum(ratio > 1 + TIE)), int(np.sum(ratio < 1 - TIE))
+        feas = all(c[run]["feasible"] == "True" for c in cs for run in need)
+        m, t = ("all", "") if cell is None else (cell[0], f"{cell[1]:g}")
+        print(f"| {m} | {t} | {len(cs)} | {int(np.sum(gain >= -within))}/{len(cs)} | {100 * np.median(gain):+.2f} % "
+              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {int(np.sum(old_gain >= -within))}/{len(cs)} "
+              f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} "
+              f"| {np.median(tr):.2f} [{tr.min():.2f}, {tr.max():.2f}] | {np.median(f('default', 'time_s') / slow):.2f} "
+              f"| {np.median(f('default', 'time_s')):.1f} / {np.median(f('old', 'time_s')):.1f} | {'yes' if feas else 'NO'} |")
+
+
 def pair_report(base_path, other_path):
     """Two CSVs of the same grid made by two checkouts (or profiles): per M and T, the objective
     and time ratios of ``other_path``'s rows against ``base_path``'s for the same case and
@@ -241,6 +288,8 @@ def main(argv=None):
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the portfolio rows of these CSVs against results/bench_race.csv")
+    ap.add_argument("--joint-report", nargs="+", default=None, metavar="CSV",
+                    help="only report: the default against the old default and the single starts (a --joint auto,off grid)")
     ap.add_argument("--pair", nargs=2, default=None, metavar=("BASE", "OTHER"),
                     help="only report: OTHER's rows against BASE's, case by case (two checkouts' runs of one grid)")
     a = ap.parse_args(argv)
@@ -249,6 +298,9 @@ def main(argv=None):
         return
     if a.race_report:
         race_report(a.race_report)
+        return
+    if a.joint_report:
+        joint_report(a.joint_report)
         return
     steps = a.steps.split(",")  # integers, or "default" (power_steps=None)
     if a.quick:
