@@ -11,8 +11,12 @@ cut short leaves whole cells (the sweep resumes where it stopped):
 3. the OSQP backend at those cells;
 4. T = 210 s with Clarabel, nonconvex and hybrid, for M = 1, 2, 3;
 5. the OSQP backend at T = 210 s;
-6. sca from the raced start portfolio (the package's default start, ``sca (portfolio)``), cell
-   by cell in the same order; the other sca columns start from [23]'s circles.
+6. sca from the raced start portfolio with [23]'s steps (``sca (portfolio)``, the package's
+   default before the joint trajectory-power step), cell by cell in the same order; the other
+   sca columns start from [23]'s circles;
+7. the package's default (``sca (joint)``: the start portfolio with the joint trajectory-power
+   step), cell by cell in the same order, M = 2, 3 only (at M = 1 the default leaves the joint
+   step off: its rows would be the ``sca (portfolio)`` ones).
 
     python -m studies.sca_baselines [--quick] [--scheduler ADDRESS] [--workers N]
 
@@ -46,7 +50,9 @@ def settings(quick):
 
 def _cell_cases(s, m, t, group):
     """The cases of one (M, T) cell; group "clarabel" (static, circular, sca, nonconvex, hybrid),
-    "osqp" (sca with the OSQP backend) or "portfolio" (sca from the start portfolio)."""
+    "osqp" (sca with the OSQP backend), "portfolio" (sca from the start portfolio with [23]'s
+    steps) or "joint" (the package's default: the portfolio with the joint step, tagged
+    ``variant="joint"``)."""
     pcs = (True, False) if m > 1 else (True,)  # M = 1: full power is optimal, the schemes coincide
     out = []
     for lay in range(s["layouts"]):
@@ -62,6 +68,10 @@ def _cell_cases(s, m, t, group):
                               options={"time_limit": s["nonconvex_time_limit"], "nlp_solver": s["nlp_solver"]}))
         elif group == "portfolio":
             out.append(c.case(lay, 6, m, t, "sca", init="portfolio", max_iter=s["max_iter"]))
+        elif group == "joint":
+            if m > 1:
+                out.append(c.case(lay, 6, m, t, "sca", init="portfolio", max_iter=s["max_iter"],
+                                  options={"joint_step": None}, tags={"variant": "joint"}))
         else:
             for pc in pcs:
                 out.append(c.case(lay, 6, m, t, "sca", backend="osqp", power_control=pc,
@@ -78,7 +88,8 @@ def cases(quick):
     order = ([(x, "clarabel") for x in first] + [(x, "osqp") for x in first]
              + [(x, "clarabel") for x in short] + [(x, "osqp") for x in short]
              + [(x, "clarabel") for x in long_] + [(x, "osqp") for x in long_]
-             + [(x, "portfolio") for x in first + short + long_])
+             + [(x, "portfolio") for x in first + short + long_]
+             + [(x, "joint") for x in first + short + long_])
     out = []
     for (m, t), g in order:
         out += _cell_cases(s, m, t, g)
@@ -86,6 +97,8 @@ def cases(quick):
 
 
 def _label(r):
+    if r.get("variant") == "joint":
+        return "sca (joint) [clarabel]"
     lab = c.label(r)
     return lab + (f" [{r['backend']}]" if r["method"] == "sca" else "")
 
@@ -133,7 +146,9 @@ def _compare(per, a, b):
 PAIRS = (("nonconvex", "sca (pc) [clarabel]"), ("hybrid", "sca (pc) [clarabel]"), ("nonconvex", "hybrid"),
          ("sca (pc) [osqp]", "sca (pc) [clarabel]"), ("sca (pc) [clarabel]", "circular"),
          ("sca (portfolio) [clarabel]", "sca (pc) [clarabel]"), ("sca (portfolio) [clarabel]", "hybrid"),
-         ("sca (portfolio) [clarabel]", "nonconvex"))
+         ("sca (portfolio) [clarabel]", "nonconvex"), ("sca (joint) [clarabel]", "sca (portfolio) [clarabel]"),
+         ("sca (joint) [clarabel]", "sca (pc) [clarabel]"), ("sca (joint) [clarabel]", "hybrid"),
+         ("sca (joint) [clarabel]", "nonconvex"))
 
 
 def table(rows):
