@@ -2,7 +2,8 @@
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans]
-                                        [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off] [--out CSV]
+                                        [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off]
+                                        [--policy default,NAME] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
     python -m solvers.bench_power_steps --joint-report CSV [CSV ...]
     python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
@@ -18,7 +19,9 @@ the circle and kmeans single starts ran too, the portfolio against the better of
 ``--bounds`` runs each setting with each SCA trajectory bound (``solve(trajectory_bound=)``) in
 turn; a setting with a bound other than "exp" is reported as ``<steps> <bound>`` (rows from
 before the ``bound`` column are "exp"). ``--coarsen`` likewise runs each with each coarsening
-factor (``solve(coarsen=)``, 1: off), reported as ``<steps> coarsen <f>``.
+factor (``solve(coarsen=)``, 1: off), reported as ``<steps> coarsen <f>``. ``--policy`` runs the
+portfolio with each race policy (:data:`uavcvx.portfolio.RACE_POLICIES`) in turn, reported as
+``<steps> [<policy>]`` (rows without a ``policy`` value raced with the default).
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 
@@ -32,6 +35,7 @@ checkout): OTHER's objective and time against BASE's, case by case, per M and T.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import time
 from pathlib import Path
@@ -43,7 +47,7 @@ from solvers._csv import append_row
 
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "coarsen", "objective", "time_s", "iterations",
-          "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations", "joint"]
+          "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations", "joint", "policy"]
 TIE = 5e-4
 
 
@@ -55,14 +59,33 @@ def _setting(row):
     label = row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
     factor = int(row.get("coarsen") or 1)
     label = label if factor == 1 else f"{label} coarsen {factor}"
-    return f"{label} nojoint" if row.get("joint") == "off" else label
+    label = f"{label} nojoint" if row.get("joint") == "off" else label
+    policy = row.get("policy") or "default"
+    return label if policy == "default" else f"{label} [{policy}]"
 
 
-def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,), joints=("auto",)):
+@contextlib.contextmanager
+def race_policy(name):
+    """Within the block, ``solve``'s portfolio races with the policy ``name`` of
+    :data:`uavcvx.portfolio.RACE_POLICIES` (the one it reads, ``RACE_POLICIES["default"]``, is
+    restored after)."""
+    from uavcvx.portfolio import RACE_POLICIES
+
+    saved = RACE_POLICIES["default"]
+    RACE_POLICIES["default"] = RACE_POLICIES[name]
+    try:
+        yield
+    finally:
+        RACE_POLICIES["default"] = saved
+
+
+def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,), joints=("auto",),
+        policies=("default",)):
     """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
     case the starts and settings take turns (their order reversed on odd layouts), so they share
     the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False) apply to the
-    portfolio; the single starts take the first only."""
+    portfolio; the single starts take the first only. So do ``policies`` (names of
+    :data:`uavcvx.portfolio.RACE_POLICIES`, the race policy of the portfolio)."""
     done = set()
     if out.exists():
         with out.open() as fh:
@@ -72,18 +95,21 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
         for m in uavs:
             for lay in range(layouts):
                 sc = uavcvx.Scenario.random(6, m, t, side=2000.0, rng=lay)
-                settings = [(init, k, b, f, j) for init in inits for k in steps for b in bounds for f in coarsens
-                            for j in (joints if init == "portfolio" else joints[:1])]
+                settings = [(init, k, b, f, j, pol) for init in inits for k in steps for b in bounds for f in coarsens
+                            for j in (joints if init == "portfolio" else joints[:1])
+                            for pol in (policies if init == "portfolio" else ("default",))]
                 if lay % 2:  # alternate the order, so that no setting always runs first
                     settings = settings[::-1]
-                for init, k, bound, f, j in settings:
-                    label = _setting({"power_steps": k, "bound": bound, "coarsen": f, "joint": j})
+                for init, k, bound, f, j, pol in settings:
+                    label = _setting({"power_steps": k, "bound": bound, "coarsen": f, "joint": j, "policy": pol})
                     if (lay, m, float(t), init, label) in done:
                         continue
-                    t0 = time.perf_counter()
-                    sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
-                                       trajectory_bound=bound, coarsen=f, joint_step=False if j == "off" else None)
-                    wall = time.perf_counter() - t0
+                    with race_policy(pol):
+                        t0 = time.perf_counter()
+                        sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
+                                           trajectory_bound=bound, coarsen=f,
+                                           joint_step=False if j == "off" else None)
+                        wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
                     coarse = sol.options.get("coarse") or {}
@@ -93,7 +119,8 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,
                            "winner": race.get("winner", ""), "feasible": bool(uavcvx.check(sc, sol).ok),
                            "coarse_time_s": round(coarse.get("time", 0.0), 3),
-                           "coarse_iterations": coarse.get("iterations", ""), "joint": j}
+                           "coarse_iterations": coarse.get("iterations", ""), "joint": j,
+                           "policy": "" if pol == "default" else pol}
                     append_row(out, FIELDS, row)
                     print(f"layout {lay:2d} M {m} T {t:5.0f}  {init:9s} {label:>14s} x{f}  {sol.objective:.4f}  {wall:6.1f} s  "
                           f"{sol.iterations:2d} it  {row['winner']}", flush=True)
@@ -284,6 +311,8 @@ def main(argv=None):
     ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
     ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
                     "auto (the default), off ([23]'s BCD); the single starts take the first")
+    ap.add_argument("--policy", default="default", help="race policies of the portfolio (names of "
+                    "uavcvx.portfolio.RACE_POLICIES), comma-separated")
     ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
@@ -311,9 +340,10 @@ def main(argv=None):
     bounds = a.bounds.split(",")
     coarsens = [int(x) for x in a.coarsen.split(",")]
     joints = a.joint.split(",")
-    run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens, joints)
-    settings = [_setting({"power_steps": k, "bound": b, "coarsen": f, "joint": j})
-                for k in steps for b in bounds for f in coarsens for j in joints]
+    policies = a.policy.split(",")
+    run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens, joints, policies)
+    settings = [_setting({"power_steps": k, "bound": b, "coarsen": f, "joint": j, "policy": pol})
+                for k in steps for b in bounds for f in coarsens for j in joints for pol in policies]
     report(out, settings, a.base)
     singles_report(out, settings)
 

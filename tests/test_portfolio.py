@@ -234,6 +234,14 @@ def test_race_sets_the_final_power_steps_on_the_finalists_only():
     by = {m["name"]: m for m in rec["members"]}
     assert by["flat"]["left_at"] == "pruned"
     assert [d.power_steps for d in drivers] == [6, 6, 1, 1]
+    # deferred: the finalists keep their own steps and take the final ones once converged
+    drivers = [_Fake(p) for p in (flat, climb, [0.5] * 60, [0.1] * 60)]
+    for d in drivers:
+        d.power_steps, d.later_power_steps = 1, None
+    race(drivers, ["flat", "climb", "slow", "low"], rung=2, finalists=2, final_power_steps=6,
+         defer_power_steps=True)
+    assert [d.power_steps for d in drivers] == [1, 1, 1, 1]
+    assert [d.later_power_steps for d in drivers] == [6, 6, None, None]
 
 
 def test_default_portfolio_halves_at_one_power_step_and_the_finalists_run_on_at_six():
@@ -337,3 +345,39 @@ def test_power_steps_default_depends_on_the_start():
     assert uavcvx.solve(sc, "sca", init="circle", max_iter=1).options["power_steps"] == 1
     assert uavcvx.solve(sc, "circular", max_iter=1).options["power_steps"] == 1
     assert uavcvx.solve(sc, "sca", init="circle", max_iter=1, power_steps=3).options["power_steps"] == 3
+
+
+def test_deferred_power_steps_start_where_the_one_step_run_stops():
+    """A driver with ``later_power_steps`` runs exactly the one-step run until that run's
+    stopping rule fires, then switches (recorded as ``power_steps_switch``), takes the further
+    power steps and goes on for at least another window: its answer is never below the
+    one-step answer, and it stays monotone and feasible."""
+    from uavcvx.init import initial_trajectory
+
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    q0 = initial_trajectory(sc, "kmeans")
+    p0 = np.full((sc.n_uavs, sc.n_slots), sc.p_max)
+
+    def driver():
+        tb, pb = bcd._blocks(sc, "min", "sca", "clarabel", True)  # [23]'s steps: the power block takes the power steps
+        return bcd.BCDDriver(sc, "min", tb, pb, "clarabel", max_iter=60, power_steps=1)
+
+    one = driver().start(q0, p0)
+    one.advance()
+    assert one.stopped == "converged"
+    later = driver()
+    later.later_power_steps = 6
+    later.start(q0, p0).advance()
+    objs = [h["objective"] for h in later.history]
+    n = one.iteration
+    switch = [h["iteration"] for h in later.history if h.get("power_steps_switch")]
+    assert switch == [n] and later.history[n]["power_steps_switch"] == 6 and later.history[n]["stopped"] is None
+    assert objs[:n + 1] == [h["objective"] for h in one.history]  # the one-step run, exactly
+    assert later.iteration >= n + bcd.STOP_WINDOW and later.power_steps == 6 and later.later_power_steps is None
+    assert any(h["blocks"]["power"].get("repeats") for h in later.history[n + 1:])
+    assert not any(h["blocks"]["power"].get("repeats") for h in later.history[1:n + 1])
+    assert all(b >= a - 1e-12 for a, b in zip(objs, objs[1:]))
+    assert later.state["objective"] >= one.state["objective"]
+    s = later.state
+    assert uavcvx.check(sc, trajectory=s["q"], power=s["p"], schedule=s["a"]).ok
+    assert uavcvx.IterationRecord.from_dict(later.history[n]).power_steps_switch == 6

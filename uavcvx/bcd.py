@@ -140,6 +140,11 @@ class BCDDriver:
         self.callback = callback
         self.label = label
         self.power_steps = int(power_steps)
+        #: int or None: power steps per iteration to go on with once the run has converged at
+        #: :attr:`power_steps` (the stopping rule then switches to them, recorded as
+        #: ``power_steps_switch``, and the run goes on for at least another window, instead of
+        #: stopping). So the run's answer is never below the one it would have stopped at.
+        self.later_power_steps = None
         #: callable() -> bool, checked before each iteration: True ends :meth:`advance` early
         #: (without a stop reason; a race sets it so that one member's stop halts the others)
         self.halt = lambda: False
@@ -402,7 +407,9 @@ class BCDDriver:
         on for at least another window. With a staged trajectory bound
         (``trajectory_bound="soc-exp"``) the rule moves the bound on to its next stage instead
         of stopping, until the last (recorded as ``bound_switch``; the run goes on for at least
-        another window). It also stops at ``max_iter`` iterations and after ``time_limit`` seconds.
+        another window). With deferred power steps (:attr:`later_power_steps`) it then switches
+        to those instead of stopping (recorded as ``power_steps_switch``; again at least another
+        window). It also stops at ``max_iter`` iterations and after ``time_limit`` seconds.
         """
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
@@ -427,7 +434,7 @@ class BCDDriver:
                     blocks["power"]["repeats"] = self._repeat_power(state, faults)
             self._since_reset += 1
             reset = False
-            switch = None
+            switch = steps_switch = None
             if self._window_gain_small(state["objective"]):
                 if self._collapsed() and self._resets < self.max_resets:
                     self.radius_q, self.radius_p = self._radius0
@@ -436,6 +443,10 @@ class BCDDriver:
                     reset = True
                 elif (switch := self._tighten()) is not None:
                     self._since_reset = 0  # a staged bound's next stage: at least another window
+                elif self.later_power_steps is not None and self.later_power_steps != self.power_steps:
+                    self.power_steps = steps_switch = int(self.later_power_steps)
+                    self.later_power_steps = None
+                    self._since_reset = 0  # the deferred power steps: at least another window
                 else:
                     self.stopped = "converged"
             if interrupt.requested():
@@ -449,7 +460,8 @@ class BCDDriver:
                                   radius_q=self.radius_q, radius_p=self.radius_p, accepted=accepted,
                                   blocks=blocks, faults=tuple(faults), iteration_time=time.perf_counter() - t_it,
                                   time=time.perf_counter() - self.t_start, start=self.label,
-                                  stopped=self.stopped, trust_region_reset=reset, bound_switch=switch)
+                                  stopped=self.stopped, trust_region_reset=reset, bound_switch=switch,
+                                  power_steps_switch=steps_switch)
             self.history.append(rec.to_dict())
             if self.callback is not None and self.callback(rec) is False and self.stopped is None:
                 self.stopped = self.history[-1]["stopped"] = "callback"
@@ -921,7 +933,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError("init: the initial trajectory violates the speed, periodicity or "
                            "collision constraints")
     if len(builders) > 1:
-        from .portfolio import available_cpus, race
+        from .portfolio import RACE_POLICIES, available_cpus, race
 
         n_threads = 1 if method == "nonconvex" else min(threads or available_cpus(), len(drivers))
         if n_threads > 1 and callback is not None:
@@ -929,7 +941,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             for d in drivers:
                 d.callback = shared
         winner, record = race(drivers, [n for n, _ in starts], threads=n_threads,
-                              final_power_steps=None if base_method == "nonconvex" else power_steps)
+                              final_power_steps=None if base_method == "nonconvex" else power_steps,
+                              **RACE_POLICIES["default"])
         record["race_power_steps"] = 1 if base_method == "nonconvex" else race_steps
         record["threads"] = n_threads
         record["not_started"] = skipped

@@ -53,6 +53,8 @@ RACE_POLICIES = {
     "rung 3, growth 5": {"rung": 3, "growth": 5, "finalists": 1, "prune": False},
     "rung 1, growth 8": {"rung": 1, "growth": 8, "finalists": 1, "prune": False},
     "all to the end": {"finalists": len(PORTFOLIO)},
+    "deferred power steps": {"defer_power_steps": True},
+    "3 finalists, deferred power steps": {"finalists": 3, "defer_power_steps": True},
 }
 
 
@@ -87,7 +89,7 @@ def available_cpus():
 
 
 def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1,
-         final_power_steps=None):
+         final_power_steps=None, defer_power_steps=False):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -106,6 +108,9 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     final_power_steps : int, optional, the power steps per iteration
         (:attr:`~uavcvx.bcd.BCDDriver.power_steps`) of the finalists from the end of the
         halving on (through the pruning and the run to the end); None: each driver keeps its own
+    defer_power_steps : bool, with ``final_power_steps``: the finalists take them only once
+        they have converged at their own power steps (:attr:`~uavcvx.bcd.BCDDriver.later_power_steps`),
+        so that each finalist's answer is never below the one its own steps reach
 
     Returns
     -------
@@ -157,7 +162,10 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
             budget *= growth
         if final_power_steps is not None:  # the finalists run on with their own power steps
             for i in alive:
-                drivers[i].power_steps = int(final_power_steps)
+                if defer_power_steps:
+                    drivers[i].later_power_steps = int(final_power_steps)
+                else:
+                    drivers[i].power_steps = int(final_power_steps)
         while prune and len(alive) > 1 and not halt():
             advance([(i, rung) for i in alive if drivers[i].stopped is None], stop=halt)
             lead = max(alive, key=lambda i: (_score(drivers[i]), -i))

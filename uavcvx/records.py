@@ -33,6 +33,9 @@ class IterationRecord:
     bound_switch : str or None, with a staged trajectory bound (``trajectory_bound="soc-exp"``):
         the bound the iterations after this one step with, when the stopping rule moved it on
         here instead of stopping the run
+    power_steps_switch : int or None, the power steps per iteration the iterations after this
+        one take, when the stopping rule moved a run with deferred power steps
+        (:attr:`uavcvx.bcd.BCDDriver.later_power_steps`) on to them here instead of stopping it
     """
 
     iteration: int
@@ -50,6 +53,7 @@ class IterationRecord:
     blocks: dict = field(default_factory=dict)
     trust_region_reset: bool = False
     bound_switch: str | None = None
+    power_steps_switch: int | None = None
 
     @classmethod
     def from_dict(cls, d):
@@ -61,7 +65,9 @@ class IterationRecord:
                    faults=tuple(d.get("faults") or ()), start=d.get("start"), stopped=d.get("stopped"),
                    phase=str(d.get("phase") or "bcd"), blocks=dict(d.get("blocks") or {}),
                    trust_region_reset=bool(d.get("trust_region_reset", False)),
-                   bound_switch=d.get("bound_switch"))
+                   bound_switch=d.get("bound_switch"),
+                   power_steps_switch=None if d.get("power_steps_switch") is None
+                   else int(d["power_steps_switch"]))
 
     def attempts(self):
         """Every solver attempt of this iteration: ``(block name, attempt dict)`` pairs."""
