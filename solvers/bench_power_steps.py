@@ -3,9 +3,10 @@
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans]
                                         [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off]
-                                        [--policy default,NAME] [--out CSV]
+                                        [--policy 'default;NAME'] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
     python -m solvers.bench_power_steps --joint-report CSV [CSV ...]
+    python -m solvers.bench_power_steps --policy-report CSV [CSV ...]
     python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
 
 Layouts as in ``bench_portfolio`` and the studies (K = 6 users uniform in a 2 km square, seed =
@@ -268,6 +269,57 @@ def joint_report(paths, within=5e-3):
               f"| {np.median(f('default', 'time_s')):.1f} / {np.median(f('old', 'time_s')):.1f} | {'yes' if feas else 'NO'} |")
 
 
+def policy_report(paths, within=5e-3):
+    """The portfolio under each race policy of the CSVs ``paths`` (``--policy``, ``--steps
+    default``) against the one that raced with the default of its time (rows without a
+    ``policy``, run side by side within each case) and against the single starts of every
+    member with the joint step (``results/bench_race_joint.csv``, ``bench_portfolio``; another
+    run, so their times are not side by side): per M and T, within ``within`` of the better of
+    the circle and kmeans single starts or above (issue 14's race target), objective and time
+    against the default's, and time over the slower single start's."""
+    from solvers.bench_portfolio import RESULTS as PRESULTS, _group
+    from uavcvx.sweep import read_rows
+
+    singles = _group(read_rows(PRESULTS / "bench_race_joint.csv"))
+    rows = []
+    for path in paths:
+        with Path(path).open() as fh:
+            rows += [r for r in csv.DictReader(fh) if r["init"] == "portfolio"]
+    by = {}
+    for r in rows:
+        by.setdefault((int(r["M"]), float(r["T"]), int(r["layout"])), {})[r.get("policy") or ""] = r
+    policies = sorted({p for v in by.values() for p in v})
+    print("\nrace policies against the default of their time (\"\") and the single starts of bench_race_joint.csv:")
+    print("| policy | M | T [s] | cases | within 0.5 % of the better single start | gain over it, median [min, max] "
+          "| objective / default's, median [min, max] | higher / lower (0.05 %) | time / default's, median "
+          "[min, max] | time / slower single start's (not side by side), median | median time [s] | all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for pol in policies:
+        cases = {k: v for k, v in by.items() if pol in v and "" in v and (k[2], k[0], k[1]) in singles}
+        cells = sorted({k[:2] for k in cases}, key=lambda c: (c[1], c[0])) + [None]
+        for cell in cells:
+            ks = sorted(k for k in cases if cell is None or k[:2] == cell)
+            if not ks:
+                continue
+            one = lambda k, col, p=pol: float(cases[k][p][col])  # noqa: E731
+            ref = [singles[(k[2], k[0], k[1])] for k in ks]
+            best = np.array([max(float(s[i]["objective"]) for i in ("circle", "kmeans")) for s in ref])
+            slow = np.array([max(float(s[i]["time_s"]) for i in ("circle", "kmeans")) for s in ref])
+            obj = np.array([one(k, "objective") for k in ks])
+            tm = np.array([one(k, "time_s") for k in ks])
+            base = np.array([one(k, "objective", "") for k in ks])
+            tbase = np.array([one(k, "time_s", "") for k in ks])
+            gain, ratio, tr = obj / best - 1, obj / base, tm / tbase
+            hi, lo = int(np.sum(ratio > 1 + TIE)), int(np.sum(ratio < 1 - TIE))
+            feas = all(cases[k][pol]["feasible"] == "True" for k in ks)
+            m, t = ("all", "") if cell is None else (cell[0], f"{cell[1]:g}")
+            print(f"| {pol or 'default then'} | {m} | {t} | {len(ks)} | {int(np.sum(gain >= -within))}/{len(ks)} "
+                  f"| {100 * np.median(gain):+.2f} % [{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] "
+                  f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} "
+                  f"| {np.median(tr):.2f} [{tr.min():.2f}, {tr.max():.2f}] | {np.median(tm / slow):.2f} "
+                  f"| {np.median(tm):.1f} | {'yes' if feas else 'NO'} |")
+
+
 def pair_report(base_path, other_path):
     """Two CSVs of the same grid made by two checkouts (or profiles): per M and T, the objective
     and time ratios of ``other_path``'s rows against ``base_path``'s for the same case and
@@ -312,11 +364,14 @@ def main(argv=None):
     ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
                     "auto (the default), off ([23]'s BCD); the single starts take the first")
     ap.add_argument("--policy", default="default", help="race policies of the portfolio (names of "
-                    "uavcvx.portfolio.RACE_POLICIES), comma-separated")
+                    "uavcvx.portfolio.RACE_POLICIES), separated by ';'")
     ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
     ap.add_argument("--out", default=None)
     ap.add_argument("--race-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the portfolio rows of these CSVs against results/bench_race.csv")
+    ap.add_argument("--policy-report", nargs="+", default=None, metavar="CSV",
+                    help="the portfolio under each --policy against the default of its time and the single "
+                         "starts of results/bench_race_joint.csv")
     ap.add_argument("--joint-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the default against the old default and the single starts (a --joint auto,off grid)")
     ap.add_argument("--pair", nargs=2, default=None, metavar=("BASE", "OTHER"),
@@ -331,6 +386,9 @@ def main(argv=None):
     if a.joint_report:
         joint_report(a.joint_report)
         return
+    if a.policy_report:
+        policy_report(a.policy_report)
+        return
     steps = a.steps.split(",")  # integers, or "default" (power_steps=None)
     if a.quick:
         layouts, uavs, periods = 1, [2], [20.0]
@@ -340,7 +398,7 @@ def main(argv=None):
     bounds = a.bounds.split(",")
     coarsens = [int(x) for x in a.coarsen.split(",")]
     joints = a.joint.split(",")
-    policies = a.policy.split(",")
+    policies = a.policy.split(";")  # policy names hold commas
     run(steps, layouts, uavs, periods, a.init.split(","), out, bounds, coarsens, joints, policies)
     settings = [_setting({"power_steps": k, "bound": b, "coarsen": f, "joint": j, "policy": pol})
                 for k in steps for b in bounds for f in coarsens for j in joints for pol in policies]

@@ -381,3 +381,24 @@ def test_deferred_power_steps_start_where_the_one_step_run_stops():
     s = later.state
     assert uavcvx.check(sc, trajectory=s["q"], power=s["p"], schedule=s["a"]).ok
     assert uavcvx.IterationRecord.from_dict(later.history[n]).power_steps_switch == 6
+
+
+def test_bench_race_policy_hook_sets_and_restores_the_policy_solve_uses():
+    """``solvers.bench_power_steps.race_policy`` makes ``solve``'s race use a named policy of
+    RACE_POLICIES (recorded in the race record) and restores the default after."""
+    from solvers.bench_power_steps import _setting, race_policy
+    from uavcvx.portfolio import RACE_POLICIES
+
+    sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
+    before = RACE_POLICIES["default"]
+    with race_policy("rung 3, 2 finalists, pruned"):
+        three = uavcvx.solve(sc, "sca", max_iter=8)
+    assert RACE_POLICIES["default"] is before
+    default = uavcvx.solve(sc, "sca", max_iter=8)
+    assert three.options["portfolio"]["rungs"][0]["iterations"] == 3
+    assert three.options["portfolio"]["policy"]["rung"] == 3
+    assert default.options["portfolio"]["policy"] == {"rung": 2, "finalists": 2, "growth": 2, "prune": True,
+                                                      "defer_power_steps": False, **before}
+    assert default.options["portfolio"]["rungs"][0]["iterations"] == default.options["portfolio"]["policy"]["rung"]
+    assert _setting({"power_steps": "default", "policy": "x"}) == "default [x]"
+    assert _setting({"power_steps": "default", "policy": ""}) == "default"

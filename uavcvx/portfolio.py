@@ -117,7 +117,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     winner : int, index of the surviving driver, run to its end
     record : dict, JSON-ready: ``members`` (name, start objective, objective at the end of
         each rung it ran, the rung it left at), ``rungs`` (the cumulative iteration count of
-        each rung and who survived it) and ``winner``
+        each rung and who survived it), ``winner`` and ``policy`` (this call's rung,
+        finalists, growth, prune and defer_power_steps)
     """
     alive = list(range(len(drivers)))
     members = [{"name": n, "start": float(d.history[0]["objective"]), "rungs": [], "left_at": None}
@@ -190,7 +191,9 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     best = max(range(len(drivers)), key=lambda i: (_score(drivers[i]), -i))
     if _score(drivers[best]) > _score(drivers[winner]):
         winner = best
-    return winner, {"members": members, "rungs": rungs, "winner": names[winner]}
+    policy = {"rung": int(rung), "finalists": int(finalists), "growth": growth, "prune": bool(prune),
+              "defer_power_steps": bool(defer_power_steps)}
+    return winner, {"members": members, "rungs": rungs, "winner": names[winner], "policy": policy}
 
 
 def _projection(driver, span):
