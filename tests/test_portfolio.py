@@ -398,7 +398,7 @@ def test_bench_race_policy_hook_sets_and_restores_the_policy_solve_uses():
     assert three.options["portfolio"]["rungs"][0]["iterations"] == 3
     assert three.options["portfolio"]["policy"]["rung"] == 3
     assert default.options["portfolio"]["policy"] == {"rung": 2, "finalists": 2, "growth": 2, "prune": True,
-                                                      "defer_power_steps": False, **before}
+                                                      "defer_power_steps": False, "horizon": None, **before}
     assert default.options["portfolio"]["rungs"][0]["iterations"] == default.options["portfolio"]["policy"]["rung"]
     assert _setting({"power_steps": "default", "policy": "x"}) == "default [x]"
     assert _setting({"power_steps": "default", "policy": ""}) == "default"

@@ -55,6 +55,7 @@ RACE_POLICIES = {
     "all to the end": {"finalists": len(PORTFOLIO)},
     "deferred power steps": {"defer_power_steps": True},
     "3 finalists, deferred power steps": {"finalists": 3, "defer_power_steps": True},
+    "3 finalists, horizon 20": {"finalists": 3, "horizon": 20},
 }
 
 
@@ -89,7 +90,7 @@ def available_cpus():
 
 
 def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1,
-         final_power_steps=None, defer_power_steps=False):
+         final_power_steps=None, defer_power_steps=False, horizon=None):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -103,7 +104,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     prune : bool, with several finalists: advance them ``rung`` iterations at a time, and drop
         a trailing finalist once even its optimistic projection (its current objective plus its
         gain per iteration over the last ``rung`` iterations, times the iterations it has left
-        before ``max_iter``) is below the leader's current objective, or once it has stopped
+        before ``max_iter``, or at most ``horizon`` of them) is below the leader's current
+        objective, or once it has stopped
     threads : int, members advanced at once (the answer does not depend on it)
     final_power_steps : int, optional, the power steps per iteration
         (:attr:`~uavcvx.bcd.BCDDriver.power_steps`) of the finalists from the end of the
@@ -118,7 +120,7 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     record : dict, JSON-ready: ``members`` (name, start objective, objective at the end of
         each rung it ran, the rung it left at), ``rungs`` (the cumulative iteration count of
         each rung and who survived it), ``winner`` and ``policy`` (this call's rung,
-        finalists, growth, prune and defer_power_steps)
+        finalists, growth, prune, defer_power_steps and horizon)
     """
     alive = list(range(len(drivers)))
     members = [{"name": n, "start": float(d.history[0]["objective"]), "rungs": [], "left_at": None}
@@ -171,7 +173,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
             advance([(i, rung) for i in alive if drivers[i].stopped is None], stop=halt)
             lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
             keep = [i for i in alive if i == lead or (drivers[i].stopped is None
-                                                      and _projection(drivers[i], rung) >= _score(drivers[lead]))]
+                                                      and _projection(drivers[i], rung, horizon)
+                                                      >= _score(drivers[lead]))]
             for i in alive:
                 if i not in keep:
                     members[i]["left_at"] = "pruned"
@@ -192,18 +195,20 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     if _score(drivers[best]) > _score(drivers[winner]):
         winner = best
     policy = {"rung": int(rung), "finalists": int(finalists), "growth": growth, "prune": bool(prune),
-              "defer_power_steps": bool(defer_power_steps)}
+              "defer_power_steps": bool(defer_power_steps), "horizon": horizon}
     return winner, {"members": members, "rungs": rungs, "winner": names[winner], "policy": policy}
 
 
-def _projection(driver, span):
+def _projection(driver, span, horizon=None):
     """An optimistic final objective: the current one plus the mean gain per iteration over the
-    last ``span`` iterations for every iteration left before ``max_iter``."""
+    last ``span`` iterations for every iteration left before ``max_iter`` (at most ``horizon``
+    of them, if given)."""
     it = driver.iteration
     back = driver.history[max(it - span, 0)]["objective"]
     now = _score(driver)
     rate = max(now - float(back), 0.0) / max(min(span, it), 1)
-    return now + rate * max(driver.max_iter - it, 0)
+    left = max(driver.max_iter - it, 0)
+    return now + rate * (left if horizon is None else min(left, int(horizon)))
 
 
 def _score(driver):
