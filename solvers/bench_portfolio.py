@@ -37,6 +37,7 @@ today's default; today's default against these single starts and this replay is 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +55,10 @@ REFERENCES = ("circle", "kmeans")
 MATCH = 0.005
 #: race policies replayed: name -> keyword arguments of :func:`uavcvx.portfolio.race`
 POLICIES = RACE_POLICIES
-#: the default policy's parameters, recorded in the live sidecar
-DEFAULT_POLICY = "rung 2, 2 finalists, pruned"
+#: the name of the default policy in :data:`POLICIES`, recorded in the live sidecar
+DEFAULT_POLICY = "3 finalists, horizon 20"
+#: live sidecars written before the policies had these names: recorded name -> name in POLICIES
+LEGACY_POLICY_NAMES = {"rung 2, 2 finalists, pruned": "2 finalists, pruned (the default before)"}
 #: the policy that was the default when live rows were written into the singles' CSV (at 11a7c11)
 EARLY_POLICY = "before (rung 3, halving to one)"
 
@@ -210,6 +213,15 @@ def live_check(rows, live_rows, policy_name):
     return "\n".join(lines)
 
 
+def _live_policy(live_out):
+    """The name in :data:`POLICIES` of the policy the live rows of ``live_out`` raced with (from
+    its sidecar; the default when there is none)."""
+    side = Path(str(live_out) + ".json")
+    name = json.loads(side.read_text()).get("config", {}).get("policy", DEFAULT_POLICY) if side.exists() \
+        else DEFAULT_POLICY
+    return LEGACY_POLICY_NAMES.get(name, name)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -241,7 +253,7 @@ def main(argv=None):
         report(rows, title="all layouts"),
         report(rows, layouts=half, title=f"layouts 0-{n_lay // 2 - 1} (the policy was chosen on these)"),
         report(rows, layouts=set(range(n_lay)) - half, title=f"layouts {n_lay // 2}-{n_lay - 1} (held out)"),
-        "### live default runs against their replay\n\n" + live_check(rows, read_rows(live_out), "default")
+        "### live default runs against their replay\n\n" + live_check(rows, read_rows(live_out), _live_policy(live_out))
         + ("\n" + "\n".join(live_check(rows, early_live, EARLY_POLICY).splitlines()[2:]) if early_live else "")])
     out.with_suffix(".md").write_text(text + "\n")
     print(text)

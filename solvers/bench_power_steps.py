@@ -199,7 +199,7 @@ def race_report(paths, within=5e-3):
     from uavcvx.sweep import read_rows
 
     singles = _group(read_rows(PRESULTS / "bench_race.csv"))
-    policy = next(iter(RACE_POLICIES.values()))
+    policy = RACE_POLICIES["2 finalists, pruned (the default before)"]  # the default of those rows' time
     rows = []
     for path in paths:
         with Path(path).open() as fh:

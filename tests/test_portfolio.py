@@ -217,6 +217,15 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
     drivers = [_Fake(p) for p in (climb, flat, slow, low)]
     _, rec = race(drivers, ["climb", "flat", "slow", "low"], rung=2, finalists=2, prune=True)
     assert rec["winner"] == "climb"
+    # the horizon: a finalist 0.3 behind gaining 0.01 per iteration is kept while its
+    # projection counts every iteration left (57 x 0.01 > 0.3), pruned when it counts 20
+    lead = [1.0, 1.5, 1.6] + [1.6] * 57
+    creep = [1.0, 1.2, 1.3] + [1.3 + 0.01 * i for i in range(1, 58)]
+    for horizon, kept in ((None, True), (20, False)):
+        drivers = [_Fake(p) for p in (lead, creep, slow, low)]
+        _, rec = race(drivers, ["lead", "creep", "slow", "low"], rung=2, finalists=2, horizon=horizon)
+        by = {m["name"]: m for m in rec["members"]}
+        assert (by["creep"]["left_at"] is None) is kept and rec["policy"]["horizon"] == horizon
 
 
 def test_race_sets_the_final_power_steps_on_the_finalists_only():
@@ -387,7 +396,7 @@ def test_bench_race_policy_hook_sets_and_restores_the_policy_solve_uses():
     """``solvers.bench_power_steps.race_policy`` makes ``solve``'s race use a named policy of
     RACE_POLICIES (recorded in the race record) and restores the default after."""
     from solvers.bench_power_steps import _setting, race_policy
-    from uavcvx.portfolio import RACE_POLICIES
+    from uavcvx.portfolio import FINALISTS, PRUNE_HORIZON, RACE_POLICIES, RUNG_ITERATIONS
 
     sc = small(n_users=5, n_uavs=2, period=12.0, seed=4)
     before = RACE_POLICIES["default"]
@@ -397,8 +406,9 @@ def test_bench_race_policy_hook_sets_and_restores_the_policy_solve_uses():
     default = uavcvx.solve(sc, "sca", max_iter=8)
     assert three.options["portfolio"]["rungs"][0]["iterations"] == 3
     assert three.options["portfolio"]["policy"]["rung"] == 3
-    assert default.options["portfolio"]["policy"] == {"rung": 2, "finalists": 2, "growth": 2, "prune": True,
-                                                      "defer_power_steps": False, "horizon": None, **before}
+    assert default.options["portfolio"]["policy"] == {"rung": RUNG_ITERATIONS, "finalists": FINALISTS, "growth": 2,
+                                                      "prune": True, "defer_power_steps": False,
+                                                      "horizon": PRUNE_HORIZON, **before}
     assert default.options["portfolio"]["rungs"][0]["iterations"] == default.options["portfolio"]["policy"]["rung"]
     assert _setting({"power_steps": "default", "policy": "x"}) == "default [x]"
     assert _setting({"power_steps": "default", "policy": ""}) == "default"

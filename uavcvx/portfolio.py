@@ -4,13 +4,16 @@ Which local optimum BCD reaches depends mostly on where it starts, and no single
 best on every layout ([23]'s circles lose to K-means tours on most random layouts, and the
 ``mean`` objective with one UAV is solved exactly only by hovering above a user). The
 portfolio starts BCD from each member and races them (:func:`race`, default policy): every
-member runs ``rung`` = 2 iterations and the better half (by the exact objective) goes on;
-halving stops when two finalists are left. The finalists then run on ``rung`` iterations at
-a time, and a trailing finalist is dropped as soon as even its optimistic projection (its
-current gain per iteration kept up until ``max_iter``) falls below the leader's objective;
-the survivor runs to the end. Each member's run is the one it would have made alone, so the
+member runs ``rung`` = 2 iterations and the better half (by the exact objective) goes on, but
+never fewer than :data:`FINALISTS` = 3 (so with four members one leaves after the first rung).
+The finalists then run on ``rung`` iterations at a time, and a trailing finalist is dropped as
+soon as even its optimistic projection (its current gain per iteration kept up for the
+iterations left, at most :data:`PRUNE_HORIZON` = 20) falls below the leader's objective; the
+survivor runs to the end. Each member's run is the one it would have made alone, so the
 winner's history is a complete BCD history. The policy was chosen by replaying every member's
-single-start history through this function (``solvers/bench_portfolio.py``).
+single-start history through this function (``solvers/bench_portfolio.py``) and then measured
+live against the policy before it (two finalists, no horizon) on the 120-case race grid
+(``solvers/bench_power_steps.py --policy``; ``solvers/README.md``).
 
 Because every member's objective is non-decreasing and members leave the race only behind a
 better one, the result is never below any member's value at any point it reached, including
@@ -27,34 +30,40 @@ from .init import hover_above_user_trajectory, initial_trajectory
 from .scenario import as_rng
 
 __all__ = ["PORTFOLIO", "portfolio_members", "member_builders", "race", "RUNG_ITERATIONS", "FINALISTS",
-           "RACE_POLICIES", "available_cpus"]
+           "PRUNE_HORIZON", "RACE_POLICIES", "available_cpus"]
 
 #: Named members raced by ``init="portfolio"`` (see :data:`uavcvx.init.INITS`).
 PORTFOLIO = ("circle", "kmeans", "kmeans_circles", "hover_tour")
 
 #: Iterations of the first rung (and of each step of the finalists' pruning).
 RUNG_ITERATIONS = 2
-#: Members left when halving stops; they race on with pruning.
-FINALISTS = 2
+#: Members left when halving stops; they race on with pruning (2 before the third finalist
+#: was measured to keep the circle member on M = 3 layouts where it is the best start).
+FINALISTS = 3
+#: The pruning's projection counts at most this many iterations ahead (``race(horizon=)``;
+#: None: all those left before ``max_iter``, as before), so that a third finalist far behind
+#: leaves early.
+PRUNE_HORIZON = 20
 
 #: Race policies (keyword arguments of :func:`race`) compared by ``solvers/bench_portfolio``;
 #: "default" is the one :func:`uavcvx.solve` uses.
 RACE_POLICIES = {
     "default": {},
+    "2 finalists, pruned (the default before)": {"finalists": 2, "horizon": None},
     "before (rung 3, halving to one)": {"rung": 3, "finalists": 1, "prune": False},
     "rung 5": {"rung": 5, "finalists": 1, "prune": False},
     "rung 3, 2 finalists": {"rung": 3, "finalists": 2, "prune": False},
     "rung 2, 2 finalists": {"rung": 2, "finalists": 2, "prune": False},
-    "rung 3, 2 finalists, pruned": {"rung": 3, "finalists": 2, "prune": True},
-    "rung 2, 3 finalists, pruned": {"rung": 2, "finalists": 3, "prune": True},
+    "rung 3, 2 finalists, pruned": {"rung": 3, "finalists": 2, "prune": True, "horizon": None},
+    "rung 2, 3 finalists, pruned": {"rung": 2, "finalists": 3, "prune": True, "horizon": None},
     "rung 2, growth 4": {"rung": 2, "growth": 4, "finalists": 1, "prune": False},
     "rung 2, growth 6": {"rung": 2, "growth": 6, "finalists": 1, "prune": False},
     "rung 3, growth 4": {"rung": 3, "growth": 4, "finalists": 1, "prune": False},
     "rung 3, growth 5": {"rung": 3, "growth": 5, "finalists": 1, "prune": False},
     "rung 1, growth 8": {"rung": 1, "growth": 8, "finalists": 1, "prune": False},
-    "all to the end": {"finalists": len(PORTFOLIO)},
-    "deferred power steps": {"defer_power_steps": True},
-    "3 finalists, deferred power steps": {"finalists": 3, "defer_power_steps": True},
+    "all to the end": {"finalists": len(PORTFOLIO), "horizon": None},
+    "deferred power steps": {"finalists": 2, "horizon": None, "defer_power_steps": True},
+    "3 finalists, deferred power steps": {"finalists": 3, "horizon": None, "defer_power_steps": True},
     "3 finalists, horizon 20": {"finalists": 3, "horizon": 20},
 }
 
@@ -90,7 +99,7 @@ def available_cpus():
 
 
 def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1,
-         final_power_steps=None, defer_power_steps=False, horizon=None):
+         final_power_steps=None, defer_power_steps=False, horizon=PRUNE_HORIZON):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
