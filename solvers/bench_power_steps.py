@@ -186,6 +186,15 @@ def singles_report(out, steps, within=5e-3):
               f"{np.median(ratio):.2f} [{ratio.min():.2f}, {ratio.max():.2f}] |")
 
 
+def _portfolio_rows(paths):
+    """The rows of the CSVs ``paths`` whose start is the portfolio."""
+    rows = []
+    for path in paths:
+        with Path(path).open() as fh:
+            rows += [r for r in csv.DictReader(fh) if r["init"] == "portfolio"]
+    return rows
+
+
 def race_report(paths, within=5e-3):
     """The portfolio rows of the CSVs ``paths`` against the 120-case single-start grid of
     ``bench_portfolio`` (``results/bench_race.csv``: every member alone, one power step): per
@@ -200,10 +209,7 @@ def race_report(paths, within=5e-3):
 
     singles = _group(read_rows(PRESULTS / "bench_race.csv"))
     policy = RACE_POLICIES["2 finalists, pruned (the default before)"]  # the default of those rows' time
-    rows = []
-    for path in paths:
-        with Path(path).open() as fh:
-            rows += [r for r in csv.DictReader(fh) if r["init"] == "portfolio"]
+    rows = _portfolio_rows(paths)
     by = {}
     for r in rows:
         key = (int(r["layout"]), int(r["M"]), float(r["T"]))
@@ -281,10 +287,7 @@ def policy_report(paths, within=5e-3):
     from uavcvx.sweep import read_rows
 
     singles = _group(read_rows(PRESULTS / "bench_race_joint.csv"))
-    rows = []
-    for path in paths:
-        with Path(path).open() as fh:
-            rows += [r for r in csv.DictReader(fh) if r["init"] == "portfolio"]
+    rows = _portfolio_rows(paths)
     by = {}
     for r in rows:
         by.setdefault((int(r["M"]), float(r["T"]), int(r["layout"])), {})[r.get("policy") or ""] = r
