@@ -234,13 +234,14 @@ def race_report(paths, within=5e-3):
 
 
 def joint_report(paths, within=5e-3):
-    """The grid run with ``--steps default --init portfolio,circle,kmeans --joint auto,off``
-    (rows of the CSVs ``paths``), per M and T: the default (the portfolio, ``joint`` "auto")
-    and the old default (``joint`` "off", [23]'s steps) against the better of the circle and
-    kmeans single starts (issue 14's race target: within ``within`` or above, and the median
-    gain), the default against the old default case by case (objective ratio, higher / lower
-    beyond ``TIE``, time ratio), the median over cases of the default's time over the slower
-    single start's, and the median times. Cases missing any of the four runs are left out."""
+    """The grid run with ``--steps default --init portfolio,circle,kmeans`` (and ``--joint
+    auto,off``; rows of the CSVs ``paths``), per M and T: the default (the portfolio, ``joint``
+    "auto") and, where the grid has it, the old default (``joint`` "off", [23]'s steps) against
+    the better of the circle and kmeans single starts (issue 14's race target: within ``within``
+    or above, and the median gain), the default against the old default case by case (objective
+    ratio, higher / lower beyond ``TIE``, time ratio), the median and spread over cases of the
+    default's time over the slower single start's (issue 14's time target), and the median
+    times. Cases missing any of the runs are left out."""
     rows = []
     for path in paths:
         with Path(path).open() as fh:
@@ -249,30 +250,36 @@ def joint_report(paths, within=5e-3):
     for r in rows:
         run = r["init"] if r["init"] != "portfolio" else ("old" if r.get("joint") == "off" else "default")
         by.setdefault((int(r["M"]), float(r["T"]), int(r["layout"])), {})[run] = r
-    need = ("default", "old", "circle", "kmeans")
+    with_old = any("old" in v for v in by.values())
+    need = ("default", "old", "circle", "kmeans") if with_old else ("default", "circle", "kmeans")
     cases = {k: v for k, v in by.items() if all(n in v for n in need)}
-    print("\nthe default against the old default and the better single start:")
+    old_cols = ("| old default within 0.5 % | default / old default objective, median [min, max] "
+                "| higher / lower (0.05 %) | time default / old default, median [min, max] ") if with_old else ""
+    print("\nthe default against " + ("the old default and " if with_old else "") + "the better single start:")
     print("| M | T [s] | cases | default within 0.5 % of the better single start | default's gain over it, "
-          "median [min, max] | old default within 0.5 % | default / old default objective, median [min, max] "
-          "| higher / lower (0.05 %) | time default / old default, median [min, max] | time default / slower "
-          "single, median | median time default / old [s] | all feasible |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          f"median [min, max] {old_cols}| time default / slower single, median [min, max] "
+          f"| median time default{' / old' if with_old else ''} [s] | all feasible |")
+    print("|---|---|---|---|---|" + ("---|---|---|---|" if with_old else "") + "---|---|---|")
     cells = sorted({k[:2] for k in cases}, key=lambda c: (c[1], c[0])) + [None]
     for cell in cells:
         cs = [v for k, v in sorted(cases.items()) if cell is None or k[:2] == cell]
         f = lambda run, col: np.array([float(c[run][col]) for c in cs])  # noqa: E731
         best = np.maximum(f("circle", "objective"), f("kmeans", "objective"))
-        slow = np.maximum(f("circle", "time_s"), f("kmeans", "time_s"))
-        gain, old_gain = f("default", "objective") / best - 1, f("old", "objective") / best - 1
-        ratio, tr = f("default", "objective") / f("old", "objective"), f("default", "time_s") / f("old", "time_s")
-        hi, lo = int(np.sum(ratio > 1 + TIE)), int(np.sum(ratio < 1 - TIE))
+        slow = f("default", "time_s") / np.maximum(f("circle", "time_s"), f("kmeans", "time_s"))
+        gain = f("default", "objective") / best - 1
         feas = all(c[run]["feasible"] == "True" for c in cs for run in need)
         m, t = ("all", "") if cell is None else (cell[0], f"{cell[1]:g}")
+        old = ""
+        if with_old:
+            old_gain = f("old", "objective") / best - 1
+            ratio, tr = f("default", "objective") / f("old", "objective"), f("default", "time_s") / f("old", "time_s")
+            hi, lo = int(np.sum(ratio > 1 + TIE)), int(np.sum(ratio < 1 - TIE))
+            old = (f"| {int(np.sum(old_gain >= -within))}/{len(cs)} | {np.median(ratio):.4f} [{ratio.min():.4f}, "
+                   f"{ratio.max():.4f}] | {hi} / {lo} | {np.median(tr):.2f} [{tr.min():.2f}, {tr.max():.2f}] ")
+        times = f"{np.median(f('default', 'time_s')):.1f}" + (f" / {np.median(f('old', 'time_s')):.1f}" if with_old else "")
         print(f"| {m} | {t} | {len(cs)} | {int(np.sum(gain >= -within))}/{len(cs)} | {100 * np.median(gain):+.2f} % "
-              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] | {int(np.sum(old_gain >= -within))}/{len(cs)} "
-              f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} "
-              f"| {np.median(tr):.2f} [{tr.min():.2f}, {tr.max():.2f}] | {np.median(f('default', 'time_s') / slow):.2f} "
-              f"| {np.median(f('default', 'time_s')):.1f} / {np.median(f('old', 'time_s')):.1f} | {'yes' if feas else 'NO'} |")
+              f"[{100 * gain.min():+.2f}, {100 * gain.max():+.2f}] {old}"
+              f"| {np.median(slow):.2f} [{slow.min():.2f}, {slow.max():.2f}] | {times} | {'yes' if feas else 'NO'} |")
 
 
 def policy_report(paths, within=5e-3):
