@@ -298,6 +298,36 @@ def test_clarabel_status_table_is_complete_and_stalled_iterates_checked():
     assert sp.issparse(prog.assemble()[0])
 
 
+def test_cone_rows_placed_at_their_columns():
+    """``Variables.eye`` and ``put`` give the rows a dense construction gives: ``eye`` one entry
+    per row (a zero scale still stored), ``put`` of a sparse block its canonical form (duplicates
+    summed, indices sorted, stored zeros kept) shifted to the variable's columns, of a dense
+    block its nonzeros."""
+    import scipy.sparse as sp
+
+    from uavcvx.blocks.cone import Variables
+
+    x = Variables()
+    x.add("a", 3)
+    x.add("b", 4)
+    e = x.eye("b", [3, 0, 3], scale=np.array([2.0, 0.0, -1.0]))
+    dense = np.zeros((3, 7))
+    dense[0, 6], dense[2, 6] = 2.0, -1.0
+    np.testing.assert_array_equal(e.toarray(), dense)
+    assert e.nnz == 3 and e.has_canonical_format
+    np.testing.assert_array_equal(x.eye("a").toarray(), np.hstack([np.eye(3), np.zeros((3, 4))]))
+    block = sp.coo_matrix(([1.0, 2.0, 0.0, 5.0], ([1, 1, 0, 1], [2, 2, 0, 1])), shape=(2, 4)).tocsr()
+    placed = x.put("b", block)
+    want = np.zeros((2, 7))
+    want[1, 5], want[1, 4] = 3.0, 5.0
+    np.testing.assert_array_equal(placed.toarray(), want)
+    assert placed.has_canonical_format and placed.nnz == 3  # the stored zero at (0, 3) stays
+    np.testing.assert_array_equal(x.put("a", np.array([[0.0, 1.0, 0.0]])).toarray(), [[0, 1, 0, 0, 0, 0, 0]])
+    assert x.put("a", np.array([[0.0, 1.0, 0.0]])).nnz == 1
+    with pytest.raises(IndexError):
+        x.eye("a", [3])
+
+
 def test_clarabel_time_limit_counts_its_setup(monkeypatch):
     """A time limit covers the assembly and Clarabel's setup, not only its iterations: a setup
     that takes longer than the limit leaves the iterations (almost) nothing."""

@@ -54,16 +54,27 @@ class Variables:
         self.n += int(size)
 
     def put(self, name, mat):
-        """``mat`` (rows x size of ``name``) placed at the variable's columns: (rows x n) CSR."""
+        """``mat`` (rows x size of ``name``) placed at the variable's columns: (rows x n) CSR in
+        canonical form (sorted column indices, duplicates summed; a sparse ``mat`` keeps its
+        stored zeros, a dense one is stored without its zeros)."""
+        if sp.issparse(mat):  # shift the column indices of its canonical CSR form
+            mat = sp.csr_matrix(mat, copy=True)
+            mat.sum_duplicates()
+            return sp.csr_matrix((mat.data, mat.indices + self.offset[name], mat.indptr),
+                                 shape=(mat.shape[0], self.n))
         mat = sp.coo_matrix(mat)
         return sp.csr_matrix((mat.data, (mat.row, mat.col + self.offset[name])), shape=(mat.shape[0], self.n))
 
     def eye(self, name, idx=None, scale=1.0):
-        """Rows selecting ``scale * name[idx]`` (all of ``name`` by default)."""
+        """Rows selecting ``scale * name[idx]`` (all of ``name`` by default): one entry per row,
+        stored even where ``scale`` is zero."""
         size = self.size[name]
         idx = np.arange(size) if idx is None else np.asarray(idx)
-        vals = np.broadcast_to(np.asarray(scale, dtype=float), idx.shape)
-        return self.put(name, sp.csr_matrix((vals, (np.arange(len(idx)), idx)), shape=(len(idx), size)))
+        vals = np.array(np.broadcast_to(np.asarray(scale, dtype=float), idx.shape), dtype=float).ravel()
+        cols = idx.astype(np.int64).ravel()
+        if np.any((cols < 0) | (cols >= size)):
+            raise IndexError(f"{name}: index out of range 0..{size - 1}")
+        return sp.csr_matrix((vals, cols + self.offset[name], np.arange(len(cols) + 1)), shape=(len(cols), self.n))
 
     def zeros(self, rows):
         """``rows`` all-zero rows (a constant cone entry)."""
