@@ -780,8 +780,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         always takes one.
     threads : int, optional
         sca and hybrid with a start portfolio: members advanced at once while they race
-        (threads; Clarabel releases the GIL, HiGHS calls are taken one at a time). The answer
-        does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
+        (threads; Clarabel's solve releases the GIL, its setup does not, HiGHS calls are taken
+        one at a time, so two threads gain about 1.2x on two cores: ``solvers/bench_threads.py``).
+        The answer does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
         nonconvex races one member at a time (its NLP solvers are not run concurrently).
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
