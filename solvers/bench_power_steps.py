@@ -383,7 +383,8 @@ def main(argv=None):
                     help="the portfolio under each --policy against the default of its time and the single "
                          "starts of results/bench_race_joint.csv")
     ap.add_argument("--joint-report", nargs="+", default=None, metavar="CSV",
-                    help="only report: the default against the old default and the single starts (a --joint auto,off grid)")
+                    help="only report: the default against the single starts (a grid with --init "
+                         "portfolio,circle,kmeans), and against the old default where it has --joint auto,off")
     ap.add_argument("--pair", nargs=2, default=None, metavar=("BASE", "OTHER"),
                     help="only report: OTHER's rows against BASE's, case by case (two checkouts' runs of one grid)")
     a = ap.parse_args(argv)

@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 import uavcvx
 from uavcvx.blocks import trajectory_direct
-from uavcvx.profiles import profile
+from uavcvx.blocks.cone import clarabel_settings
 from uavcvx.scenario import default_scenario
 
 
@@ -53,13 +53,9 @@ def first_trajectory_program():
 
 
 def _settings(quick_first):
-    import clarabel
-
-    s = clarabel.DefaultSettings()
-    s.verbose = False
-    for key, val in profile("clarabel").items():
-        setattr(s, key, val)
-    s.time_limit = float("inf")
+    """The package's Clarabel settings, without its time limit; refinement off for a program
+    solved quick-first."""
+    s = clarabel_settings({"time_limit": float("inf")})
     if quick_first:
         s.iterative_refinement_enable = False
     return s

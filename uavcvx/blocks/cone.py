@@ -27,7 +27,7 @@ from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
 __all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "NOT_REPEATED",
-           "solve_clarabel"]
+           "clarabel_settings", "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -133,6 +133,18 @@ class ConeProgram:
         return a, b, cones
 
 
+def clarabel_settings(options=None):
+    """Clarabel's settings as :func:`solve_clarabel` starts from them: quiet, the "clarabel"
+    profile, then ``options`` (checked against Clarabel's setting names)."""
+    import clarabel
+
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    for key, val in {**profile("clarabel"), **check_settings("clarabel", dict(options or {}), "solver options")}.items():
+        setattr(settings, key, val)
+    return settings
+
+
 def solve_clarabel(program, options=None, quick_first=False):
     """Solve a :class:`ConeProgram` with Clarabel under the "clarabel" profile.
 
@@ -156,14 +168,9 @@ def solve_clarabel(program, options=None, quick_first=False):
     or with a primal residual within ``tol_feas``, solve again with the refinement, within what
     is left of the time limit, ``iterations`` counting both solves.
     """
-    import clarabel
-
     started = time.perf_counter()
     a, b, cones = program.assemble()
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    for key, val in {**profile("clarabel"), **check_settings("clarabel", dict(options or {}), "solver options")}.items():
-        setattr(settings, key, val)
+    settings = clarabel_settings(options)
     limit = settings.time_limit
     if np.isfinite(limit) and time.perf_counter() - started + _setup["rate"] * a.nnz > limit:
         return None, Status.TIME_LIMIT, 0, "NotStarted"  # its setup alone would overrun the limit
