@@ -38,6 +38,31 @@ def test_ga_tour_is_shortest_on_small_sets(rng):
     assert sorted(order.tolist()) == list(range(7))
 
 
+def test_a_remembered_tour_is_the_search_it_replaces():
+    """A search run again from the same generator state returns the remembered tour and leaves
+    the generator where a new search leaves it; a search cut short by its deadline is not
+    remembered."""
+    from uavcvx.init import kmeans_ga
+
+    pts = np.random.default_rng(5).uniform(0, 1000, size=(9, 2))
+    kmeans_ga._TOURS.clear()
+    first, again = np.random.default_rng(11), np.random.default_rng(11)
+    order = ga_tour(pts, first)
+    assert len(kmeans_ga._TOURS) == 1
+    np.testing.assert_array_equal(ga_tour(pts, again), order)
+    assert first.bit_generator.state == again.bit_generator.state
+    kmeans_ga._TOURS.clear()
+    fresh = np.random.default_rng(11)
+    np.testing.assert_array_equal(ga_tour(pts, fresh), order)
+    assert fresh.bit_generator.state == first.bit_generator.state
+    assert fresh.random() == first.random() == again.random()
+    kmeans_ga._TOURS.clear()
+    ga_tour(pts, np.random.default_rng(11), deadline=0.0)
+    assert not kmeans_ga._TOURS
+    other = ga_tour(pts[::-1].copy(), np.random.default_rng(11))  # other points: a search of their own
+    assert len(kmeans_ga._TOURS) == 1 and sorted(other.tolist()) == list(range(9))
+
+
 def test_a_passed_deadline_cuts_the_searches_short_and_keeps_the_starts_feasible():
     """With a deadline already passed (``time_limit``'s bound on the start's construction), the
     GA runs no generation and the numerical packing one restart: the GA's tour is still a

@@ -48,15 +48,25 @@ def tour_length(points, order):
 
 
 def _order_crossover(a, b, rng):
-    """Order crossover: ``a``'s genes i..j in place, the others in ``b``'s order."""
+    """Order crossover of two tours (lists of int): ``a``'s genes i..j in place, the others in
+    ``b``'s order."""
     n = len(a)
     i, j = sorted(rng.choice(n, size=2, replace=False))
-    child = -np.ones(n, dtype=int)
-    child[i:j + 1] = a[i:j + 1]
-    taken = np.zeros(n, dtype=bool)
-    taken[a[i:j + 1]] = True
-    child[child < 0] = b[~taken[b]]
-    return child
+    segment = a[i:j + 1]
+    taken = set(segment)
+    rest = [g for g in b if g not in taken]
+    return rest[:i] + segment + rest[i:]
+
+
+def _tour_lengths(d, pop):
+    """Lengths of closed tours: ``d`` (n, n) distances, ``pop`` (P, n) visiting orders; (P,)."""
+    return d[pop, np.roll(pop, -1, axis=1)].sum(axis=1)
+
+
+#: Tours already found: (points, shape, GA settings, generator state) -> (order, generator
+#: state after the search); only complete searches are kept (see :func:`ga_tour`).
+_TOURS = {}
+_TOURS_KEPT = 256
 
 
 def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elite=4, deadline=None):
@@ -67,6 +77,12 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     ``deadline`` (a ``time.perf_counter()`` value): no generation begins after it; the best tour
     so far is returned (still checked by enumeration for up to 8 points).
 
+    The search is a function of the points, the settings and the generator's state. A search
+    that ran all its generations is remembered (the last few hundred): called again with the
+    same points, settings and generator state (as the portfolio's members that share K-means
+    clusters do), the same tour is returned at once and the generator is left in the state the
+    search left it in, so the result and every later draw are those of a new search.
+
     Returns
     -------
     order : ndarray of int, the visiting order (a closed tour: it returns to ``order[0]``).
@@ -76,37 +92,59 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     if n <= 3:
         return np.arange(n)
     gen = as_rng(rng)
+    key = (pts.tobytes(), pts.shape, population, generations, mutation, elite, repr(gen.bit_generator.state))
+    known = _TOURS.get(key)
+    if known is not None:
+        gen.bit_generator.state = known[1]
+        return known[0].copy()
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2)
 
-    def length(o):
-        return float(d[o, np.concatenate((o[1:], o[:1]))].sum())
-
-    pop = [gen.permutation(n) for _ in range(population)]
-    fit = np.array([length(o) for o in pop])
+    pop = [gen.permutation(n).tolist() for _ in range(population)]
+    fit = _tour_lengths(d, np.array(pop))
+    complete = True
     for _ in range(generations):
         if deadline is not None and time.perf_counter() >= deadline:
+            complete = False
             break
         order = np.argsort(fit)
-        new = [pop[k].copy() for k in order[:elite]]
+        new = [list(pop[k]) for k in order[:elite]]
+        scores = fit.tolist()
         while len(new) < population:
             parents = []
-            for _ in range(2):
-                cand = gen.choice(population, size=3, replace=False)
-                parents.append(pop[cand[np.argmin(fit[cand])]])
+            for _ in range(2):  # tournaments of three; the first of equals wins, as argmin
+                cand = gen.choice(population, size=3, replace=False).tolist()
+                parents.append(pop[min(cand, key=scores.__getitem__)])
             child = _order_crossover(parents[0], parents[1], gen)
             if gen.random() < mutation:
                 i, j = sorted(gen.choice(n, size=2, replace=False))
                 child[i:j + 1] = child[i:j + 1][::-1]
             new.append(child)
         pop = new
-        fit = np.array([length(o) for o in pop])
-    best = pop[int(np.argmin(fit))]
+        fit = _tour_lengths(d, np.array(pop))
+    best = np.array(pop[int(np.argmin(fit))])
     if n <= 8:  # small enough to confirm by enumeration (fixing the first city)
-        for perm in itertools.permutations(range(1, n)):
-            o = np.array((0,) + perm)
-            if length(o) < length(best) - 1e-12:
-                best = o
-    return np.asarray(best)
+        best_len = _tour_lengths(d, best[None])[0]
+        perms = np.array(list(itertools.permutations(range(1, n))))
+        tours = np.column_stack([np.zeros(len(perms), dtype=int), perms])
+        lengths = _tour_lengths(d, tours)
+        shorter = np.flatnonzero(lengths < best_len - 1e-12)
+        if len(shorter):  # the first enumerated tour shorter than the one before it, in turn
+            best = _first_improvements(tours, lengths, shorter, best_len)
+    if complete:
+        if len(_TOURS) >= _TOURS_KEPT:
+            _TOURS.pop(next(iter(_TOURS)))
+        _TOURS[key] = (best.copy(), gen.bit_generator.state)
+    return best
+
+
+def _first_improvements(tours, lengths, candidates, start):
+    """The tour a scan of ``tours`` in order ends with when it keeps each tour shorter by
+    1e-12 than the one kept before (starting from a tour of length ``start``)."""
+    kept, kept_len = None, start
+    for t in candidates:
+        if lengths[t] < kept_len - 1e-12:
+            kept, kept_len = tours[t], lengths[t]
+    return np.asarray(kept)
 
 
 def _lay_along_tour(vertices, n_slots, max_len):
