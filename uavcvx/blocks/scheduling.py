@@ -747,7 +747,7 @@ def subslot_timetable(counts_slot, tau):
                 b = int(np.flatnonzero(user_col[j] < 0)[0])  # colour free at user j
                 if user_col[j, a] >= 0:
                     # swap colours a/b along the alternating path starting at user j
-                    path_user, col, other = j, a, b
+                    col, other = a, b
                     edges = []
                     side_user = True
                     node = j
@@ -772,7 +772,6 @@ def subslot_timetable(counts_slot, tau):
                         nc = b if cc == a else a
                         uav_col[u, nc] = w
                         user_col[w, nc] = u
-                    del path_user
                 uav_col[i, a] = j
                 user_col[j, a] = i
     return uav_col.T.copy()
