@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import pickle
 import time
 import warnings
 
@@ -92,7 +93,7 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     if n <= 3:
         return np.arange(n)
     gen = as_rng(rng)
-    key = (pts.tobytes(), pts.shape, population, generations, mutation, elite, repr(gen.bit_generator.state))
+    key = (pts.tobytes(), pts.shape, population, generations, mutation, elite, pickle.dumps(gen.bit_generator.state))
     known = _TOURS.get(key)
     if known is not None:
         gen.bit_generator.state = known[1]
