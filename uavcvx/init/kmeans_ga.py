@@ -81,8 +81,9 @@ def ga_tour(points, rng=None, population=60, generations=150, mutation=0.3, elit
     The search is a function of the points, the settings and the generator's state. A search
     that ran all its generations is remembered (the last few hundred): called again with the
     same points, settings and generator state (as the portfolio's members that share K-means
-    clusters do), the same tour is returned at once and the generator is left in the state the
-    search left it in, so the result and every later draw are those of a new search.
+    clusters do), the same tour is returned at once, whatever ``deadline`` (it is never worse
+    than a search cut short), and the generator is left in the state the search left it in, so
+    the result and every later draw are those of a search run to its end.
 
     Returns
     -------
