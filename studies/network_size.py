@@ -1,15 +1,14 @@
 """Larger networks (the seed's future work): max-min rate and run time against the number of UAVs.
 
-K = 50 users uniform in a 2 km square, M = 1..10, T = 200 s (N = 400), 5 layouts; methods
-static hovering, circular ([23]'s circle packing) and sca from the default raced portfolio,
-each with the schedule (and, M > 1, power) optimised; with the upper bound
-min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). sca runs with [23]'s interference bound
-and no coarsening, named explicitly (``trajectory_bound="exp", coarsen=1``: the package's
-defaults when the committed rows were made; now the defaults are ``coarsen=4`` from M K N =
-40 000 links on, M >= 2 here, and the soc bound from 200 000, M = 10;
-``uavcvx.bcd.scale_defaults``).
-``--bound soc`` runs sca with the second-order-cone interference bound
-(``trajectory_bound="soc"``), which is several times cheaper per step at this size.
+K = 50 users uniform in a 2 km square, M = 1..10, T = 200 s (N = 400), 5 layouts; methods static
+hovering, circular ([23]'s circle packing) and sca as ``uavcvx.solve`` runs it by default (the
+raced portfolio, the joint trajectory-power step), each with the schedule (and, M > 1, power)
+optimised; with the upper bound min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). sca runs
+with the package's defaults, which depend on the size (``uavcvx.bcd.scale_defaults``): from
+M K N = 40 000 links on (M >= 2 here) the trajectory and power steps are first taken on every
+4th slot (``coarsen=4``), and from 200 000 (M = 10) the trajectory block uses the
+second-order-cone interference bound. ``--bound exp|soc`` names the trajectory bound for every M
+instead (part of each sca case's identity, so such a run keeps its own rows).
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
 """
@@ -22,8 +21,9 @@ from studies import _common as c
 NAME = "network_size"
 METHODS = ("static", "circular", "sca")
 COLOURS = {"static": "tab:gray", "circular": "tab:olive", "sca (portfolio)": "tab:blue"}
-#: sca's trajectory bound in this study's cases (``--bound``; part of each case's identity)
-BOUND = "exp"
+#: sca's trajectory bound in this study's cases (``--bound``; None: the package's default for
+#: the size; part of each case's identity)
+BOUND = None
 
 
 def settings(quick):
@@ -41,7 +41,9 @@ def cases(quick):
                 kw = {"max_iter": s["max_iter"]}
                 if meth == "sca":
                     kw["init"] = "portfolio"
-                    kw["options"] = {"trajectory_bound": BOUND, "coarsen": 1}
+                    kw["options"] = {"joint_step": None}  # the package's default steps
+                    if BOUND is not None:
+                        kw["options"]["trajectory_bound"] = BOUND
                 out.append(c.case(lay, s["users"], m, s["period"], meth, **kw))
     return out, s
 
