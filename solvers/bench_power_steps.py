@@ -114,7 +114,7 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
                     coarse = sol.options.get("coarse") or {}
-                    race = coarse.get("portfolio") or sol.options.get("portfolio") or {}
+                    race = sol.race or {}
                     row = {"layout": lay, "M": m, "T": t, "init": init, "power_steps": k, "bound": bound,
                            "coarsen": f, "objective": round(float(sol.objective), 6), "time_s": round(wall, 3),
                            "iterations": sol.iterations, "power_solves": solves, "status": sol.status,

@@ -87,6 +87,7 @@ def test_solve_coarse_to_fine_is_feasible_monotone_and_recorded():
     assert rec["applied"] and rec["factor"] == 2 and rec["n_slots"] == 20
     assert rec["d_min"] > sc.d_min and rec["iterations"] >= 1 and rec["time"] > 0
     assert rec["portfolio"]["winner"] in {m["name"] for m in rec["portfolio"]["members"]}
+    assert sol.race is rec["portfolio"]
     assert sol.options["init"] == "portfolio" and sol.options["coarsen"] == 2
     assert sol.trajectory.shape == (2, sc.n_slots, 2)
     assert uavcvx.check(sc, sol).ok

@@ -202,6 +202,17 @@ def test_portfolio_cases_record_the_winner_and_resume_an_older_csv(tmp_path):
     assert all(r["feasible"] == "True" for r in rows)
 
 
+def test_a_coarse_to_fine_case_records_the_coarse_race_winner(tmp_path):
+    """With ``coarsen`` the race is the coarse run's; its winner still reaches the row."""
+    sc = uavcvx.Scenario.random(4, 2, 20.0, side=800.0, rng=3).to_dict()
+    race = Case(scenario=sc, method="sca", init="portfolio", max_iter=2, options={"coarsen": 2})
+    (row,) = run_sweep([race], tmp_path / "c.csv", workers=0, progress=False)
+    sol = uavcvx.solve(uavcvx.Scenario.from_dict(sc), "sca", init="portfolio", max_iter=2, coarsen=2)
+    assert sol.options["coarse"]["applied"] and "portfolio" not in sol.options
+    assert row["start_winner"] == sol.race["winner"] != ""
+    assert row["feasible"] == "True"
+
+
 def test_second_sweep_on_the_same_csv_refused_and_stale_lock_taken_over(tmp_path):
     import json
 

@@ -117,6 +117,17 @@ class Solution:
     def initial_objective(self) -> float:
         return float(self.history[0]["objective"]) if self.history else float("nan")
 
+    @property
+    def race(self) -> dict | None:
+        """The start portfolio's race record (members, rungs, winner), or None when no portfolio
+        raced. With coarse-to-fine (``coarsen``) the race is the coarse run's, kept in
+        ``options["coarse"]``; otherwise it is ``options["portfolio"]``."""
+        race = self.options.get("portfolio")
+        coarse = self.options.get("coarse")
+        if not isinstance(race, dict) and isinstance(coarse, dict) and coarse.get("applied"):
+            race = coarse.get("portfolio")
+        return race if isinstance(race, dict) else None
+
     def faults(self):
         """Every fault recorded during the solve (a list of dicts)."""
         out = []
@@ -132,8 +143,8 @@ class Solution:
         rates = ", ".join(f"{r:.4f}" for r in self.user_rates)
         init = self.options.get("init")
         coarse = self.options.get("coarse") if isinstance(self.options.get("coarse"), dict) else {}
-        race = self.options.get("portfolio") or (coarse.get("portfolio") if coarse.get("applied") else None)
-        if isinstance(race, dict) and race.get("winner"):
+        race = self.race
+        if race is not None and race.get("winner"):
             init = f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
         if coarse.get("applied"):
             init = (f"{init}; first on {coarse['n_slots']} slots: {coarse['objective']:.4f} in "

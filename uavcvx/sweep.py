@@ -135,9 +135,8 @@ def run_case(case: Case, solutions_dir=None) -> dict:
                fallback_steps=sum(rec.fallback_steps() for rec in records), statuses=_statuses(records),
                error="", history=";".join(f"{rec.objective:.6g}" for rec in records),
                history_time=";".join(f"{rec.time:.4g}" for rec in records))
-    race = sol.options.get("portfolio")
-    if isinstance(race, dict):
-        row["start_winner"] = race.get("winner", "")
+    if sol.race is not None:  # the coarse run's race too (coarse-to-fine)
+        row["start_winner"] = sol.race.get("winner", "")
     if sc.variable_altitude:
         row.update(_altitude_columns(sc, sol))
     if solutions_dir is not None:
