@@ -11,9 +11,11 @@ second-order-cone interference bound. ``--bound exp|soc`` names the trajectory b
 instead (part of each sca case's identity, so such a run keeps its own rows).
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
+    python -m studies.network_size --versus-earlier   # the sca rows against EARLIER's, per M
 """
 from __future__ import annotations
 
+import statistics as st
 import sys
 
 from studies import _common as c
@@ -88,7 +90,40 @@ def table(rows):
                        "all feasible", "upper bound"], body)
 
 
+#: the sca rows made before the study ran the package's defaults ([23]'s steps, exp, coarsen=1)
+EARLIER = c.RESULTS / "network_size_exp_coarsen1.csv"
+
+
+def versus_earlier(rows, earlier):
+    """Per M, this study's sca rows against ``earlier``'s on the same layouts: the objective's
+    relative difference (median, range, how many higher and lower than 1e-4) and the time ratio.
+    Returns the printed lines."""
+    old = {(r["n_uavs"], r["layout"]): r for r in earlier if r["method"] == "sca"}
+    by_m = {}
+    for r in rows:
+        o = old.get((r["n_uavs"], r["layout"]))
+        if r["method"] == "sca" and o is not None:
+            by_m.setdefault(int(r["n_uavs"]), []).append(
+                (c.fnum(r, "objective") / c.fnum(o, "objective") - 1, c.fnum(r, "time_s") / c.fnum(o, "time_s")))
+    lines, every = [], []
+    for m, v in sorted(by_m.items()):
+        g, t = [x[0] for x in v], [x[1] for x in v]
+        every += g
+        lines.append(f"M = {m}: {len(v)} layouts, objective {100 * st.median(g):+.2f} % median "
+                     f"[{100 * min(g):+.2f}, {100 * max(g):+.2f}], higher {sum(x > 1e-4 for x in g)}, "
+                     f"lower {sum(x < -1e-4 for x in g)}; time ratio {st.median(t):.2f} median "
+                     f"[{min(t):.2f}, {max(t):.2f}]")
+    if every:
+        lines.append(f"all: {len(every)} layouts, higher {sum(x > 1e-4 for x in every)}, lower "
+                     f"{sum(x < -1e-4 for x in every)}, median {100 * st.median(every):+.2f} %")
+    return lines
+
+
 if __name__ == "__main__":
+    if "--versus-earlier" in sys.argv:
+        from uavcvx.sweep import read_rows
+        print("\n".join(versus_earlier(read_rows(c.RESULTS / f"{NAME}.csv"), read_rows(EARLIER))))
+        sys.exit(0)
     if "--bound" in sys.argv:
         i = sys.argv.index("--bound")
         BOUND = sys.argv[i + 1]

@@ -31,3 +31,20 @@ def test_quick_study(name, tmp_path):
     png.unlink()
     assert _common.main(mod, ["--quick", "--out-dir", str(tmp_path), "--plot-only"]) == 0
     assert png.exists()
+
+
+def test_network_size_compares_sca_rows_layout_by_layout():
+    from studies.network_size import versus_earlier
+
+    def row(m, lay, obj, t, method="sca"):
+        return {"n_uavs": str(m), "layout": str(lay), "method": method, "objective": str(obj), "time_s": str(t)}
+
+    new = [row(2, 0, 1.1, 5.0), row(2, 1, 0.9, 20.0), row(2, 2, 1.0, 10.0), row(3, 0, 2.0, 1.0),
+           row(2, 0, 9.0, 1.0, "static")]
+    old = [row(2, 0, 1.0, 10.0), row(2, 1, 1.0, 10.0), row(2, 2, 1.0, 10.0), row(4, 0, 1.0, 1.0),
+           row(2, 0, 1.0, 1.0, "static")]
+    lines = versus_earlier(new, old)
+    assert len(lines) == 2  # M = 2 (M = 3 and 4 have no pair; static rows are not compared)
+    assert lines[0].startswith("M = 2: 3 layouts, objective +0.00 % median [-10.00, +10.00], higher 1, lower 1")
+    assert "time ratio 1.00 median [0.50, 2.00]" in lines[0]
+    assert lines[1] == "all: 3 layouts, higher 1, lower 1, median +0.00 %"
