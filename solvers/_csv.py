@@ -1,7 +1,9 @@
-"""The one CSV-row appender of the benchmarks that keep their own CSV (not a sweep's)."""
+"""What the benchmarks that keep their own CSV (not a sweep's) share: the one CSV-row appender,
+the rows already done, and the commit of the checkout a row was measured at."""
 from __future__ import annotations
 
 import csv
+import subprocess
 
 
 def append_row(path, fields, row):
@@ -22,3 +24,12 @@ def done_keys(path, key):
         return set()
     with path.open() as fh:
         return {key(r) for r in csv.DictReader(fh)}
+
+
+def checkout_commit(path):
+    """The short commit of the git checkout at ``path``, with "+changes" when tracked files differ
+    from it ("?" outside a checkout)."""
+    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=path, capture_output=True, text=True)
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=path,
+                           capture_output=True, text=True).stdout.strip()
+    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")

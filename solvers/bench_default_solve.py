@@ -29,7 +29,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from solvers._csv import append_row, done_keys
+from solvers._csv import append_row, checkout_commit, done_keys
 
 _CODE = """
 import json, time
@@ -49,13 +49,6 @@ print(json.dumps([el, float(s.objective), s.iterations, bool(uavcvx.check(sc, s)
 """
 FIELDS = ["checkout", "commit", "options", "M", "K", "T", "layout", "time_s", "objective", "iterations",
           "feasible"]
-
-
-def _commit(path):
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=path, capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=path,
-                           capture_output=True, text=True).stdout.strip()
-    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
 
 
 def _one(path, options, case=None):
@@ -92,7 +85,7 @@ def run_random(paths, options, size, layouts, out=None):
     """Each layout's default solve at every (checkout, options), in turns; rows to ``out``."""
     m, k, period = size
     cases = [(p, o) for p in paths for o in options]
-    commits = {p: _commit(p) for p in paths}
+    commits = {p: checkout_commit(p) for p in paths}
     done = done_keys(out, lambda r: (r["checkout"], r["options"], int(r["layout"]))) if out else set()
     rows = []
     for i, lay in enumerate(layouts):

@@ -24,7 +24,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from solvers._csv import append_row, done_keys
+from solvers._csv import append_row, checkout_commit, done_keys
 
 _CODE = r"""
 import json, sys, time
@@ -44,13 +44,6 @@ print(json.dumps(out))
 FIELDS = ["checkout", "commit", "M", "K", "N", "layout", "member", "time_s", "checksum"]
 
 
-def _commit(path):
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=path, capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=path,
-                           capture_output=True, text=True).stdout.strip()
-    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
-
-
 def _members(path, case):
     proc = subprocess.run([sys.executable, "-c", _CODE, json.dumps(case)], cwd=path, capture_output=True,
                           text=True, env={**os.environ, "PYTHONPATH": str(path)})
@@ -68,7 +61,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     here = Path(__file__).resolve().parents[1]
     checkouts = [here] + ([args.other.resolve()] if args.other else [])
-    commits = {str(c): _commit(c) for c in checkouts}
+    commits = {str(c): checkout_commit(c) for c in checkouts}
     done = done_keys(args.out, lambda r: (r["checkout"], r["M"], r["K"], r["N"], r["layout"])) if args.out else set()
     rows = []
     for s_ in args.sizes.split(","):
