@@ -11,7 +11,6 @@ import os
 import threading
 import sys
 import time
-import warnings
 from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 
@@ -21,6 +20,7 @@ import numpy as np
 from . import interrupt
 from .errors import OptionsError
 from .profiles import check_settings, profile
+from .quiet import quiet_warnings
 from .status import CVXPY_STATUS, Status, map_status
 
 __all__ = ["Attempt", "solve_cvxpy", "call_backend", "CVXPY_NAMES"]
@@ -125,8 +125,8 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     try:
         if backend == "highs":
             silence_highs_banner()
-        with warnings.catch_warnings(), (HIGHS_LOCK if backend == "highs" else nullcontext()):
-            warnings.simplefilter("ignore")  # inaccuracy is reported through the status
+        # inaccuracy is reported through the status
+        with quiet_warnings(), (HIGHS_LOCK if backend == "highs" else nullcontext()):
             if backend == "scs":
                 _solve_scs(problem, opts)
             else:

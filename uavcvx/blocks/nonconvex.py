@@ -20,7 +20,6 @@ the Hessian are omitted (the q-q and p-p blocks are exact); the gradients are ex
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,6 +31,7 @@ from ..status import TRUST_CONSTR_STATUS, Status, map_status
 from ..derivatives import Internal, RateModel, blocks_to_sparse_p, blocks_to_sparse_q
 from ..gateway import call_backend
 from ..profiles import less_time_spent, profile
+from ..quiet import quiet_warnings
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
@@ -366,8 +366,7 @@ class NonconvexProblem:
         b = self.bounds()
         cons = [LinearConstraint(c.A @ dm, c.lb, c.ub) if isinstance(c, LinearConstraint) else nonlinear(c)
                 for c in self.constraints() + ([b] if b is not None else [])]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
+        with quiet_warnings():
             res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
                            jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
                            constraints=cons, options=opts, callback=stop_check)

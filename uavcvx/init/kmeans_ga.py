@@ -6,10 +6,10 @@ import functools
 import itertools
 import pickle
 import time
-import warnings
 
 import numpy as np
 
+from ..quiet import quiet_warnings
 from ..scenario import as_rng
 from .common import MARGIN, hover_trajectory, min_separation, separate
 
@@ -36,8 +36,7 @@ def _kmeans(data, shape, c, seed):
     from sklearn.cluster import KMeans
 
     users = np.frombuffer(data, dtype=float).reshape(shape)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # ConvergenceWarning for duplicate points
+    with quiet_warnings():  # ConvergenceWarning for duplicate points
         km = KMeans(n_clusters=c, n_init=10, random_state=seed).fit(users)
     return km.labels_.copy(), km.cluster_centers_.copy()
 
