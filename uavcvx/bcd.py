@@ -680,7 +680,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         to the end, the best kept (the most expensive). Or an explicit trajectory. Ignored by
         "static" and "circular".
     backend : {"clarabel", "osqp", "scs"}
-        Backend of the SCA trajectory and power blocks.
+        Backend of the SCA trajectory and power blocks. "scs" (a first-order conic solver, through
+        CVXPY) is there mainly as Clarabel's fallback: on the exponential-cone trajectory programs
+        it seldom reaches an accepted step within its profile's 30 s a call, so a solve with it
+        takes the steps of the fallback (Clarabel) at a quarter of the trust radius, slowly (README,
+        "Solver faults").
     power_control : bool
         False keeps every UAV at p_max ([23]'s full-power scheme).
     tol, window : float, int

@@ -34,7 +34,9 @@ def _parser():
     s.add_argument("--init", default=None,
                    help=f"one of {', '.join(START_CHOICES)} (default: portfolio for sca and hybrid, "
                         "kmeans for nonconvex)")
-    s.add_argument("--backend", default="clarabel", choices=BACKENDS)
+    s.add_argument("--backend", default="clarabel", choices=BACKENDS,
+                   help="solver of the SCA blocks: clarabel (default), osqp (the blocks as QPs) or scs "
+                        "(slow on these programs; mainly Clarabel's fallback)")
     s.add_argument("--no-power-control", action="store_true", help="keep every UAV at p_max")
     s.add_argument("--trajectory-model", default="direct", choices=MODELS,
                    help="how the SCA trajectory and power programs are posed: assembled directly for "
