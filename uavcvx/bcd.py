@@ -746,7 +746,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         each followed by the schedule LP). BCD stops where each block is optimal with the
         others fixed, which for the max-min objective need not be a stationary point of the
         whole problem. Default (None): on when the NLP solver is IPOPT and M K N is at most
-        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`. With hybrid it replaces the joint
+        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`, except for ``pf``: the sum of log
+        rates makes the NLP's Hessian dense over each user's variables, and the full polish
+        took 5.4-42 times the time of the run without it for at most +0.16 % (README, "The full polish"). With hybrid it replaces the joint
         trajectory-power polish. IPOPT's settings for it: ``[ipopt_full]`` over ``[ipopt]``
         (a higher iteration cap). A round whose full step is rejected takes the joint
         trajectory-power step instead, on the full NLP's compiled model with the schedule held
@@ -966,7 +968,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
-    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
+    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver, objective)
     options["full_polish"] = full
     options["bcd_tol"] = bcd_tol
     driver.tol = tol  # the polish's own rule
@@ -1084,13 +1086,17 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
     return trajectory_bound, coarsen, by_size
 
 
-def _full_polish_applies(scenario, full_polish, nlp_solver):
-    """Whether the full polish runs (``solve``'s ``full_polish``; None: the default rule)."""
+def _full_polish_applies(scenario, full_polish, nlp_solver, objective="min"):
+    """Whether the full polish runs (``solve``'s ``full_polish``; None: the default rule: IPOPT,
+    at most :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS` links, and not the log kind (pf),
+    whose objective curvature makes the NLP's Hessian dense over each user's variables)."""
     if full_polish is not None:
         return bool(full_polish)
     from .blocks.ipopt import casadi_available
     from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS
 
+    if scenario.objective(objective).kind == "log":
+        return False
     links = scenario.n_links
     return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and links <= FULL_MAX_LINKS
 
