@@ -389,6 +389,23 @@ def test_mean_single_uav_reaches_analytic_optimum(seed, init):
     assert sol.objective == pytest.approx(sc.upper_bound, rel=1e-9)
 
 
+def test_best_runs_every_start_within_one_time_limit():
+    from uavcvx.init import INITS
+
+    sc = uavcvx.Scenario.random(4, 2, 12.0, side=800.0, rng=3)
+    full = uavcvx.solve(sc, "sca", "min", init="best", max_iter=3)
+    assert [r[0] for r in full.options["best_of"]] == list(INITS)
+    assert full.objective == max(r[1] for r in full.options["best_of"])
+    assert uavcvx.check(sc, full).ok
+    # a limit spent by the first start: no other start begins (it had applied per start)
+    cut = uavcvx.solve(sc, "sca", "min", init="best", max_iter=3, time_limit=1e-3)
+    assert len(cut.options["best_of"]) == 1 and cut.options["time_limit"] == 1e-3
+    assert uavcvx.check(sc, cut).ok
+    # a callback's stop ends the whole search, not just the start it stopped
+    stopped = uavcvx.solve(sc, "sca", "min", init="best", max_iter=3, callback=lambda rec: False)
+    assert [r[2] for r in stopped.options["best_of"]] == ["callback"]
+
+
 def test_far_apart_groups_decouple():
     rng = np.random.default_rng(2)
     ga = rng.uniform(0, 600, (3, 2))

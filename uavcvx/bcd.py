@@ -677,7 +677,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         "kmeans" (the seed's K-means + GA tour, the default for nonconvex), "kmeans_noga",
         "kmeans_circles" (circles about the K-means centres), "hover_tour" (fly between hover
         points above each cluster's users), "static", "hover". "best": every single start run
-        to the end, the best kept (the most expensive). Or an explicit trajectory. Ignored by
+        to the end, the best kept (the most expensive; ``time_limit`` bounds them all together,
+        a start not begun once it is spent; ``options["best_of"]`` lists each start run with
+        its objective and status). Or an explicit trajectory. Ignored by
         "static" and "circular".
     backend : {"clarabel", "osqp", "scs"}
         Backend of the SCA trajectory and power blocks. "scs" (a first-order conic solver, through
@@ -882,15 +884,25 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
-        best = None
+        # every single start in turn, within one time_limit for all: each runs on what is left
+        # (the first always starts), and none starts once it is spent or the user has stopped
+        t_best = time.perf_counter()
+        best, ran = None, []
         for name in INITS:
-            sol = _solve(scenario, method, objective, name, callback=callback, **common)
+            left = None if time_limit is None else time_limit - (time.perf_counter() - t_best)
+            if ran and ((left is not None and left <= 0) or interrupt.requested()
+                        or ran[-1][2] in ("callback", "interrupted")):
+                break
+            sol = _solve(scenario, method, objective, name, callback=callback,
+                         **dict(common, time_limit=left if left is None else max(left, 1e-3)))
+            ran.append([name, float(sol.objective), sol.status])
             if best is None or sol.objective > best.objective:
                 best = sol
-            if interrupt.requested():
-                break
         best.options["init"] = f"best ({best.options['init']})"
         best.options["scale_defaults"] = by_size
+        best.options["best_of"] = ran  # [start, objective, status] of each start run
+        best.options["time_limit"] = time_limit
+        best.solve_time = time.perf_counter() - t_best
         return best
     t0 = time.perf_counter()
     p0 = np.full((scenario.n_uavs, scenario.n_slots), scenario.p_max)
