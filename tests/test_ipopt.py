@@ -555,7 +555,10 @@ def test_full_polish_default_rule_and_validation(monkeypatch):
     assert uavcvx.solve(sc, "nonconvex", max_iter=1).options["full_polish"] is True
     assert uavcvx.solve(sc, "nonconvex", max_iter=1, nlp_solver="trust-constr").options["full_polish"] is False
     assert uavcvx.solve(sc, "sca", max_iter=1, init="circle").options["full_polish"] is False
-    # pf: off by default (its Hessian is dense), on when asked for
+    # pf: on by default up to its own, smaller size (its Hessian is dense), on above it when asked for
+    assert uavcvx.solve(sc, "nonconvex", "pf", max_iter=1).options["full_polish"] is True
+    monkeypatch.setattr(nonconvex, "FULL_MAX_LINKS_LOG", sc.n_links - 1)
+    assert uavcvx.solve(sc, "nonconvex", "min", max_iter=1).options["full_polish"] is True
     pf = uavcvx.solve(sc, "hybrid", "pf", max_iter=1)
     assert pf.options["full_polish"] is False
     assert all(b.get("block") != "full" for h in pf.history if h.get("phase") == "polish"

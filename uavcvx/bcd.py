@@ -748,9 +748,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         each followed by the schedule LP). BCD stops where each block is optimal with the
         others fixed, which for the max-min objective need not be a stationary point of the
         whole problem. Default (None): on when the NLP solver is IPOPT and M K N is at most
-        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`, except for ``pf``: the sum of log
-        rates makes the NLP's Hessian dense over each user's variables, and the full polish
-        took 5.4-42 times the time of the run without it for at most +0.16 % (README, "The full polish"). With hybrid it replaces the joint
+        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`; for ``pf`` at most
+        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS_LOG` (500): the sum of log rates makes
+        the NLP's Hessian dense over each user's variables, and above that the full polish
+        took 5.4-42 times the time of the run without it for at most +0.34 % (README, "The full polish"). With hybrid it replaces the joint
         trajectory-power polish. IPOPT's settings for it: ``[ipopt_full]`` over ``[ipopt]``
         (a higher iteration cap). A round whose full step is rejected takes the joint
         trajectory-power step instead, on the full NLP's compiled model with the schedule held
@@ -1100,17 +1101,16 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
 
 def _full_polish_applies(scenario, full_polish, nlp_solver, objective="min"):
     """Whether the full polish runs (``solve``'s ``full_polish``; None: the default rule: IPOPT,
-    at most :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS` links, and not the log kind (pf),
-    whose objective curvature makes the NLP's Hessian dense over each user's variables)."""
+    and at most :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS` links, or for the log kind (pf),
+    whose objective curvature makes the NLP's Hessian dense over each user's variables, at most
+    :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS_LOG`)."""
     if full_polish is not None:
         return bool(full_polish)
     from .blocks.ipopt import casadi_available
-    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS
+    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS, FULL_MAX_LINKS_LOG
 
-    if scenario.objective(objective).kind == "log":
-        return False
-    links = scenario.n_links
-    return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and links <= FULL_MAX_LINKS
+    cap = FULL_MAX_LINKS_LOG if scenario.objective(objective).kind == "log" else FULL_MAX_LINKS
+    return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and scenario.n_links <= cap
 
 
 def _check_positive_int(name, value, allow_none=False):
