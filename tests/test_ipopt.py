@@ -88,6 +88,45 @@ def test_kkt_residual_at_ipopt_solution():
     assert new >= sol.objective - 1e-9
 
 
+@pytest.mark.parametrize("variables", [("q",), ("p",), ("q", "p"), ("q", "p", "a")])
+def test_lifted_pf_solution_is_stationary_for_the_sum_of_log_rates(variables):
+    """pf is posed for IPOPT with lifted rate variables (v_k <= R_k, objective sum log v_k): at
+    IPOPT's answer each v_k equals its R_k, and the point is a KKT point of the unlifted program
+    (max sum_k log R_k under the same constraints), the gradient of sum log R taken by finite
+    differences of NumPy's rates, independent of the CasADi model; the answer is not below the
+    start."""
+    sc = uavcvx.Scenario.random(4, 2, 10.0, side=800.0, rng=3, d_min=50.0)
+    sol = uavcvx.solve(sc, "sca", "pf", max_iter=2)
+    prob = NonconvexProblem(sc, "pf", sol.schedule, sol.trajectory, sol.power, variables)
+    model = IpoptModel(prob)
+    assert model.n_lift == sc.n_users and model.nx == prob.size + sc.n_users
+    info = model.solve(prob, radius=None)
+    assert info["raw_status"] == "Solve_Succeeded"
+    z, x, k = info["z"], info["x"], sc.n_users
+    v = z[prob.size:] * model.d[prob.size:]
+    rates = prob.rates(x) if not prob.use_a else uavcvx.channel.user_rates(
+        sc, prob.iu.q_out(prob.unpack(x)[0]), np.asarray(prob.unpack(x)[1]) * sc.p_max, prob.unpack_schedule(x))
+    np.testing.assert_allclose(v, rates, rtol=1e-6)
+
+    def unlifted(zz):  # -sum log R at the model's scaled point (the lifted entries unused)
+        xx = model.d[:prob.size] * zz
+        if prob.use_a:
+            q, p, _ = prob.unpack(xx)
+            r = uavcvx.channel.user_rates(sc, prob.iu.q_out(q), p * sc.p_max, prob.unpack_schedule(xx))
+        else:
+            r = NonconvexProblem(sc, "pf", sol.schedule, sol.trajectory, sol.power, variables).rates(xx)
+        return -np.sum(np.log(r))
+
+    par = model.parameters(prob)
+    g = lambda zz: np.asarray(model.g_fn(np.r_[zz, z[prob.size:]], par)).ravel()[k:]  # noqa: E731
+    zp = z[:prob.size]
+    gf = _fd(unlifted, zp)
+    jg = _fd(g, zp)
+    res = gf + jg.T @ info["lam_g"][k:] + info["lam_x"][:prob.size]
+    assert np.max(np.abs(res)) <= 1e-4 * max(1.0, np.max(np.abs(gf)))
+    assert np.sum(np.log(rates)) >= sol.objective - 1e-6
+
+
 @pytest.mark.parametrize("nlp", NLP_SOLVERS)
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 def test_nonconvex_takes_no_sca_step(nlp, objective):
@@ -235,12 +274,12 @@ def test_analytic_callbacks_give_ipopt_the_automatic_derivatives(variables, obje
     """IPOPT's objective gradient, constraint Jacobian and Lagrangian Hessian from the analytic
     callbacks equal CasADi's automatic ones at a random point and random multipliers; in the
     joint block the rates' position-power cross terms are the only difference (left out; pf's
-    own curvature term, J' diag(1/R^2) J, is kept in full)."""
+    lifted objective adds only the diagonal 1/v^2 of its rate variables)."""
     kw = {} if setting == "free-space" else {"altitude": (60.0, 400.0), "channel": "urban"}
     sc, prob = _problem(variables, objective=objective, **kw)
     ad = IpoptModel(prob, derivatives="ad")
     an = IpoptModel(prob, derivatives="analytic")
-    z = prob.pack(eta=0.3) / ad.d
+    z = ad.scaled(prob, prob.pack(eta=0.3))
     # each model's own parameters (the automatic one holds the gains in place of a fixed trajectory)
     par_ad, par_an = ad.parameters(prob), an.parameters(prob)
     assert ad.gain_par is (variables == ("p",)) and not an.gain_par
@@ -256,8 +295,7 @@ def test_analytic_callbacks_give_ipopt_the_automatic_derivatives(variables, obje
     if variables == ("q", "p"):
         cross = np.zeros_like(h_ad, dtype=bool)
         cross[:prob.nq, prob.nq:prob.nq + prob.np_] = True
-        if objective != "pf":
-            assert np.all(h_an[cross] == 0.0)
+        assert np.all(h_an[cross] == 0.0)
         assert np.max(np.abs(h_ad[cross] - h_an[cross])) > 0.0  # the terms left out do exist
         h_ad[cross] = h_an[cross] = 0.0
     np.testing.assert_allclose(h_an, h_ad, rtol=1e-9, atol=1e-9 * np.max(np.abs(h_ad)))
@@ -289,7 +327,7 @@ def test_slot_wise_derivatives_equal_the_whole_expressions(variables, objective,
     np.testing.assert_array_equal(slot.lbg, whole.lbg)
     np.testing.assert_array_equal(slot.ubg, whole.ubg)
     rng = np.random.default_rng(m)
-    z = prob.pack(eta=0.3) / slot.d * (1 + 1e-2 * rng.normal(size=prob.size))
+    z = slot.scaled(prob, prob.pack(eta=0.3)) * (1 + 1e-2 * rng.normal(size=slot.nx))
     par = slot.parameters(prob)
     np.testing.assert_array_equal(par, whole.parameters(prob))
     lam_g = rng.normal(size=slot.n_g)
@@ -555,19 +593,19 @@ def test_full_polish_default_rule_and_validation(monkeypatch):
     assert uavcvx.solve(sc, "nonconvex", max_iter=1).options["full_polish"] is True
     assert uavcvx.solve(sc, "nonconvex", max_iter=1, nlp_solver="trust-constr").options["full_polish"] is False
     assert uavcvx.solve(sc, "sca", max_iter=1, init="circle").options["full_polish"] is False
-    # pf: on by default up to its own, smaller size (its Hessian is dense), on above it when asked for
-    assert uavcvx.solve(sc, "nonconvex", "pf", max_iter=1).options["full_polish"] is True
-    monkeypatch.setattr(nonconvex, "FULL_MAX_LINKS_LOG", sc.n_links - 1)
-    assert uavcvx.solve(sc, "nonconvex", "min", max_iter=1).options["full_polish"] is True
-    pf = uavcvx.solve(sc, "hybrid", "pf", max_iter=1)
+    # pf (posed with lifted rates, its Hessian sparse) by the same rule
+    assert uavcvx.solve(sc, "hybrid", "pf", max_iter=1).options["full_polish"] is True
+    monkeypatch.setattr(nonconvex, "FULL_MAX_LINKS", 10)  # above the size: off by default
+    for objective in ("min", "pf"):
+        sol = uavcvx.solve(sc, "nonconvex", objective, max_iter=1)
+        assert sol.options["full_polish"] is False
+        assert not any(h.get("phase") == "polish" for h in sol.history)
+    pf = uavcvx.solve(sc, "hybrid", "pf", max_iter=1)  # the joint polish, no full block
     assert pf.options["full_polish"] is False
+    assert any(h.get("phase") == "polish" for h in pf.history)
     assert all(b.get("block") != "full" for h in pf.history if h.get("phase") == "polish"
                for b in h["blocks"].get("joint", {}).get("attempts", []))
     assert uavcvx.solve(sc, "nonconvex", "pf", max_iter=1, full_polish=True).options["full_polish"] is True
-    monkeypatch.setattr(nonconvex, "FULL_MAX_LINKS", 10)  # above the size: off by default
-    sol = uavcvx.solve(sc, "nonconvex", max_iter=1)
-    assert sol.options["full_polish"] is False
-    assert not any(h.get("phase") == "polish" for h in sol.history)
     with pytest.raises(OptionsError, match="full_polish"):
         uavcvx.solve(sc, "nonconvex", full_polish="yes")
     blk = nonconvex.NonconvexFullBlock(sc, "min")

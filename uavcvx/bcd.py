@@ -736,7 +736,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         slot's rate contribution, mapped over the slots ("ad", the default,
         :mod:`uavcvx.blocks.ipopt_derivatives`), CasADi's automatic differentiation of the
         whole NLP expression ("ad-whole": the same derivatives to round-off, 8-26 times slower
-        to build, and far slower for pf, whose Hessian is dense), or the package's analytic
+        to build), or the package's analytic
         ones as CasADi callbacks ("analytic", :mod:`uavcvx.blocks.ipopt_analytic`; the same
         steps in the trajectory and power blocks, the joint block's Hessian without the
         position-power cross terms; 1.1-2 times slower per IPOPT iteration). See
@@ -748,10 +748,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         each followed by the schedule LP). BCD stops where each block is optimal with the
         others fixed, which for the max-min objective need not be a stationary point of the
         whole problem. Default (None): on when the NLP solver is IPOPT and M K N is at most
-        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`; for ``pf`` at most
-        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS_LOG` (500): the sum of log rates makes
-        the NLP's Hessian dense over each user's variables, and above that the full polish
-        took 5.4-42 times the time of the run without it for at most +0.34 % (README, "The full polish"). With hybrid it replaces the joint
+        :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS`. With hybrid it replaces the joint
         trajectory-power polish. IPOPT's settings for it: ``[ipopt_full]`` over ``[ipopt]``
         (a higher iteration cap). A round whose full step is rejected takes the joint
         trajectory-power step instead, on the full NLP's compiled model with the schedule held
@@ -981,7 +978,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if why is not None:
             driver.stopped = driver.history[-1]["stopped"] = why
     q, p, a, history = driver.state["q"], driver.state["p"], driver.state["a"], driver.history
-    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver, objective)
+    full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     options["full_polish"] = full
     options["bcd_tol"] = bcd_tol
     driver.tol = tol  # the polish's own rule
@@ -1099,18 +1096,15 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
     return trajectory_bound, coarsen, by_size
 
 
-def _full_polish_applies(scenario, full_polish, nlp_solver, objective="min"):
+def _full_polish_applies(scenario, full_polish, nlp_solver):
     """Whether the full polish runs (``solve``'s ``full_polish``; None: the default rule: IPOPT,
-    and at most :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS` links, or for the log kind (pf),
-    whose objective curvature makes the NLP's Hessian dense over each user's variables, at most
-    :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS_LOG`)."""
+    and at most :data:`~uavcvx.blocks.nonconvex.FULL_MAX_LINKS` links)."""
     if full_polish is not None:
         return bool(full_polish)
     from .blocks.ipopt import casadi_available
-    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS, FULL_MAX_LINKS_LOG
+    from .blocks.nonconvex import DEFAULT_NLP_SOLVER, FULL_MAX_LINKS
 
-    cap = FULL_MAX_LINKS_LOG if scenario.objective(objective).kind == "log" else FULL_MAX_LINKS
-    return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and scenario.n_links <= cap
+    return (nlp_solver or DEFAULT_NLP_SOLVER) == "ipopt" and casadi_available() and scenario.n_links <= FULL_MAX_LINKS
 
 
 def _check_positive_int(name, value, allow_none=False):

@@ -54,7 +54,7 @@ def _parser():
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),
                    help="nonconvex, hybrid: end with one IPOPT NLP over schedule, trajectory and power "
-                        "(auto: with IPOPT, up to M K N = 20000 links, for pf 500)")
+                        "(auto: with IPOPT, up to M K N = 20000 links)")
     s.add_argument("--ipopt-derivatives", default=None, choices=DERIVATIVES,
                    help="IPOPT's rate derivatives: ad (CasADi's automatic differentiation of one slot, "
                         "mapped over the slots; default), ad-whole (of the whole NLP expression: slower "

@@ -7,20 +7,25 @@ that CasADi's automatic differentiation gives IPOPT exact sparse first and secon
 including the trajectory-power cross terms of the joint block. By default
 (``derivatives="ad"``) CasADi differentiates one slot's rate contribution and maps it over the
 slots (:mod:`uavcvx.blocks.ipopt_derivatives`); ``"ad-whole"`` differentiates the whole NLP
-expression (the same derivatives to round-off; the reference form, 8-26 times slower to build,
-far slower for pf); ``"analytic"`` takes the package's own (:mod:`uavcvx.blocks.ipopt_analytic`).
+expression (the same derivatives to round-off; the reference form, 8-26 times slower to
+build); ``"analytic"`` takes the package's own (:mod:`uavcvx.blocks.ipopt_analytic`).
 
 The channel gain is the scenario's own :meth:`uavcvx.channels.Channel.gain`, evaluated on CasADi
 symbols (its NumPy calls dispatch to CasADi), so no formula is written twice.
 
 Variables (scaled as trust-constr's, ``z = x / d``): positions in units of the largest step per
 slot, altitudes in units of the largest climb per slot, powers in units of P_max, and the
-epigraph variable in rate units. The constraints ``g(z)``, in this order:
+epigraph variable in rate units; for the log kind (pf), after them, K lifted rate variables
+``v_k`` [bps/Hz] with the objective ``-sum_k log v_k``
+(:func:`~uavcvx.blocks.ipopt_derivatives.n_lifted`: the same optimum, and a Hessian with the
+rates' sparsity instead of the dense curvature of ``sum_k log R_k``). The constraints ``g(z)``,
+in this order:
 
 ========================  =========================  ================================
 rows                      constraint                 bounds (scaled)
 ========================  =========================  ================================
 K (epigraph kinds)        ``f (R_k - c_k eta)``       ``[0, inf)``
+K (log kind)              ``R_k - v_k``               ``[0, inf)``
 M (N - 1) (trajectory)    ``||q[n+1] - q[n]||^2 / s`` ``(-inf, S^2 / s]``
 dim M                     ``q[1] - q[N]``             ``0``
 M (N - 1) (3-D)           ``(h[n+1] - h[n]) / c``     ``[-climb / c, climb / c]``
@@ -32,8 +37,8 @@ K N (same, M > 1)         ``sum_m a_mkn``             ``(-inf, 1]``
 The schedule is a variable only in the full block (:class:`~uavcvx.blocks.nonconvex.NonconvexFullBlock`,
 automatic derivatives only), in ``[0, 1]`` (variable bounds), after the positions and powers.
 
-The altitude range, the power range ``[0, P_max]`` and the trust region (a box of ``radius``
-about the start, in the scaled variables) are variable bounds.
+The altitude range, the power range ``[0, P_max]``, the trust region (a box of ``radius``
+about the start, in the scaled variables) and ``v_k >= LIFT_FLOOR`` are variable bounds.
 
 Otherwise the model depends on the schedule only through parameters, so one compiled solver serves every
 BCD iteration of a run (:class:`IpoptModel` is cached on the block).
@@ -53,7 +58,7 @@ from ..profiles import profile
 from .nonconvex import NLP_MARGIN, SLACK_UNIT, stop_reason
 from ..status import IPOPT_STATUS, map_status
 from ..units import LENGTH_SCALE
-from .ipopt_derivatives import link_gains_sx, link_rates_sx
+from .ipopt_derivatives import LIFT_FLOOR, link_gains_sx, link_rates_sx, n_lifted
 
 __all__ = ["IpoptModel", "casadi_available", "model_rates", "CONSTRAINT_UNIT", "DERIVATIVES",
            "check_derivatives"]
@@ -195,7 +200,9 @@ def _rates_sx(prob, x, par, sizes, gain_par=False):
 def _objective(prob, rates, x, par):
     """The objective (to minimise) and the rate constraints of ``prob`` in terms of the rate
     expression ``rates`` (K, 1): ``(f, [g], [lbg], [ubg])``; the epigraph kinds take
-    ``f = -eta`` and ``F (R_k - c_k eta) >= 0`` with ``F = par[-1]``."""
+    ``f = -eta`` and ``F (R_k - c_k eta) >= 0`` with ``F = par[-1]``; the log kind
+    ``f = -sum_k log v_k`` and ``R_k - v_k >= 0`` over its lifted variables ``v = x[size:]``
+    (:func:`~uavcvx.blocks.ipopt_derivatives.n_lifted`)."""
     import casadi as ca
 
     obj = prob.objective
@@ -203,8 +210,9 @@ def _objective(prob, rates, x, par):
     if prob.epi:
         eta = x[prob.size - 1]
         return -eta, [par[-1] * (rates - ca.DM(obj.scales(k)) * eta)], [np.zeros(k)], [np.full(k, np.inf)]
-    if obj.kind == "log":
-        return -ca.sum1(ca.log(rates)), [], [], []
+    if n_lifted(prob):
+        v = x[prob.size:]
+        return -ca.sum1(ca.log(v)), [rates - v], [np.zeros(k)], [np.full(k, np.inf)]
     return -ca.dot(ca.DM(obj.scales(k)), rates), [], [], []
 
 
@@ -308,8 +316,13 @@ class IpoptModel:
             raise ValueError("IpoptModel: the schedule as a variable needs automatic derivatives")
         self.structure = (prob.use_q, prob.use_p, prob.epi, dim, prob.use_a)
         self.derivatives = derivatives
-        d = prob.variable_scale()
-        z = ca.SX.sym("z", prob.size)
+        #: the lifted rate variables ``v_k <= R_k`` of the log kind (K of them, after the
+        #: problem's; :func:`~uavcvx.blocks.ipopt_derivatives.n_lifted`), in bps/Hz
+        self.n_lift = n_lifted(prob)
+        #: the model's variables: the problem's ``prob.size``, then the lifted ones
+        self.nx = prob.size + self.n_lift
+        d = np.r_[prob.variable_scale(), np.ones(self.n_lift)]
+        z = ca.SX.sym("z", self.nx)
         x = z * ca.DM(d)
         # parameters: schedule (M*K*N), fixed positions (M*N*dim), fixed powers (M*N), rate scale;
         # with automatic derivatives and the trajectory fixed, the links' gains (M*K*N) in place
@@ -355,7 +368,7 @@ class IpoptModel:
         opts = dict(profile("ipopt"))
         opts.update(options or {})
         self.options = opts
-        self._stop = _stop_check_class()(prob.size, self.n_g)
+        self._stop = _stop_check_class()(self.nx, self.n_g)
         self.solver = ca.nlpsol("uavcvx_block", "ipopt", nlp,
                                 {"ipopt": {**_QUIET, **opts}, "print_time": False, "error_on_fail": False,
                                  "iteration_callback": self._stop, **extra})
@@ -368,10 +381,23 @@ class IpoptModel:
         return np.concatenate([prob.a.ravel(), fixed, prob.p0.ravel(),
                                [prob.rate_scale * SLACK_UNIT / CONSTRAINT_UNIT if prob.epi else 1.0]])
 
+    def scaled(self, prob, x):
+        """The model's scaled variables ``z`` (``nx``) at the problem's unscaled point ``x``
+        (``prob.size``): ``x / d``, then the lifted rate variables just below the rates at
+        ``x`` (as the epigraph variable starts), at least
+        :data:`~uavcvx.blocks.ipopt_derivatives.LIFT_FLOOR`."""
+        x = np.asarray(x, dtype=float)
+        if self.n_lift:
+            x = np.r_[x, np.maximum(prob.rates(x) * (1.0 - SLACK_UNIT), LIFT_FLOOR)]
+        return x / self.d
+
     def bounds(self, prob, z0, radius):
-        """Variable bounds (scaled): the altitude range, the power range, the trust-region box."""
-        lo = np.full(prob.size, -np.inf)
-        hi = np.full(prob.size, np.inf)
+        """Variable bounds (scaled, the model's ``nx``): the altitude range, the power range,
+        the trust-region box, and :data:`~uavcvx.blocks.ipopt_derivatives.LIFT_FLOOR` under the
+        lifted rate variables."""
+        lo = np.full(self.nx, -np.inf)
+        hi = np.full(self.nx, np.inf)
+        lo[prob.size:] = LIFT_FLOOR
         iu = prob.iu
         if prob.use_q and prob.dim == 3:
             span = iu.h_max - iu.h_min
@@ -409,7 +435,7 @@ class IpoptModel:
         x0 = prob.pack()
         if prob.epi:
             x0[-1] = prob.eta0
-        z0 = x0 / self.d
+        z0 = self.scaled(prob, x0)
         lo, hi, z0 = self.bounds(prob, z0, radius)
         lbg, ubg = self.lbg, self.ubg
         if fix_schedule:
@@ -430,13 +456,14 @@ class IpoptModel:
         if raw == "User_Requested_Stop" and self._stop.why is not None:
             status = self._stop.why
         info = {"raw_status": raw, "status": status,
-                "nit": int(st.get("iter_count", -1)), "x": self.d * z,
+                "nit": int(st.get("iter_count", -1)), "x": (self.d * z)[:prob.size],
                 "lam_g": np.asarray(res["lam_g"]).ravel(), "lam_x": np.asarray(res["lam_x"]).ravel(),
                 "z": z, "lbx": lo, "ubx": hi}
         return info
 
 
 def model_rates(model, prob, x):
-    """``R_k`` [bps/Hz] of ``prob`` at unscaled ``x`` through the CasADi expression, shape (K,)."""
-    return np.asarray(model.rates_fn(x / model.d, model.parameters(prob))).ravel()
+    """``R_k`` [bps/Hz] of ``prob`` at unscaled ``x`` (``prob.size``) through the CasADi
+    expression, shape (K,)."""
+    return np.asarray(model.rates_fn(model.scaled(prob, x), model.parameters(prob))).ravel()
 

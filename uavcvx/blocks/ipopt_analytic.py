@@ -179,7 +179,7 @@ def analytic_nlp(prob, d, sizes, z_sx, par_sx, geo):
 
     callback = _callback_class()
     ev = _RateEvaluator(prob, d, sizes)
-    nz, npar = prob.size, int(par_sx.shape[0])
+    nz, npar = int(z_sx.shape[0]), int(par_sx.shape[0])  # with any lifted rate variables
     k, v = prob.sc.n_users, prob.nq + prob.np_
     vec = ca.Sparsity.dense
     full = callback("uavcvx_rates_full_jac", [vec(nz), vec(npar), vec(k)],
@@ -192,7 +192,7 @@ def analytic_nlp(prob, d, sizes, z_sx, par_sx, geo):
     rates = r_cb(z, par)
     jac = ca.horzcat(j_cb(z, par), ca.MX(k, nz - v)) if nz > v else j_cb(z, par)
 
-    def hess(w):  # (V, V) -> (nz, nz): the epigraph variable enters nothing nonlinearly
+    def hess(w):  # (V, V) -> (nz, nz): the epigraph or lifted variables enter no rate
         h = h_cb(z, par, w)
         return ca.diagcat(h, ca.MX(nz - v, nz - v)) if nz > v else h
 

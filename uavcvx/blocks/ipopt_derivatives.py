@@ -23,7 +23,8 @@ Shapes (scaled variables ``z = x / d``, nz of them; ``V_s`` a slot's variables):
 
 * the slot's contribution ``c_n``: (K,); its Jacobian (K, V_s), dense; its weighted Hessian
   (V_s, V_s), upper triangle of its exact pattern (CasADi's);
-* the rate Jacobian ``dR/dz``: (K, nz), dense over the rate variables, zero in the epigraph column;
+* the rate Jacobian ``dR/dz``: (K, nz), dense over the rate variables, zero in the epigraph
+  column and the lifted rate variables' (:func:`n_lifted`);
 * the rate Hessian: (nz, nz), upper triangle, slot-block-diagonal (a slot's variables are
   contiguous in no ordering, but their global indices increase with the local ones, so each
   slot's upper triangle stays upper).
@@ -35,7 +36,24 @@ import scipy.sparse as sp
 
 from ..units import LENGTH_SCALE
 
-__all__ = ["slot_nlp", "assemble_nlp", "link_gains_sx", "link_rates_sx"]
+__all__ = ["slot_nlp", "assemble_nlp", "link_gains_sx", "link_rates_sx", "n_lifted", "LIFT_FLOOR"]
+
+#: Lower bound [bps/Hz] of the lifted rate variables ``v_k`` (:func:`n_lifted`), which keeps
+#: ``log v_k`` defined at every point IPOPT evaluates.
+LIFT_FLOOR = 1e-9
+
+
+def n_lifted(prob):
+    """How many lifted rate variables the IPOPT form of ``prob`` appends to its variables: K
+    for the log kind (pf), none otherwise.
+
+    ``sum_k log R_k`` has the curvature term ``-grad R_k grad R_k^T / R_k^2`` in its Hessian,
+    dense over all of user k's variables (every slot's positions, powers and schedule), so
+    IPOPT would factorise K dense blocks. Posed with ``v_k <= R_k`` and the objective
+    ``sum_k log v_k`` (the same optimum: each ``v_k`` rises to its ``R_k``), the Hessian of the
+    Lagrangian is the rates' own slot-sparse one plus the diagonal ``1 / v_k^2``.
+    """
+    return prob.sc.n_users if prob.objective.kind == "log" and not prob.epi else 0
 
 
 def link_gains_sx(prob, xs, ys, h, kk):
@@ -131,7 +149,7 @@ def slot_nlp(prob, d, sizes, z_sx, par_sx, geo, gain_par):
     import casadi as ca
 
     n = prob.sc.n_slots
-    nz, npar = prob.size, int(par_sx.shape[0])
+    nz, npar = int(z_sx.shape[0]), int(par_sx.shape[0])  # with the lifted variables
     pieces = _pieces(prob, d, sizes, gain_par)
     value, jac_fn, hess_fn = _slot_functions(prob, pieces, gain_par)
     z, par = ca.MX.sym("z", nz), ca.MX.sym("par", npar)
@@ -162,7 +180,8 @@ def slot_nlp(prob, d, sizes, z_sx, par_sx, geo, gain_par):
 def assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess):
     """IPOPT's problem and derivative functions from the rates.
 
-    ``z``, ``par``: the MX symbols of the scaled variables and the parameters; ``rates`` (K, 1),
+    ``z``, ``par``: the MX symbols of the scaled variables (the problem's, then the
+    :func:`n_lifted` rate variables) and the parameters; ``rates`` (K, 1),
     ``jac`` (K, nz) MX expressions in them; ``hess(w)`` the upper triangle of the Hessian of
     ``w . R`` in z, (nz, nz), for an MX weight ``w`` (K, 1). ``geo``: the other rows as SX
     expressions in ``z_sx``, ``par_sx``.
@@ -173,7 +192,8 @@ def assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess):
     """
     import casadi as ca
 
-    k, nz, npar = prob.sc.n_users, prob.size, int(par.shape[0])
+    k, nz, npar = prob.sc.n_users, int(z.shape[0]), int(par.shape[0])
+    lift = n_lifted(prob)
     geo_g = ca.vertcat(*geo) if geo else ca.SX(0, 1)
     lam_geo = ca.SX.sym("lam_geo", int(geo_g.shape[0]))
     geo_fn = ca.Function("geo", [z_sx, par_sx], [geo_g])
@@ -181,7 +201,7 @@ def assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess):
     geo_hess = ca.Function("geo_hess", [z_sx, par_sx, lam_geo],
                            [ca.triu(ca.hessian(ca.dot(lam_geo, geo_g), z_sx)[0])])
     lam_f = ca.MX.sym("lam_f")
-    n_rate = k if prob.epi else 0
+    n_rate = k if prob.epi or lift else 0
     lam_g = ca.MX.sym("lam_g", n_rate + int(geo_g.shape[0]))
     obj = prob.objective
     c = ca.DM(obj.scales(k))
@@ -195,12 +215,15 @@ def assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess):
         j_rate = [f_rate * (jac - ca.mtimes(c, last))]
         h_obj = f_rate * hess(lam_g[:k])
         lbg, ubg = [np.zeros(k)], [np.full(k, np.inf)]
-    elif obj.kind == "log":
-        f = -ca.sum1(ca.log(rates))
-        grad = -ca.mtimes(jac.T, 1.0 / rates)
-        curv = ca.triu(ca.mtimes(jac.T, ca.mtimes(ca.diag(1.0 / rates**2), jac)))
-        h_obj = -lam_f * (hess(1.0 / rates) - curv)
-        g_rate, j_rate = [], []
+    elif lift:  # v_k <= R_k (k rows), objective -sum_k log v_k
+        v, n0 = z[nz - k:], nz - k
+        f = -ca.sum1(ca.log(v))
+        grad = ca.vertcat(ca.MX(n0, 1), -1.0 / v)
+        pick_v = ca.DM(sp.csr_matrix((np.ones(k), (np.arange(k), n0 + np.arange(k))), shape=(k, nz)))
+        g_rate = [rates - v]
+        j_rate = [jac - pick_v]
+        h_obj = hess(lam_g[:k]) + lam_f * ca.diagcat(ca.MX(n0, n0), ca.diag(1.0 / v**2))
+        lbg, ubg = [np.zeros(k)], [np.full(k, np.inf)]
     else:
         f = -ca.dot(c, rates)
         grad = -ca.mtimes(jac.T, c)
@@ -210,7 +233,8 @@ def assemble_nlp(prob, z_sx, par_sx, geo, z, par, rates, jac, hess):
     jg = ca.vertcat(*(j_rate + [geo_jac(z, par)]))
     hess_l = h_obj + geo_hess(z, par, lam_g[n_rate:])
     options = {
-        "grad_f": ca.Function("grad_f", [z, par], [f, grad]),
+        # dense: CasADi's IPOPT interface reads the gradient's nonzeros as its full vector
+        "grad_f": ca.Function("grad_f", [z, par], [f, ca.densify(grad)]),
         "jac_g": ca.Function("jac_g", [z, par], [g, jg]),
         "hess_lag": ca.Function("hess_lag", [z, par, lam_f, lam_g], [hess_l]),
         "calc_lam_p": False,  # would differentiate the derivative functions in the parameters

@@ -35,7 +35,7 @@ from ..quiet import quiet_warnings
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
-           "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "FULL_MAX_LINKS_LOG", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
+           "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
 
 #: Relative margin inside the speed and collision limits for the NLP (its constraints are met
 #: only to the solver's tolerance).
@@ -561,10 +561,6 @@ class NonconvexJointBlock(_NonconvexBlock):
 #: (``solve(full_polish=None)``); above it the NLP's schedule variables make the polish heavier
 #: than the run it polishes.
 FULL_MAX_LINKS = 20_000
-#: The same for the log kind (pf): its objective's curvature makes the NLP's Hessian dense over
-#: each user's variables, and above this size the full polish took 5.4-42 times the run
-#: without it (7.9-225 s) for at most +0.34 % (README, "The full polish").
-FULL_MAX_LINKS_LOG = 500
 
 
 class NonconvexFullBlock(_NonconvexBlock):
