@@ -4,11 +4,12 @@ package, or with several sets of options, alternating, each run in a fresh inter
     python -m solvers.bench_default_solve --other PATH [--repeats 3]
     python -m solvers.bench_default_solve --options '{}' '{"coarsen": 4}' [--repeats 3]
     python -m solvers.bench_default_solve --other PATH --random 5x20x200 --layouts 1,2,3 [--out CSV]
+    python -m solvers.bench_default_solve --other PATH --options '{"method": "hybrid"}' ...
 
 ``PATH`` is another checkout of the repository (for example ``git worktree add /tmp/old
 <commit>``); this checkout is the one the command runs from. ``--options`` instead runs this
 checkout once per JSON object of keyword arguments of :func:`uavcvx.solve` (``{}``: the
-default). The runs take turns, ``--repeats`` times, so they share the machine's load. Printed
+default); with both, every checkout runs every set of options. The runs take turns, ``--repeats`` times, so they share the machine's load. Printed
 per checkout or options: the median wall time of ``uavcvx.solve(default_scenario(), **options)``
 (imports excluded), every run's time, the objective and the returned run's iterations.
 
@@ -111,7 +112,7 @@ def run(paths, repeats, options=("{}",)):
         for p, o in cases:
             res[(p, o)].append(_one(p, o))
     for (p, o), v in res.items():
-        label = str(p) if len(options) == 1 else o
+        label = str(p) if len(options) == 1 else (o if len(paths) == 1 else f"{p} {o}")
         print(f"{label:40s} median {statistics.median(x[0] for x in v):6.2f} s  runs "
               f"{[round(x[0], 2) for x in v]}  objective {v[0][1]:.4f}  iterations {v[0][2]}")
     return res
@@ -135,8 +136,8 @@ def main(argv=None):
         with a.out.open() as fh:
             report_random(list(csv.DictReader(fh)))
         return
-    if (a.other is None) == (a.options is None):
-        ap.error("give either --other PATH or --options JSON [JSON ...]")
+    if a.other is None and a.options is None:
+        ap.error("give --other PATH, --options JSON [JSON ...], or both")
     for o in a.options or ():
         try:
             ok = isinstance(json.loads(o), dict)
@@ -147,17 +148,15 @@ def main(argv=None):
     here = Path(__file__).resolve().parent.parent
     if a.random is not None:
         m, k, period = a.random.split("x")
-        paths = [here] if a.options is not None else [a.other.resolve(), here]
+        paths = [here] if a.other is None else [a.other.resolve(), here]
         rows = run_random(paths, a.options or ["{}"], (int(m), int(k), float(period)),
                           [int(v) for v in a.layouts.split(",")], a.out)
         if a.out is not None:
             with a.out.open() as fh:
                 rows = list(csv.DictReader(fh))
         report_random(rows)
-    elif a.options is not None:
-        run([here], a.repeats, a.options)
     else:
-        run([a.other.resolve(), here], a.repeats)
+        run([here] if a.other is None else [a.other.resolve(), here], a.repeats, a.options or ("{}",))
 
 
 if __name__ == "__main__":
