@@ -350,3 +350,44 @@ def test_the_fallback_backend_is_for_failures_not_for_a_block_at_its_optimum(mon
     else:
         assert all(b == [mine] * 3 + [other] for b in backends), backends
         assert not any("fallback_skipped" in r for r in recs) and other in calls
+
+
+def test_scs_at_its_own_time_limit_goes_straight_to_the_fallback(monkeypatch):
+    """SCS that stops at its own ``time_limit_secs`` reports it (``own_time_limit``), and the
+    trajectory block's retry ladder then skips its smaller regions (no smaller a program: each
+    would stop at the same limit) for the fallback backend, Clarabel; the solve stays safe."""
+    from uavcvx.blocks import SCATrajectoryBlock
+    from uavcvx.blocks.base import BlockResult
+    from uavcvx.status import Status
+
+    real = SCATrajectoryBlock.solve
+
+    def capped(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
+        if backend != "scs":
+            return real(self, trajectory, power, schedule, radius, backend, options)
+        # SCS's point at its time limit: feasible but lower than the expansion point
+        worse = trajectory + np.where(np.arange(trajectory.shape[1]) % 2, 1.0, -1.0)[None, :, None]
+        return worse, BlockResult("trajectory", "scs", Status.INACCURATE, True, objective=0.0,
+                                  extras={"raw_status": "optimal_inaccurate", "own_time_limit": True})
+
+    monkeypatch.setattr(SCATrajectoryBlock, "solve", capped)
+    sc = _scenario()
+    sol = uavcvx.solve(sc, "sca", init="circle", backend="scs", max_iter=2, joint_step=False)
+    assert uavcvx.check(sc, sol).ok and sol.objective >= sol.initial_objective
+    recs = [h["blocks"]["trajectory"] for h in sol.history[1:]]
+    assert recs
+    for r in recs:
+        assert [a["backend"] for a in r["attempts"]] == ["scs", "clarabel"], r["attempts"]
+        assert r["own_time_limit"] is True
+
+
+def test_scs_reports_its_own_time_limit():
+    """The gateway reads SCS's own status text: a solve cut by ``time_limit_secs`` says so."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(400, 600))
+    x = cp.Variable(600)
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(a @ x - 1) + cp.norm1(x)))
+    att = gateway.solve_cvxpy(prob, "scs", time_limit_secs=1e-3, eps_abs=1e-12, eps_rel=1e-12)
+    assert att.own_time_limit is True and att.extras()["own_time_limit"] is True
+    ok = gateway.solve_cvxpy(cp.Problem(cp.Minimize(cp.sum_squares(x[:3] - 1))), "scs")
+    assert ok.own_time_limit is False and "own_time_limit" not in ok.extras()

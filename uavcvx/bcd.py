@@ -164,7 +164,8 @@ class BCDDriver:
         block = self.tblock if kind == "trajectory" else self.pblock
         radius = self.radius_q if kind == "trajectory" else self.radius_p
         # the fixed retry order: the region as it is, a quarter of it, a sixteenth with the
-        # backend's relaxed tolerances, then the alternative backend; then keep the previous
+        # backend's relaxed tolerances, then the alternative backend (straight to it once the own
+        # backend stops at its own time limit, `_own_time_limit`); then keep the previous
         retries = getattr(block, "shrink_retries", 2)
         backend = getattr(block, "own_backend", None) or self.backend
         ladder = [(block, backend, radius, None)]
@@ -189,9 +190,12 @@ class BCDDriver:
         # joint step found no gain
         same_program = (isinstance(block, CONVEX_BLOCKS) and isinstance(ladder[-1][0], CONVEX_BLOCKS)
                         and ladder[-1][0].block == block.block and ladder[0][1] == "clarabel")
+        capped = False  # the own backend stopped at its own time limit: skip to the fallback
         for i, (blk, backend, rad, options) in enumerate(ladder):
             if interrupt.requested():
                 break
+            if capped and blk is block:
+                continue
             if blk is not block and only_lower and same_program:
                 # the own backend works (feasible points at every radius) and found no gain: the
                 # other backend, on the same convex program, is for its failures, not for a
@@ -219,6 +223,11 @@ class BCDDriver:
             if options:
                 entry["options"] = dict(options)
             record["attempts"].append(entry)
+            if blk is block and _own_time_limit(res) and self.remaining() is None:
+                # a smaller region is no smaller a program: the next rungs would stop at the
+                # same limit (SCS: 30 s a call), so the fallback backend comes next
+                capped = record["own_time_limit"] = True
+            has_next = any(e[0] is not block for e in ladder[i + 1:]) if capped else i + 1 < len(ladder)
             if value is None:
                 only_lower = False
                 if res.status is Status.ERROR and blk is block:
@@ -232,7 +241,7 @@ class BCDDriver:
                 out_of_time = res.status is Status.TIME_LIMIT and self.remaining() is not None
                 action = ("kept previous (interrupted)" if interrupt.requested()
                           else "kept previous (time limit)" if out_of_time
-                          else "retry" if i + 1 < len(ladder) else "kept previous")
+                          else "retry" if has_next else "kept previous")
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                "error": res.extras.get("error", ""), "action": action})
                 if out_of_time:
@@ -270,7 +279,7 @@ class BCDDriver:
             only_lower = only_lower and rep.ok and np.isfinite(new)
             if res.status is not Status.OPTIMAL or not rep.ok:
                 faults.append({"block": kind, "backend": res.backend, "status": res.status,
-                               "error": reason, "action": "retry" if i + 1 < len(ladder) else "kept previous"})
+                               "error": reason, "action": "retry" if has_next else "kept previous"})
             entry["rejected"] = reason
         # every attempt failed or was worse: keep the previous value, shrink the region
         if not retry:
@@ -1094,6 +1103,12 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
             coarsen = SCALE_COARSEN
             by_size.append("coarsen")
     return trajectory_bound, coarsen, by_size
+
+
+def _own_time_limit(res):
+    """Whether a block's solver stopped at its own time limit (a profile's, not the solve's):
+    Clarabel's "MaxTime", or SCS's "reached time_limit_secs" (its point may still be usable)."""
+    return res.extras.get("raw_status") == "MaxTime" or bool(res.extras.get("own_time_limit"))
 
 
 def _full_polish_applies(scenario, full_polish, nlp_solver):

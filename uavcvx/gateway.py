@@ -49,9 +49,20 @@ class Attempt:
     iterations: int = -1
     raw_status: str = ""
     error: str = ""
+    #: the solver stopped at its own time limit (SCS's ``time_limit_secs``), whatever the status
+    own_time_limit: bool = False
 
     def to_dict(self):
         return asdict(self)
+
+    def extras(self):
+        """The block record's ``extras`` of a solve through CVXPY: raw status, error, wall time,
+        and ``own_time_limit`` when it is set."""
+        out = {"raw_status": self.raw_status, "error": self.error, "wall_time": self.wall_time,
+               "direct": False}
+        if self.own_time_limit:
+            out["own_time_limit"] = True
+        return out
 
 
 @contextmanager
@@ -90,13 +101,15 @@ SCS_SIGINT = -5
 
 def _solve_scs(problem, opts):
     """``problem.solve(solver="SCS")`` in its three documented steps, so that SCS's own report of
-    the user's Ctrl-C (which CVXPY turns into a generic solver error) is seen as an interrupt."""
+    the user's Ctrl-C (which CVXPY turns into a generic solver error) is seen as an interrupt.
+    Returns SCS's own status text (e.g. "solved (inaccurate - reached time_limit_secs)")."""
     data, chain, inverse = problem.get_problem_data("SCS")
     raw = chain.solve_via_data(problem, data, False, False, opts)
     info = raw.get("info", {}) if isinstance(raw, dict) else {}
     if info.get("status_val") == SCS_SIGINT:
         raise _Interrupted
     problem.unpack_results(raw, chain, inverse)
+    return str(info.get("status", ""))
 
 
 def silence_highs_banner():
@@ -122,13 +135,14 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     name = CVXPY_NAMES[backend]
     t0 = time.perf_counter()
     err = ""
+    own_text = ""
     try:
         if backend == "highs":
             silence_highs_banner()
         # inaccuracy is reported through the status
         with quiet_warnings(), (HIGHS_LOCK if backend == "highs" else nullcontext()):
             if backend == "scs":
-                _solve_scs(problem, opts)
+                own_text = _solve_scs(problem, opts)
             else:
                 problem.solve(solver=name, **opts)
         raw = str(problem.status)
@@ -151,7 +165,8 @@ def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     st = getattr(stats, "solve_time", None) if stats is not None else None
     solve_time = float(st) if st is not None and np.isfinite(st) and st <= wall else wall
     iters = getattr(stats, "num_iters", None) if stats is not None else None
-    return Attempt(backend, status, found, solve_time, wall, int(iters) if iters else -1, raw, err)
+    return Attempt(backend, status, found, solve_time, wall, int(iters) if iters else -1, raw, err,
+                   own_time_limit="time_limit" in own_text)
 
 
 def call_backend(backend, fn):

@@ -184,8 +184,7 @@ class SCAPowerBlock:
         problem = cp.Problem(obj, cons + extra)
         build = time.perf_counter() - t0
         att = solve_cvxpy(problem, backend, **(less_time_spent(options, t0) or {}))
-        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
-                  "direct": False}
+        extras = att.extras()
         if direct_status is not None:
             extras["direct_status"] = direct_status
         if not att.found:

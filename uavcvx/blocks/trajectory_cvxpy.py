@@ -94,8 +94,7 @@ class CvxpyAssembler:
         problem, coords = formulate(data)
         build = time.perf_counter() - tb
         att = solve_cvxpy(problem, backend, **(less_time_spent(options, started if started is not None else tb) or {}))
-        extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time,
-                  "direct": False}
+        extras = att.extras()
         if not att.found:
             return None, att, extras, build
         extras["model_value"] = float(problem.value)
