@@ -223,9 +223,10 @@ class BCDDriver:
             if options:
                 entry["options"] = dict(options)
             record["attempts"].append(entry)
-            if blk is block and _own_time_limit(res) and self.remaining() is None:
+            if blk is block and _own_time_limit(res):
                 # a smaller region is no smaller a program: the next rungs would stop at the
-                # same limit (SCS: 30 s a call), so the fallback backend comes next
+                # same limit (SCS: 30 s a call), so the fallback backend comes next (if the
+                # solve's own time is what ran out, nothing more runs: see the check above)
                 capped = record["own_time_limit"] = True
             has_next = any(e[0] is not block for e in ladder[i + 1:]) if capped else i + 1 < len(ladder)
             if value is None:
@@ -745,10 +746,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         slot's rate contribution, mapped over the slots ("ad", the default,
         :mod:`uavcvx.blocks.ipopt_derivatives`), CasADi's automatic differentiation of the
         whole NLP expression ("ad-whole": the same derivatives to round-off, 8-26 times slower
-        to build), or the package's analytic
-        ones as CasADi callbacks ("analytic", :mod:`uavcvx.blocks.ipopt_analytic`; the same
-        steps in the trajectory and power blocks, the joint block's Hessian without the
-        position-power cross terms; 1.1-2 times slower per IPOPT iteration). See
+        to build), or the package's analytic ones as CasADi callbacks ("analytic",
+        :mod:`uavcvx.blocks.ipopt_analytic`; the same steps in the trajectory and power blocks,
+        the joint block's Hessian without the position-power cross terms; 1.1-2 times slower
+        per IPOPT iteration). See
         ``solvers/README.md``.
     full_polish : bool, optional
         nonconvex and hybrid: end with the full polish, one IPOPT NLP over the schedule with
