@@ -749,8 +749,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         to build), or the package's analytic ones as CasADi callbacks ("analytic",
         :mod:`uavcvx.blocks.ipopt_analytic`; the same steps in the trajectory and power blocks,
         the joint block's Hessian without the position-power cross terms; 1.1-2 times slower
-        per IPOPT iteration). See
-        ``solvers/README.md``.
+        per IPOPT iteration). See ``solvers/README.md``.
     full_polish : bool, optional
         nonconvex and hybrid: end with the full polish, one IPOPT NLP over the schedule with
         the trajectory (and the power, with power control) from the BCD's end point

@@ -384,8 +384,8 @@ class IpoptModel:
     def scaled(self, prob, x):
         """The model's scaled variables ``z`` (``nx``) at the problem's unscaled point ``x``
         (``prob.size``): ``x / d``, then the lifted rate variables just below the rates at
-        ``x`` (as the epigraph variable starts), at least
-        :data:`~uavcvx.blocks.ipopt_derivatives.LIFT_FLOOR`."""
+        ``x`` (as the epigraph variable starts; with ``prob``'s own schedule, which is the
+        start's in the full block), at least :data:`~uavcvx.blocks.ipopt_derivatives.LIFT_FLOOR`."""
         x = np.asarray(x, dtype=float)
         if self.n_lift:
             x = np.r_[x, np.maximum(prob.rates(x) * (1.0 - SLACK_UNIT), LIFT_FLOOR)]
