@@ -248,12 +248,15 @@ class BCDDriver:
                 if out_of_time:
                     break
                 continue
-            if getattr(blk, "moves_power", False):  # the joint step: (trajectory, power)
+            a_new = a
+            if getattr(blk, "moves_schedule", False):  # the full step: (trajectory, power, schedule)
+                q_new, p_new, a_new = value
+            elif getattr(blk, "moves_power", False):  # the joint step: (trajectory, power)
                 q_new, p_new = value
             else:
                 q_new, p_new = (value, p) if kind == "trajectory" else (q, value)
-            rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a)
-            new = _true_objective(self.sc, self.objective, q_new, p_new, a)
+            rep = check(self.sc, trajectory=q_new, power=p_new, schedule=a_new)
+            new = _true_objective(self.sc, self.objective, q_new, p_new, a_new)
             if rep.ok and _not_worse(new, cur):
                 predicted = res.objective
                 gain, pred_gain = new - cur, predicted - cur
@@ -265,7 +268,7 @@ class BCDDriver:
                 if res.status is not Status.OPTIMAL:
                     faults.append({"block": kind, "backend": res.backend, "status": res.status,
                                    "error": "", "action": "accepted (objective checked)"})
-                state.update(q=q_new, p=p_new, objective=new)
+                state.update(q=q_new, p=p_new, a=a_new, objective=new)
                 record.update(accepted=True, surrogate=res.objective, radius=rad,
                               accepted_backend=res.backend, fallback_used=blk is not block)
                 return record, True
@@ -585,6 +588,10 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
         tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver, ipopt_derivatives)
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
+    elif joint_step == "full":
+        from .blocks.joint_schedule import SCAFullBlock
+
+        tb = SCAFullBlock(scenario, objective)
     elif joint_step:
         tb = SCAJointBlock(scenario, objective)
     else:
@@ -776,13 +783,16 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         1: off. Default (None): off, or :data:`SCALE_COARSEN` for sca and hybrid from a named
         start from :data:`COARSEN_MIN_LINKS` links M K N on (:func:`scale_defaults`). The
         options a solve took by size are named in ``Solution.options["scale_defaults"]``.
-    joint_step : bool, optional
+    joint_step : bool or "full", optional
         sca and hybrid: the SCA trajectory step moves the power too, in one convex step in
         the trajectory and the log-power (:class:`~uavcvx.blocks.joint.SCAJointBlock`; [23]'s
         power step still follows it in each iteration). Default (None): on wherever it applies
         (:func:`joint_step_excluded`: Clarabel, power control, M > 1, a free-space channel, the
         "exp" trajectory bound, the direct assembly); False gives [23]'s BCD, the trajectory
-        with the power fixed. True where it does not apply raises ``OptionsError``.
+        with the power fixed. "full": the schedule moves in the same step as well
+        (:class:`~uavcvx.blocks.joint_schedule.SCAFullBlock`; every link in the program, so
+        each step costs several times the joint one; the schedule LP still follows). True or
+        "full" where the joint step does not apply raises ``OptionsError``.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -870,12 +880,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
-    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)):
-        raise OptionsError(f"joint_step: expected True, False or None, got {joint_step!r}")
+    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)) and joint_step != "full":
+        raise OptionsError(f"joint_step: expected True, False, \"full\" or None, got {joint_step!r}")
     why_not = joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound)
     if joint_step and why_not:
         raise OptionsError(f"joint_step: the joint trajectory-power step does not apply here ({why_not})")
-    joint_step = why_not is None if joint_step is None else bool(joint_step)
+    joint_step = why_not is None if joint_step is None else joint_step if joint_step == "full" else bool(joint_step)
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps

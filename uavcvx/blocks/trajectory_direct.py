@@ -25,6 +25,7 @@ import scipy.sparse as sp
 from ..gateway import call_backend
 from ..profiles import less_time_spent
 from .cone import ConeProgram, Variables, solve_clarabel
+from ..units import LOG2E
 from .trajectory_model import FEAS_MARGIN, soc_interference
 
 __all__ = ["build", "DirectAssembler", "QUICK_FIRST"]
@@ -59,6 +60,10 @@ def build(V):
             x.add("z", len(zi))
             x.add("t", len(V.terms))
             x.add("u", len(V.terms) * m)
+    S = V.schedule
+    if S is not None:  # the full step (:mod:`.joint_schedule`): per link a schedule, a rate bound, a product bound
+        for name in ("ar", "rl", "wl"):
+            x.add(name, len(S.links))
     V.objective.cone_variables(x, k)
     prog = ConeProgram(x)
     # rate lower bounds R^lb (K rows): c0 - fs s + fx qx + fy qy - wt t
@@ -73,6 +78,11 @@ def build(V):
         lb_const = lb_const + const_e
     elif m > 1 and len(V.terms):
         lb = lb - x.put("t", sp.csr_matrix(V.wt))
+    if S is not None:  # the rates are the links' product bounds: R^lb_k = (1/N) sum wl
+        nl = len(S.links)
+        lk = np.unravel_index(S.links, (m, k, n))[1]
+        lb = x.put("wl", sp.csr_matrix((np.full(nl, 1.0 / n), (lk, np.arange(nl))), shape=(k, nl)))
+        lb_const = np.zeros(k)
     obj_rows, obj_exp, cost = V.objective.cone_rows(x, lb, lb_const)
     # equalities: periodicity
     first = np.arange(m) * n
@@ -117,6 +127,10 @@ def build(V):
     if J is not None:  # the log-power's box: its bounds and trust region
         lin_rows += [x.eye("rho"), -x.eye("rho")]
         lin_const += [-J.lo, J.hi]
+    if S is not None:
+        rows, consts = _schedule_rows(V, x)
+        lin_rows += rows
+        lin_const += consts
     if obj_rows is not None:
         lin_rows.append(obj_rows[0])
         lin_const.append(obj_rows[1])
@@ -155,8 +169,42 @@ def build(V):
                                    (x.eye("u", np.arange(nt) * m + r), 0.0)])
     if obj_exp is not None:
         prog.cones("exp", obj_exp)
+    if S is not None:  # wl <= the product bound of (ar, rl): ||(x, sigma - 1)|| <= sigma + 1
+        c = S.scale
+        big_p = c * S.a_r + S.r_r / c
+        sigma = x.eye("ar", None, 0.5 * big_p * c) + x.eye("rl", None, 0.5 * big_p / c) - x.eye("wl")
+        s0 = -0.25 * big_p**2
+        prog.cones("soc", [(sigma, s0 + 1.0), (x.eye("ar", None, c) - x.eye("rl", None, 1.0 / c), 0.0),
+                           (sigma, s0 - 1.0)])
     prog.c[:] = cost
     return prog
+
+
+def _schedule_rows(V, x):
+    """The full step's linear rows (each ``>= 0``): every link's rate bound ``rl`` below the
+    joint step's bound of its rate, and [23]'s schedule constraints on ``ar``."""
+    S, m, k, n = V.schedule, V.m, V.k, V.n
+    links = S.links
+    nl = len(links)
+    lj, lk, ln = np.unravel_index(links, (m, k, n))
+    # the all-UAV log's tangent, one row per (k, n): -dterm s + 2 dterm (w . q) + grho rho + b0
+    j, kk, nn = np.unravel_index(np.arange(m * k * n), (m, k, n))
+    row, col = kk * n + nn, j * n + nn
+    w = V.users
+    d = S.dterm.ravel()
+    shape = (k * n, m * n)
+    tang = (x.put("s", sp.csr_matrix((-d, (row, col)), shape=shape))
+            + x.put("qx", sp.csr_matrix((2.0 * d * w[kk, 0], (row, col)), shape=shape))
+            + x.put("qy", sp.csr_matrix((2.0 * d * w[kk, 1], (row, col)), shape=shape))
+            + x.put("rho", sp.csr_matrix((S.grho.ravel(), (row, col)), shape=shape)))
+    sel = lk * n + ln
+    # rl <= tangent - log2(1 + interference): the exp bound's t of each link (the terms are the links)
+    link_rows = tang[sel] - x.eye("t", None, LOG2E) - x.eye("rl")
+    per_mn = sp.csr_matrix((np.ones(nl), (lj * n + ln, np.arange(nl))), shape=(m * n, nl))
+    per_kn = sp.csr_matrix((np.ones(nl), (sel, np.arange(nl))), shape=(k * n, nl))
+    rows = [link_rows, x.eye("ar"), -x.eye("ar"), -x.put("ar", per_mn), -x.put("ar", per_kn)]
+    consts = [S.b0[sel], np.zeros(nl), np.ones(nl), np.ones(m * n), np.ones(k * n)]
+    return rows, consts
 
 
 def solve_program(prog, options=None, info=None):
@@ -171,7 +219,7 @@ def solve_program(prog, options=None, info=None):
     if xs is None:
         return None, status, iters
     x = prog.x
-    parts = [x.get(name, xs) for name in ("qx", "qy", "h", "rho") if name in x.offset]
+    parts = [x.get(name, xs) for name in ("qx", "qy", "h", "rho", "ar", "wl") if name in x.offset]
     return np.concatenate(parts), status, iters
 
 

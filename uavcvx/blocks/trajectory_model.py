@@ -105,6 +105,9 @@ class TrajectoryModelData:
         bound : "exp" or "soc" (:data:`BOUNDS`)
     Joint step (:class:`~uavcvx.blocks.joint.SCAJointBlock`; None for the trajectory step)
         joint : :class:`~uavcvx.blocks.joint.JointPowerData`, the log-power variable's data
+    Full step (:class:`~uavcvx.blocks.joint_schedule.SCAFullBlock`; None otherwise)
+        schedule : :class:`~uavcvx.blocks.joint_schedule.ScheduleStepData`, the schedule
+        variable's data (then ``terms`` are every link and the rate bounds are built from it)
     """
 
     m: int
@@ -143,6 +146,7 @@ class TrajectoryModelData:
     max_climb: float = np.nan
     bound: str = "exp"
     joint: object = None
+    schedule: object = None
 
     @property
     def variable(self):
