@@ -2,13 +2,12 @@
 import cvxpy as cp
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 import uavcvx
 from uavcvx import channel
 from uavcvx.blocks.joint_schedule import (SCAFullBlock, full_lower_bound, near_links, product_bound,
                                           product_scale)
-from uavcvx.blocks.trajectory_model import POWER_FLOOR, Layout, model_data
+from uavcvx.blocks.trajectory_model import POWER_FLOOR
 from uavcvx.derivatives import Internal, RateModel
 from uavcvx.init import initial_trajectory
 from uavcvx.units import LENGTH_SCALE, LOG2E

@@ -36,7 +36,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..derivatives import RateModel
 from ..units import LENGTH_SCALE, LOG2E
