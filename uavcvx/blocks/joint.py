@@ -111,6 +111,13 @@ class SCAJointBlock(SCATrajectoryBlock):
         """The log-power trust radius for a trajectory trust radius ``radius`` [m]."""
         return RHO_RADIUS * min(1.0, float(radius) / self.radius0)
 
+    def _run(self, data, backend, options, t0):
+        """Assemble and solve the program of ``data`` directly, timed from ``t0``:
+        ``(x or None, Attempt, extras, build time [s], solve time [s])``."""
+        x, att, extras, t_asm = ASSEMBLERS["direct"].solve(data, backend, options, started=t0)
+        build = time.perf_counter() - t0 - att.wall_time + t_asm
+        return x, att, extras, build, att.solve_time - t_asm
+
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One joint step about ``(trajectory, power)``.
 
@@ -132,9 +139,7 @@ class SCAJointBlock(SCATrajectoryBlock):
         joint = joint_power_data(iu, qr, p, a, self.rho_radius(radius))
         data = model_data(iu, self.layout, self.objective, qr, p, a, float(radius) / LENGTH_SCALE, bound="exp")
         data = dataclasses.replace(data, joint=joint)
-        x, att, extras, t_asm = ASSEMBLERS["direct"].solve(data, backend, options, started=t0)
-        build = time.perf_counter() - t0 - att.wall_time + t_asm
-        solve_time = att.solve_time - t_asm
+        x, att, extras, build, solve_time = self._run(data, backend, options, t0)
         if x is None:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=solve_time, extras=extras)

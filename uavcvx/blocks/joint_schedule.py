@@ -42,7 +42,6 @@ from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult
 from .joint import SCAJointBlock, joint_power_data
 from .scheduling import clean_schedule
-from .trajectory import ASSEMBLERS
 from .trajectory_model import POWER_FLOOR, model_data
 
 __all__ = ["SCAFullBlock", "ScheduleStepData", "schedule_step_data", "near_links", "product_bound",
@@ -227,9 +226,7 @@ class SCAFullBlock(SCAJointBlock):
                           bound="exp")
         sched = schedule_step_data(iu, qr, p, a, data.terms, scale=self.scale)
         data = dataclasses.replace(data, joint=joint, schedule=sched)
-        x, att, extras, t_asm = ASSEMBLERS["direct"].solve(data, backend, options, started=t0)
-        build = time.perf_counter() - t0 - att.wall_time + t_asm
-        solve_time = att.solve_time - t_asm
+        x, att, extras, build, solve_time = self._run(data, backend, options, t0)
         if x is None:
             return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                      solve_time=solve_time, extras=extras)
