@@ -17,7 +17,7 @@ per checkout or options: the median wall time of ``uavcvx.solve(default_scenario
 instead (users in a 2 km square), the checkouts (or options) taking turns per layout, the
 first in turn alternating from one layout to the next; each run is also checked feasible.
 ``--out`` appends every run to a CSV (with the checkouts' commits) as it finishes, and a rerun
-skips the runs already there.
+skips the runs already there (one CSV may hold several sizes; the report is per size).
 """
 from __future__ import annotations
 
@@ -62,9 +62,21 @@ def _one(path, options, case=None):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _size(r):
+    """A row's scenario size ``(M, K, T)``."""
+    return int(r["M"]), int(r["K"]), float(r["T"])
+
+
 def report_random(rows, tie=5e-4):
-    """Per (checkout, options) against the first one, over the layouts both ran: objective and
-    time ratios, median [min, max], and the layouts higher / lower by more than ``tie``."""
+    """Per scenario size, per (checkout, options) against the first one, over the layouts both
+    ran: objective and time ratios, median [min, max], and the layouts higher / lower by more
+    than ``tie``."""
+    for size in dict.fromkeys(_size(r) for r in rows):
+        print(f"M = {size[0]}, K = {size[1]}, T = {size[2]:g} s:")
+        _report_size([r for r in rows if _size(r) == size], tie)
+
+
+def _report_size(rows, tie):
     keys = list(dict.fromkeys((r["checkout"], r["options"]) for r in rows))
     by = {(r["checkout"], r["options"], int(r["layout"])): r for r in rows}
     ref = keys[0]
@@ -87,12 +99,12 @@ def run_random(paths, options, size, layouts, out=None):
     m, k, period = size
     cases = [(p, o) for p in paths for o in options]
     commits = {p: checkout_commit(p) for p in paths}
-    done = done_keys(out, lambda r: (r["checkout"], r["options"], int(r["layout"]))) if out else set()
+    done = done_keys(out, lambda r: (r["checkout"], r["options"], _size(r), int(r["layout"]))) if out else set()
     rows = []
     for i, lay in enumerate(layouts):
         turn = cases[i % len(cases):] + cases[:i % len(cases)]
         for p, o in turn:
-            if (str(p), o, lay) in done:
+            if (str(p), o, (m, k, period), lay) in done:
                 continue
             t, obj, its, ok = _one(p, o, [m, k, period, lay])
             row = {"checkout": str(p), "commit": commits[p], "options": o, "M": m, "K": k, "T": period,
