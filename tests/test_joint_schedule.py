@@ -77,15 +77,19 @@ def test_full_bound_tight_at_the_point_and_below_elsewhere(m, alt, rng):
     assert max(gaps) > 1e-4  # a bound, not the rates themselves
 
 
+@pytest.mark.parametrize("alt", [None, (60.0, 300.0)])
 @pytest.mark.parametrize("window", [None, 1])
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 @pytest.mark.parametrize("m", [2, 3])
-def test_full_program_optimum_equals_the_numpy_bound_at_its_point(m, objective, window, rng):
+def test_full_program_optimum_equals_the_numpy_bound_at_its_point(m, objective, window, alt, rng):
     """The step's own value (its rate bounds at the optimum) is the NumPy bound's objective at the
     returned point, the expansion point is feasible for it, and the new point's exact objective
-    is at least that value."""
-    sc = small(n_users=4, n_uavs=m, period=8.0, seed=4)  # with the collision constraint
+    is at least that value (at a fixed and at a variable altitude)."""
+    kw = {} if alt is None else {"altitude": alt}
+    sc = small(n_users=4, n_uavs=m, period=8.0, seed=4, **kw)  # with the collision constraint
     q = initial_trajectory(sc, "kmeans", rng=1)
+    if alt is not None:
+        q = np.concatenate([q, np.full(q.shape[:2] + (1,), 120.0)], axis=-1)
     p = rng.uniform(0.05 * sc.p_max, sc.p_max, (m, sc.n_slots))
     a, _ = uavcvx.optimize_schedule(sc, q, p, objective)
     obj = sc.objective(objective)
@@ -182,15 +186,17 @@ def test_full_program_optimum_equals_a_cvxpy_formulation(m, rng):
     assert res.objective == pytest.approx(_cvxpy_full_step(sc, q, p, a, radius), rel=1e-5)
 
 
+@pytest.mark.parametrize("method, alt", [("sca", None), ("sca", (60.0, 300.0)), ("hybrid", None)])
 @pytest.mark.parametrize("objective", ["min", "mean", "pf"])
 @pytest.mark.parametrize("m", [2, 3])
-def test_sca_with_the_full_step_monotone_and_feasible(objective, m):
-    sc = small(n_users=4, n_uavs=m, period=10.0, seed=m)
-    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=5, joint_step="full")
+def test_sca_with_the_full_step_monotone_and_feasible(objective, m, method, alt):
+    kw = {} if alt is None else {"altitude": alt}
+    sc = small(n_users=4, n_uavs=m, period=10.0, seed=m, **kw)
+    sol = uavcvx.solve(sc, method, objective, init="kmeans", max_iter=5, joint_step="full")
     assert sol.options["joint_step"] == "full"
     assert _monotone(sol.history) and uavcvx.check(sc, sol).ok
-    steps = [r["blocks"]["trajectory"] for r in sol.history[1:]]
-    assert any(s.get("accepted") and s["attempts"][-1]["extras"].get("schedule") for s in steps)
+    steps = [r["blocks"]["trajectory"] for r in sol.history[1:] if r["phase"] == "bcd"]  # not hybrid's polish
+    assert steps and any(s.get("accepted") and s["attempts"][-1]["extras"].get("schedule") for s in steps)
     assert sol.objective >= sol.initial_objective
 
 
