@@ -12,8 +12,7 @@ the convex square by its tangent at ``(alpha^r, r^r)``:
     \\qquad P = c\\alpha^r + r^r / c,
 
 concave in ``(alpha, r)`` jointly, equal to ``alpha r`` at the expansion point, with its
-gradient there. For any ``v`` at
-most the joint step's bound of the link rate (:mod:`.joint`: [23]'s bound with the log-power a
+gradient there. For any ``v`` at most the joint step's bound of the link rate (:mod:`.joint`: [23]'s bound with the log-power a
 variable), and ``alpha >= 0``, ``alpha r >= alpha v``; so the right side evaluated at ``v``
 bounds the link's true contribution from below. The program keeps a ``v`` (``rl``) and a
 ``w <=`` that right side (``wl``, one second-order cone) per link, and the user rates
@@ -37,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..derivatives import RateModel
+from ..derivatives import Internal, RateModel
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult
 from .joint import SCAJointBlock, joint_power_data
@@ -158,11 +157,11 @@ def full_lower_bound(scenario, trajectory, power, schedule, ref_trajectory, ref_
     m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
     a = np.asarray(schedule, dtype=float)
     a_r = np.asarray(ref_schedule, dtype=float)
-    iu_ref = RateModel(_internal(sc), _internal(sc).q_in(ref_trajectory),
-                       np.maximum(np.asarray(ref_power) / sc.p_max, POWER_FLOOR), a_r)
-    r_r = iu_ref.link_rates()
-    # each link's rate bound: the joint step's bound with a schedule selecting that link alone,
-    # times N (one link per (m, k, n): a unit schedule on one UAV's links gives sum over n)
+    iu = Internal.of(sc)
+    r_r = RateModel(iu, iu.q_in(ref_trajectory), np.maximum(np.asarray(ref_power) / sc.p_max, POWER_FLOOR),
+                    a_r).link_rates()
+    # the joint step's bound of each link's rate: its user's rate bound under a schedule of that
+    # one link, times N
     v = np.empty((m, k, n))
     for j in range(m):
         for kk in range(k):
@@ -179,12 +178,6 @@ def full_lower_bound(scenario, trajectory, power, schedule, ref_trajectory, ref_
     if links is not None:
         contrib = np.where(links, contrib, 0.0)
     return np.sum(contrib, axis=(0, 2)) / n
-
-
-def _internal(scenario):
-    from ..derivatives import Internal
-
-    return Internal.of(scenario)
 
 
 class SCAFullBlock(SCAJointBlock):
