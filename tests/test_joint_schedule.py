@@ -193,7 +193,7 @@ def test_sca_with_the_full_step_monotone_and_feasible(objective, m, method, alt)
     kw = {} if alt is None else {"altitude": alt}
     sc = small(n_users=4, n_uavs=m, period=10.0, seed=m, **kw)
     sol = uavcvx.solve(sc, method, objective, init="kmeans", max_iter=5, joint_step="full")
-    assert sol.options["joint_step"] == "full"
+    assert sol.options["joint_step"] == "full" and "full schedule-trajectory-power step" in sol.summary()
     assert _monotone(sol.history) and uavcvx.check(sc, sol).ok
     steps = [r["blocks"]["trajectory"] for r in sol.history[1:] if r["phase"] == "bcd"]  # not hybrid's polish
     assert steps and any(s.get("accepted") and s["attempts"][-1]["extras"].get("schedule") for s in steps)

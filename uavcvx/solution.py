@@ -150,7 +150,9 @@ class Solution:
             init = (f"{init}; first on {coarse['n_slots']} slots: {coarse['objective']:.4f} in "
                     f"{coarse['iterations']} iterations, {coarse['time']:.1f} s")
         nlp = self.options.get("nlp_solver") if self.method in ("nonconvex", "hybrid") else None
-        joint = ", joint trajectory-power step" if self.options.get("joint_step") else ""
+        step = self.options.get("joint_step")
+        joint = (", full schedule-trajectory-power step" if step == "full"
+                 else ", joint trajectory-power step" if step else "")
         return "\n".join([
             f"method     {self.method} (init {init}, objective {self.objective_name}{joint}"
             + (f", NLP solver {nlp})" if nlp else ")"),
