@@ -54,13 +54,15 @@ TIE = 5e-4
 
 def _setting(row):
     """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp", the
-    coarsening factor unless it is 1, and "nojoint" for ``joint_step=False`` (rows from before
-    the ``joint`` column ran before the joint step existed: [23]'s BCD, labelled as they were)."""
+    coarsening factor unless it is 1, "nojoint" for ``joint_step=False`` (rows from before
+    the ``joint`` column ran before the joint step existed: [23]'s BCD, labelled as they were)
+    and "full" for ``joint_step="full"``."""
     bound = row.get("bound") or "exp"
     label = row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
     factor = int(row.get("coarsen") or 1)
     label = label if factor == 1 else f"{label} coarsen {factor}"
     label = f"{label} nojoint" if row.get("joint") == "off" else label
+    label = f"{label} full" if row.get("joint") == "full" else label
     policy = row.get("policy") or "default"
     return label if policy == "default" else f"{label} [{policy}]"
 
@@ -84,8 +86,8 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
         policies=("default",)):
     """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
     case the starts and settings take turns (their order reversed on odd layouts), so they share
-    the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False) apply to the
-    portfolio; the single starts take the first only. So do ``policies`` (names of
+    the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False; "full": the
+    full SCA step) apply to the portfolio; the single starts take the first only. So do ``policies`` (names of
     :data:`uavcvx.portfolio.RACE_POLICIES`, the race policy of the portfolio)."""
     done = set()
     if out.exists():
@@ -109,7 +111,7 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                         t0 = time.perf_counter()
                         sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
                                            trajectory_bound=bound, coarsen=f,
-                                           joint_step=False if j == "off" else None)
+                                           joint_step={"off": False, "full": "full"}.get(j))
                         wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
@@ -372,7 +374,8 @@ def main(argv=None):
     ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
     ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
     ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
-                    "auto (the default), off ([23]'s BCD); the single starts take the first")
+                    "auto (the default), off ([23]'s BCD), full (the full SCA step); the single starts "
+                    "take the first")
     ap.add_argument("--policy", default="default", help="race policies of the portfolio (names of "
                     "uavcvx.portfolio.RACE_POLICIES), separated by ';'")
     ap.add_argument("--base", default="1", help="the setting the others are compared with (e.g. 'default')")
