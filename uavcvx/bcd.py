@@ -19,6 +19,7 @@ from . import channel
 from .blocks.power import QPPowerBlock, SCAPowerBlock
 from .blocks.scheduling import ScheduleBlock
 from .blocks.joint import SCAJointBlock, start_radius
+from .blocks.joint_schedule import SCAFullBlock
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
@@ -589,8 +590,6 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
     elif backend == "osqp" or not sca_bound_applies(scenario):
         tb = QPTrajectoryBlock(scenario, objective)
     elif joint_step == "full":
-        from .blocks.joint_schedule import SCAFullBlock
-
         tb = SCAFullBlock(scenario, objective)
     elif joint_step:
         tb = SCAJointBlock(scenario, objective)
@@ -790,9 +789,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (:func:`joint_step_excluded`: Clarabel, power control, M > 1, a free-space channel, the
         "exp" trajectory bound, the direct assembly); False gives [23]'s BCD, the trajectory
         with the power fixed. "full": the schedule moves in the same step as well
-        (:class:`~uavcvx.blocks.joint_schedule.SCAFullBlock`; every link in the program, so
-        each step costs several times the joint one; the schedule LP still follows). True or
-        "full" where the joint step does not apply raises ``OptionsError``.
+        (:class:`~uavcvx.blocks.joint_schedule.SCAFullBlock`; the links near served slots in
+        the program, each step about twice the joint one's cost; the schedule LP still
+        follows). True or "full" where the joint step does not apply raises ``OptionsError``.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.

@@ -49,8 +49,8 @@ def _parser():
     s.add_argument("--joint-step", default="auto", choices=("auto", "on", "off", "full"),
                    help="sca, hybrid: the SCA trajectory step moves the power too, in one convex step in "
                         "trajectory and log-power (auto: where it applies: clarabel, power control, M > 1, "
-                        "free space, the exp bound; off: [23]'s BCD; full: the schedule too, every link "
-                        "in the step)")
+                        "free space, the exp bound; off: [23]'s BCD; full: the schedule too, the links "
+                        "near served slots in the step)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),

@@ -12,11 +12,11 @@ the convex square by its tangent at ``(alpha^r, r^r)``:
     \\qquad P = c\\alpha^r + r^r / c,
 
 concave in ``(alpha, r)`` jointly, equal to ``alpha r`` at the expansion point, with its
-gradient there. For any ``v`` at most the joint step's bound of the link rate (:mod:`.joint`: [23]'s bound with the log-power a
-variable), and ``alpha >= 0``, ``alpha r >= alpha v``; so the right side evaluated at ``v``
-bounds the link's true contribution from below. The program keeps a ``v`` (``rl``) and a
-``w <=`` that right side (``wl``, one second-order cone) per link, and the user rates
-``R^lb_k = (1/N) sum w`` over the user's links; the schedule's constraints are
+gradient there. For any ``v`` at most the joint step's bound of the link rate (:mod:`.joint`:
+[23]'s bound with the log-power a variable), and ``alpha >= 0``, ``alpha r >= alpha v``; so the
+right side evaluated at ``v`` bounds the link's true contribution from below. The program keeps
+a ``v`` (``rl``) and a ``w <=`` that right side (``wl``, one second-order cone) per link, and the
+user rates ``R^lb_k = (1/N) sum w`` over the user's links; the schedule's constraints are
 [23]'s (each UAV serves at most one user per slot, each user at most one UAV, in time shares).
 
 The program holds the links where a UAV serves a user at some slot within :data:`WINDOW`
@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..derivatives import Internal, RateModel
+from ..errors import OptionsError
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult
 from .joint import SCAJointBlock, joint_power_data
@@ -63,8 +64,8 @@ WINDOW = 3
 class ScheduleStepData:
     """The schedule part of one full step (internal units; links in flat ``(m, k, n)`` order).
 
-    links : ndarray (L,), the links in the program (all M K N, in the order of the joint step's
-        kept terms ``V.terms``)
+    links : ndarray (L,), the links in the program (:func:`near_links`), in the order of the
+        kept terms ``V.terms`` of the step's :class:`~.trajectory_model.TrajectoryModelData`
     a_r, r_r : ndarray (L,), the expansion point's schedule and link rates [bps/Hz]
     dterm, grho : ndarray (M, K, N), the tangent's weights of ``s_jn`` (the squared distance's
         epigraph) and ``rho_jn`` in the all-UAV log of user k at slot n [bps/Hz per unit]
@@ -163,14 +164,12 @@ def full_lower_bound(scenario, trajectory, power, schedule, ref_trajectory, ref_
     # the joint step's bound of each link's rate: its user's rate bound under a schedule of that
     # one link, times N
     v = np.empty((m, k, n))
-    for j in range(m):
-        for kk in range(k):
-            unit = np.zeros((m, k, n))
-            for nn in range(n):
-                unit[:] = 0.0
-                unit[j, kk, nn] = 1.0
-                v[j, kk, nn] = n * trajectory_lower_bound(sc, trajectory, ref_trajectory, power, unit,
-                                                          ref_power=ref_power)[kk]
+    unit = np.zeros((m, k, n))
+    for j, kk, nn in np.ndindex(m, k, n):
+        unit[j, kk, nn] = 1.0
+        lb = trajectory_lower_bound(sc, trajectory, ref_trajectory, power, unit, ref_power=ref_power)
+        v[j, kk, nn] = n * lb[kk]
+        unit[j, kk, nn] = 0.0
     c = product_scale(scale, r_r)
     best = (c * a_r + r_r / c) * c + c * c * a      # the product bound's maximiser in v
     v = np.minimum(v, best)
@@ -203,8 +202,6 @@ class SCAFullBlock(SCAJointBlock):
     def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
         """One full step about ``(trajectory, power, schedule)``; arguments as
         :meth:`SCAJointBlock.solve`."""
-        from ..errors import OptionsError
-
         if backend != "clarabel":
             raise OptionsError(f"backend: the full SCA step takes clarabel, got {backend!r}")
         t0 = time.perf_counter()
@@ -214,9 +211,9 @@ class SCAFullBlock(SCAJointBlock):
         a = np.asarray(schedule, dtype=float)
         qr = iu.q_in(trajectory)
         joint = joint_power_data(iu, qr, p, a, self.rho_radius(radius))
-        mask = near_links(a, self.window)  # the links in the program (the kept terms of the joint step's data)
-        data = model_data(iu, self.layout, self.objective, qr, p, mask.astype(float), float(radius) / LENGTH_SCALE,
-                          bound="exp")
+        mask = near_links(a, self.window)  # the links in the program: the data's kept terms
+        data = model_data(iu, self.layout, self.objective, qr, p, mask.astype(float),
+                          float(radius) / LENGTH_SCALE, bound="exp")
         sched = schedule_step_data(iu, qr, p, a, data.terms, scale=self.scale)
         data = dataclasses.replace(data, joint=joint, schedule=sched)
         x, att, extras, build, solve_time = self._run(data, backend, options, t0)
@@ -229,9 +226,9 @@ class SCAFullBlock(SCAJointBlock):
         a_new[sched.links] = x[-2 * nl:-nl]
         a_new = clean_schedule(a_new.reshape(m, k, n))
         new_p = np.clip(np.exp(x[-2 * nl - mn:-2 * nl]).reshape(m, n), 0.0, 1.0) * sc.p_max
-        q_m, res = self._step(x[:-2 * nl - mn], trajectory, new_p, a, backend, att, build, solve_time,
-                              dict(extras, joint=True, schedule=True), ref_power=power)
-        # the program's own bound at its optimum (the joint step's bound at the old schedule is not it)
+        # the step's value: the program's own rate bounds at its optimum
         users = np.unravel_index(sched.links, (m, k, n))[1]
-        res.objective = float(self.objective.value(np.bincount(users, weights=wl, minlength=k) / n))
+        value = self.objective.value(np.bincount(users, weights=wl, minlength=k) / n)
+        q_m, res = self._step(x[:-2 * nl - mn], trajectory, new_p, a, backend, att, build, solve_time,
+                              dict(extras, joint=True, schedule=True), objective=value)
         return (q_m, new_p, a_new), res

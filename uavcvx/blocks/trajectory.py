@@ -213,10 +213,11 @@ class SCATrajectoryBlock:
         return None, BlockResult(self.block, backend, att.status, False, build_time=build,
                                  solve_time=solve_time, extras=extras)
 
-    def _step(self, x, trajectory, power, a, backend, att, build, solve_time, extras, ref_power=None):
+    def _step(self, x, trajectory, power, a, backend, att, build, solve_time, extras, ref_power=None,
+              objective=None):
         """The new trajectory (M, N, 2) [m] from the solver's (qx, qy) (2 M N,), and its BlockResult
         (its objective the bound at the new point; ``ref_power``: the joint step's, ``power`` then
-        being the new power)."""
+        being the new power; ``objective``: the bound's value where the caller has it)."""
         sc = self.scenario
         m, n = sc.n_uavs, sc.n_slots
         dim = len(x) // (m * n)
@@ -225,9 +226,11 @@ class SCATrajectoryBlock:
         if dim == 3:  # Clarabel meets bounds to its tolerance; the box is met exactly
             q[..., 2] = np.clip(q[..., 2], self.iu.h_min, self.iu.h_max)
         q_m = self.iu.q_out(q)
-        lb = trajectory_lower_bound(sc, q_m, trajectory, power, a, bound=self.bound, ref_power=ref_power)
+        if objective is None:
+            lb = trajectory_lower_bound(sc, q_m, trajectory, power, a, bound=self.bound, ref_power=ref_power)
+            objective = self.objective.value(lb)
         return q_m, BlockResult(self.block, backend, att.status, True,
-                                objective=self.objective.value(lb), build_time=build,
+                                objective=float(objective), build_time=build,
                                 solve_time=solve_time, iterations=att.iterations, extras=extras)
 
 

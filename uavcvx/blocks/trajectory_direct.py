@@ -61,7 +61,7 @@ def build(V):
             x.add("t", len(V.terms))
             x.add("u", len(V.terms) * m)
     S = V.schedule
-    if S is not None:  # the full step (:mod:`.joint_schedule`): per link a schedule, a rate bound, a product bound
+    if S is not None:  # the full step (:mod:`.joint_schedule`): per link a weight, a rate bound, their product's
         for name in ("ar", "rl", "wl"):
             x.add(name, len(S.links))
     V.objective.cone_variables(x, k)
