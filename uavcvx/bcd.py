@@ -19,7 +19,7 @@ from . import channel
 from .blocks.power import QPPowerBlock, SCAPowerBlock
 from .blocks.scheduling import ScheduleBlock
 from .blocks.joint import SCAJointBlock, start_radius
-from .blocks.joint_schedule import SCAFullBlock
+from .blocks.joint_schedule import SCAFullBlock, SCAStagedBlock
 from .blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
 from .check import check
 from .errors import OptionsError, ScenarioError
@@ -398,8 +398,9 @@ class BCDDriver:
         return (now - before) / max(abs(before), 1e-12) < self.tol * w
 
     def _tighten(self):
-        """A staged trajectory bound (``trajectory_bound="soc-exp"``) moves on to its next stage;
-        returns the new bound, or None (no staged bound, or at its last stage)."""
+        """A staged trajectory step moves on to its next stage: the bound of
+        ``trajectory_bound="soc-exp"``, or the full step of ``joint_step="staged"``; returns the
+        new stage ("exp", "full"), or None (no staged step, or at its last stage)."""
         tighten = getattr(self.tblock, "tighten", None)
         return tighten() if tighten is not None else None
 
@@ -418,10 +419,10 @@ class BCDDriver:
         collapsed (to 1/64 of their starting radii or less), the slow progress may be the
         regions' doing, not the point's: they are reset to their starting radii (recorded as
         ``trust_region_reset`` in the history, at most ``max_resets`` times) and the run goes
-        on for at least another window. With a staged trajectory bound
-        (``trajectory_bound="soc-exp"``) the rule moves the bound on to its next stage instead
-        of stopping, until the last (recorded as ``bound_switch``; the run goes on for at least
-        another window). With deferred power steps (:attr:`later_power_steps`) it then switches
+        on for at least another window. With a staged trajectory step
+        (``trajectory_bound="soc-exp"``, ``joint_step="staged"``) the rule moves the step on to
+        its next stage instead of stopping, until the last (recorded as ``bound_switch``; the
+        run goes on for at least another window). With deferred power steps (:attr:`later_power_steps`) it then switches
         to those instead of stopping (recorded as ``power_steps_switch``; again at least another
         window). It also stops at ``max_iter`` iterations and after ``time_limit`` seconds.
         """
@@ -591,6 +592,8 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
         tb = QPTrajectoryBlock(scenario, objective)
     elif joint_step == "full":
         tb = SCAFullBlock(scenario, objective)
+    elif joint_step == "staged":
+        tb = SCAStagedBlock(scenario, objective)
     elif joint_step:
         tb = SCAJointBlock(scenario, objective)
     else:
@@ -616,6 +619,10 @@ def sca_bound_applies(scenario):
     (:class:`QPTrajectoryBlock`), whose steps are kept only where the exact objective does not
     decrease."""
     return scenario.channel.inverse_square is not None
+
+
+#: The string values of ``solve(joint_step=...)``: the full step, and the joint step then the full.
+JOINT_STAGES = ("full", "staged")
 
 
 def joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound):
@@ -782,7 +789,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         1: off. Default (None): off, or :data:`SCALE_COARSEN` for sca and hybrid from a named
         start from :data:`COARSEN_MIN_LINKS` links M K N on (:func:`scale_defaults`). The
         options a solve took by size are named in ``Solution.options["scale_defaults"]``.
-    joint_step : bool or "full", optional
+    joint_step : bool, "full" or "staged", optional
         sca and hybrid: the SCA trajectory step moves the power too, in one convex step in
         the trajectory and the log-power (:class:`~uavcvx.blocks.joint.SCAJointBlock`; [23]'s
         power step still follows it in each iteration). Default (None): on wherever it applies
@@ -791,7 +798,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         with the power fixed. "full": the schedule moves in the same step as well
         (:class:`~uavcvx.blocks.joint_schedule.SCAFullBlock`; the links near served slots in
         the program, each step about twice the joint one's cost; the schedule LP still
-        follows). True or "full" where the joint step does not apply raises ``OptionsError``.
+        follows). "staged": the joint step until the stopping rule fires, then the full step
+        (:class:`~uavcvx.blocks.joint_schedule.SCAStagedBlock`; the switch recorded as
+        ``bound_switch="full"``). True, "full" or "staged" where the joint step does not apply
+        raises ``OptionsError``.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -879,12 +889,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
-    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)) and joint_step != "full":
-        raise OptionsError(f"joint_step: expected True, False, \"full\" or None, got {joint_step!r}")
+    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)) and joint_step not in JOINT_STAGES:
+        raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, got {joint_step!r}")
     why_not = joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound)
     if joint_step and why_not:
         raise OptionsError(f"joint_step: the joint trajectory-power step does not apply here ({why_not})")
-    joint_step = why_not is None if joint_step is None else joint_step if joint_step == "full" else bool(joint_step)
+    joint_step = why_not is None if joint_step is None else joint_step if joint_step in JOINT_STAGES else bool(joint_step)
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps

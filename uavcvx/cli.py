@@ -46,11 +46,12 @@ def _parser():
                         "(looser, second-order cones only; cheaper at scale) or soc-exp (soc until "
                         f"the stopping rule fires, then exp); default exp, {SCALE_BOUND} for sca and "
                         f"hybrid from M K N = {SOC_MIN_LINKS} links on")
-    s.add_argument("--joint-step", default="auto", choices=("auto", "on", "off", "full"),
+    s.add_argument("--joint-step", default="auto", choices=("auto", "on", "off", "full", "staged"),
                    help="sca, hybrid: the SCA trajectory step moves the power too, in one convex step in "
                         "trajectory and log-power (auto: where it applies: clarabel, power control, M > 1, "
                         "free space, the exp bound; off: [23]'s BCD; full: the schedule too, the links "
-                        "near served slots in the step)")
+                        "near served slots in the step; staged: the joint step until the stopping "
+                        "rule fires, then the full one)")
     s.add_argument("--nlp-solver", default=None, choices=NLP_SOLVERS,
                    help="NLP solver of the non-convex blocks (nonconvex, hybrid polish); default ipopt")
     s.add_argument("--full-polish", default="auto", choices=("auto", "on", "off"),
@@ -194,7 +195,7 @@ def _run(args) -> int:
                     full_polish={"auto": None, "on": True, "off": False}[args.full_polish],
                     ipopt_derivatives=args.ipopt_derivatives,
                     trajectory_bound=args.trajectory_bound,
-                    joint_step={"auto": None, "on": True, "off": False, "full": "full"}[args.joint_step],
+                    joint_step={"auto": None, "on": True, "off": False, "full": "full", "staged": "staged"}[args.joint_step],
                     memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:

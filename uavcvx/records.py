@@ -30,9 +30,10 @@ class IterationRecord:
         coarse run)
     blocks : dict, block name -> that block's report (its attempts, each a BlockResult dict)
     trust_region_reset : bool, the trust regions were reset to their starting radii after it
-    bound_switch : str or None, with a staged trajectory bound (``trajectory_bound="soc-exp"``):
-        the bound the iterations after this one step with, when the stopping rule moved it on
-        here instead of stopping the run
+    bound_switch : str or None, with a staged trajectory step: the stage the iterations after
+        this one step with, when the stopping rule moved it on here instead of stopping the run
+        (the bound "exp" of ``trajectory_bound="soc-exp"``, or "full", the full step of
+        ``joint_step="staged"``)
     power_steps_switch : int or None, the power steps per iteration the iterations after this
         one take, when the stopping rule moved a run with deferred power steps
         (:attr:`uavcvx.bcd.BCDDriver.later_power_steps`) on to them here instead of stopping it

@@ -152,6 +152,7 @@ class Solution:
         nlp = self.options.get("nlp_solver") if self.method in ("nonconvex", "hybrid") else None
         step = self.options.get("joint_step")
         joint = (", full schedule-trajectory-power step" if step == "full"
+                 else ", joint trajectory-power step, then the full one" if step == "staged"
                  else ", joint trajectory-power step" if step else "")
         return "\n".join([
             f"method     {self.method} (init {init}, objective {self.objective_name}{joint}"

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from .base import BlockResult
 from .joint import SCAJointBlock
-from .joint_schedule import SCAFullBlock
+from .joint_schedule import SCAFullBlock, SCAStagedBlock
 from .power import QPPowerBlock, SCAPowerBlock, power_lower_bound
 from .scheduling import (ScheduleBlock, binary_schedule, clean_schedule, integer_schedule,
                          optimize_schedule, subslot_timetable)
@@ -12,6 +12,6 @@ from .trajectory import QPTrajectoryBlock, SCATrajectoryBlock, trajectory_lower_
 __all__ = [
     "BlockResult", "ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
     "subslot_timetable", "clean_schedule", "SCATrajectoryBlock", "QPTrajectoryBlock",
-    "trajectory_lower_bound", "SCAJointBlock", "SCAFullBlock", "SCAPowerBlock", "QPPowerBlock",
+    "trajectory_lower_bound", "SCAJointBlock", "SCAFullBlock", "SCAStagedBlock", "SCAPowerBlock", "QPPowerBlock",
     "power_lower_bound",
 ]

@@ -44,7 +44,7 @@ from .joint import SCAJointBlock, joint_power_data
 from .scheduling import clean_schedule
 from .trajectory_model import POWER_FLOOR, model_data
 
-__all__ = ["SCAFullBlock", "ScheduleStepData", "schedule_step_data", "near_links", "product_bound",
+__all__ = ["SCAFullBlock", "SCAStagedBlock", "ScheduleStepData", "schedule_step_data", "near_links", "product_bound",
            "full_lower_bound", "product_scale", "PRODUCT_SCALE", "SCALE_FLOOR", "WINDOW"]
 
 #: ``c`` of the product's bound (module docstring), the weight of the schedule against the
@@ -232,3 +232,45 @@ class SCAFullBlock(SCAJointBlock):
         q_m, res = self._step(x[:-2 * nl - mn], trajectory, new_p, a, backend, att, build, solve_time,
                               dict(extras, joint=True, schedule=True), objective=value)
         return (q_m, new_p, a_new), res
+
+
+class SCAStagedBlock(SCAFullBlock):
+    """The joint step until the stopping rule fires, then the full step (``joint_step="staged"``).
+
+    The driver calls :meth:`tighten` where its stopping rule would end the run; the block then
+    moves from its first stage, ``"joint"`` (:class:`~.joint.SCAJointBlock`'s step: trajectory
+    and power, the schedule fixed), to ``"full"`` (:class:`SCAFullBlock`'s: the schedule too),
+    and the run goes on for at least another window (the switch recorded as
+    ``bound_switch="full"``). So the run follows the joint step's path to its end, then takes
+    the dearer full steps only where the joint ones have stopped gaining. Same scope as the
+    joint step; ``solve`` returns what the stage's block returns (:attr:`moves_schedule`
+    follows the stage).
+    """
+
+    #: the steps, in order
+    step_stages = ("joint", "full")
+
+    def __init__(self, scenario, objective="min", window="default"):
+        super().__init__(scenario, objective, window)
+        #: the step the next call takes: "joint" or "full"
+        self.step_stage = self.step_stages[0]
+
+    @property
+    def moves_schedule(self):
+        """The full stage's steps set the schedule (the driver takes three values)."""
+        return self.step_stage == "full"
+
+    def tighten(self):
+        """Move on to the full step; returns ``"full"``, or None at the full stage already."""
+        if self.step_stage == "full":
+            return None
+        self.step_stage = "full"
+        return self.step_stage
+
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
+        """One step of the current stage about ``(trajectory, power, schedule)``; arguments as
+        :meth:`SCAJointBlock.solve`. Returns ``((trajectory, power), BlockResult)`` at the joint
+        stage, ``((trajectory, power, schedule), BlockResult)`` at the full one."""
+        if self.step_stage == "joint":
+            return SCAJointBlock.solve(self, trajectory, power, schedule, radius, backend, options)
+        return super().solve(trajectory, power, schedule, radius, backend, options)
