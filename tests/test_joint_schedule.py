@@ -5,7 +5,7 @@ import pytest
 
 import uavcvx
 from uavcvx import channel
-from uavcvx.blocks.joint_schedule import (SCAFullBlock, full_lower_bound, near_links, product_bound,
+from uavcvx.blocks.joint_schedule import (SCAFullBlock, SCAStagedBlock, full_lower_bound, near_links, product_bound,
                                           product_scale)
 from uavcvx.blocks.trajectory_model import POWER_FLOOR
 from uavcvx.derivatives import Internal, RateModel
@@ -213,18 +213,68 @@ def test_full_step_with_a_silent_uav():
     assert channel.objective_value("min", channel.user_rates(sc, q2, p2, a2)) >= res.objective - 1e-6 >= before - 1e-6
 
 
-def test_full_step_option_where_it_applies_and_not():
+@pytest.mark.parametrize("step", ["full", "staged"])
+def test_full_step_option_where_it_applies_and_not(step):
     sc = small(n_users=4, n_uavs=2, period=10.0, seed=2)
     for kw in ({"backend": "osqp"}, {"power_control": False}, {"trajectory_bound": "soc"},
                {"trajectory_model": "cvxpy"}):
         with pytest.raises(uavcvx.OptionsError, match="joint_step"):
-            uavcvx.solve(sc, "sca", init="kmeans", max_iter=1, joint_step="full", **kw)
+            uavcvx.solve(sc, "sca", init="kmeans", max_iter=1, joint_step=step, **kw)
     one = small(n_users=4, n_uavs=1, period=10.0, seed=2)
     with pytest.raises(uavcvx.OptionsError, match="joint_step"):
-        uavcvx.solve(one, "sca", init="kmeans", max_iter=1, joint_step="full")
+        uavcvx.solve(one, "sca", init="kmeans", max_iter=1, joint_step=step)
     with pytest.raises(uavcvx.OptionsError, match="joint_step"):
-        uavcvx.solve(sc, "sca", max_iter=1, joint_step="Full")
+        uavcvx.solve(sc, "sca", max_iter=1, joint_step=step.capitalize())
     from uavcvx.cli import _parser
 
-    args = _parser().parse_args(["solve", "--joint-step", "full"])
-    assert args.joint_step == "full"
+    args = _parser().parse_args(["solve", "--joint-step", step])
+    assert args.joint_step == step
+
+
+def test_staged_block_moves_from_the_joint_to_the_full_step():
+    """SCAStagedBlock: the joint step's value (trajectory, power) first, equal to
+    SCAJointBlock's; after tighten() the full step's (trajectory, power, schedule), equal to
+    SCAFullBlock's; tighten() at the full stage returns None."""
+    sc = small(n_users=4, n_uavs=2, period=10.0, seed=4)
+    q = initial_trajectory(sc, "kmeans", rng=1)
+    p = np.full((2, sc.n_slots), 0.8 * sc.p_max)
+    a, _ = uavcvx.optimize_schedule(sc, q, p, "min")
+    staged = SCAStagedBlock(sc)
+    assert staged.step_stage == "joint" and not staged.moves_schedule
+    (q1, p1), r1 = staged.solve(q, p, a, 100.0)
+    (qj, pj), rj = uavcvx.blocks.SCAJointBlock(sc).solve(q, p, a, 100.0)
+    np.testing.assert_allclose(q1, qj, atol=1e-9)
+    np.testing.assert_allclose(p1, pj, atol=1e-12)
+    assert r1.objective == pytest.approx(rj.objective, rel=1e-12)
+    assert staged.tighten() == "full" and staged.moves_schedule and staged.tighten() is None
+    (q2, p2, a2), r2 = staged.solve(q, p, a, 100.0)
+    (qf, pf, af), rf = SCAFullBlock(sc).solve(q, p, a, 100.0)
+    np.testing.assert_allclose(q2, qf, atol=1e-9)
+    np.testing.assert_allclose(a2, af, atol=1e-12)
+    assert r2.objective == pytest.approx(rf.objective, rel=1e-12)
+    assert uavcvx.check(sc, trajectory=q2, power=p2, schedule=a2).ok
+
+
+@pytest.mark.parametrize("objective", ["min", "pf"])
+@pytest.mark.parametrize("m", [2, 3])
+def test_staged_step_follows_the_joint_run_then_takes_full_steps(objective, m):
+    """joint_step="staged": the joint run's path up to the iteration where its stopping rule
+    fires, the switch recorded there, full steps after it; monotone, feasible, never below the
+    joint run's answer."""
+    sc = small(n_users=4, n_uavs=m, period=10.0, seed=m)
+    kw = dict(init="kmeans", max_iter=40, tol=1e-3, window=2)
+    joint = uavcvx.solve(sc, "sca", objective, joint_step=True, **kw)
+    staged = uavcvx.solve(sc, "sca", objective, joint_step="staged", **kw)
+    assert joint.history[-1]["stopped"] == "converged"
+    stop = joint.iterations
+    switches = [h["iteration"] for h in staged.history if h.get("bound_switch")]
+    assert switches == [stop] and staged.history[stop]["bound_switch"] == "full"
+    assert staged.history[stop]["stopped"] is None and staged.iterations >= stop + 2
+    np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
+                               [h["objective"] for h in joint.history], rtol=1e-9)
+    steps = [h["blocks"]["trajectory"] for h in staged.history[1:]]
+    moved = [bool(t["attempts"][-1]["extras"].get("schedule")) for t in steps]
+    assert moved[:stop] == [False] * stop and any(moved[stop:])
+    assert staged.options["joint_step"] == "staged" and "then the full one" in staged.summary()
+    assert _monotone(staged.history) and uavcvx.check(sc, staged).ok
+    assert staged.objective >= joint.objective * (1 - 1e-9)
