@@ -2,10 +2,10 @@
 
     python -m solvers.bench_power_steps [--quick] [--steps 1,3,6,default] [--layouts 20] [--uavs 2,3]
                                         [--periods 90] [--init portfolio,circle,kmeans]
-                                        [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off]
+                                        [--bounds exp,soc] [--coarsen 1,2] [--joint auto,off,full,staged]
                                         [--policy 'default;NAME'] [--out CSV]
     python -m solvers.bench_power_steps --race-report CSV [CSV ...]
-    python -m solvers.bench_power_steps --joint-report CSV [CSV ...]
+    python -m solvers.bench_power_steps --joint-report CSV [CSV ...] [--joint-default staged]
     python -m solvers.bench_power_steps --policy-report CSV [CSV ...]
     python -m solvers.bench_power_steps --pair BASE.csv OTHER.csv
 
@@ -28,7 +28,10 @@ Every row is appended to the CSV as it finishes; a rerun skips the rows already 
 
 ``--joint-report`` reads a grid run with ``--steps default --init portfolio,circle,kmeans
 --joint auto,off`` and compares the default with the old default ([23]'s steps) and with the
-better single start, per M and T (the table in solvers/README.md).
+better single start, per M and T (the table in solvers/README.md). With ``--joint-default
+staged`` it reads a grid run with ``--joint staged,auto`` instead (the portfolio with the
+staged step and with today's, the single starts staged): the staged portfolio as a candidate
+default against today's and against the better staged single start.
 
 ``--pair`` compares two CSVs of the same grid, made by two checkouts (each run from its own
 checkout): OTHER's objective and time against BASE's, case by case, per M and T.
@@ -55,14 +58,14 @@ TIE = 5e-4
 def _setting(row):
     """A row's setting label: its ``power_steps``, with the bound appended unless it is "exp", the
     coarsening factor unless it is 1, "nojoint" for ``joint_step=False`` (rows from before
-    the ``joint`` column ran before the joint step existed: [23]'s BCD, labelled as they were)
-    and "full" for ``joint_step="full"``."""
+    the ``joint`` column ran before the joint step existed: [23]'s BCD, labelled as they were),
+    "full" for ``joint_step="full"`` and "staged" for ``joint_step="staged"``."""
     bound = row.get("bound") or "exp"
     label = row["power_steps"] if bound == "exp" else f"{row['power_steps']} {bound}"
     factor = int(row.get("coarsen") or 1)
     label = label if factor == 1 else f"{label} coarsen {factor}"
     label = f"{label} nojoint" if row.get("joint") == "off" else label
-    label = f"{label} full" if row.get("joint") == "full" else label
+    label = f"{label} {row['joint']}" if row.get("joint") in ("full", "staged") else label
     policy = row.get("policy") or "default"
     return label if policy == "default" else f"{label} [{policy}]"
 
@@ -87,7 +90,7 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
     """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
     case the starts and settings take turns (their order reversed on odd layouts), so they share
     the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False; "full": the
-    full SCA step) apply to the portfolio; the single starts take the first only. So do ``policies`` (names of
+    full SCA step; "staged": the joint step, then the full one) apply to the portfolio; the single starts take the first only. So do ``policies`` (names of
     :data:`uavcvx.portfolio.RACE_POLICIES`, the race policy of the portfolio)."""
     done = set()
     if out.exists():
@@ -111,7 +114,7 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                         t0 = time.perf_counter()
                         sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
                                            trajectory_bound=bound, coarsen=f,
-                                           joint_step={"off": False, "full": "full"}.get(j))
+                                           joint_step={"off": False, "full": "full", "staged": "staged"}.get(j))
                         wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
@@ -235,7 +238,7 @@ def race_report(paths, within=5e-3):
                   f"| {np.median(ratio):.4f} [{ratio.min():.4f}, {ratio.max():.4f}] | {hi} / {lo} / {len(keys) - hi - lo} |")
 
 
-def joint_report(paths, within=5e-3):
+def joint_report(paths, within=5e-3, default_joint="auto"):
     """The grid run with ``--steps default --init portfolio,circle,kmeans`` (and ``--joint
     auto,off``; rows of the CSVs ``paths``), per M and T: the default (the portfolio, ``joint``
     "auto") and, where the grid has it, the old default (``joint`` "off", [23]'s steps) against
@@ -243,14 +246,19 @@ def joint_report(paths, within=5e-3):
     or above, and the median gain), the default against the old default case by case (objective
     ratio, higher / lower beyond ``TIE``, time ratio), the median and spread over cases of the
     default's time over the slower single start's (issue 14's time target), and the median
-    times. Cases missing any of the runs are left out."""
+    times. Cases missing any of the runs are left out. ``default_joint``: the ``joint`` value
+    of the portfolio rows taken as "the default" (a candidate default: "staged"); the portfolio
+    rows with another ``joint`` value are then "the old default"."""
     rows = []
     for path in paths:
         with Path(path).open() as fh:
             rows += list(csv.DictReader(fh))
     by = {}
     for r in rows:
-        run = r["init"] if r["init"] != "portfolio" else ("old" if r.get("joint") == "off" else "default")
+        joint = r.get("joint") or "auto"
+        run = r["init"] if r["init"] != "portfolio" else (
+            ("old" if joint == "off" else "default") if default_joint == "auto"
+            else ("default" if joint == default_joint else "old"))
         by.setdefault((int(r["M"]), float(r["T"]), int(r["layout"])), {})[run] = r
     with_old = any("old" in v for v in by.values())
     need = ("default", "old", "circle", "kmeans") if with_old else ("default", "circle", "kmeans")
@@ -374,7 +382,8 @@ def main(argv=None):
     ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
     ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
     ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
-                    "auto (the default), off ([23]'s BCD), full (the full SCA step); the single starts "
+                    "auto (the default), off ([23]'s BCD), full (the full SCA step), staged (joint, then full); "
+                    "the single starts "
                     "take the first")
     ap.add_argument("--policy", default="default", help="race policies of the portfolio (names of "
                     "uavcvx.portfolio.RACE_POLICIES), separated by ';'")
@@ -385,6 +394,8 @@ def main(argv=None):
     ap.add_argument("--policy-report", nargs="+", default=None, metavar="CSV",
                     help="the portfolio under each --policy against the default of its time and the single "
                          "starts of results/bench_race_joint.csv")
+    ap.add_argument("--joint-default", default="auto", help="with --joint-report: the joint value of the "
+                    "portfolio rows taken as the default (the others: the old default)")
     ap.add_argument("--joint-report", nargs="+", default=None, metavar="CSV",
                     help="only report: the default against the single starts (a grid with --init "
                          "portfolio,circle,kmeans), and against the old default where it has --joint auto,off")
@@ -398,7 +409,7 @@ def main(argv=None):
         race_report(a.race_report)
         return
     if a.joint_report:
-        joint_report(a.joint_report)
+        joint_report(a.joint_report, default_joint=a.joint_default)
         return
     if a.policy_report:
         policy_report(a.policy_report)
