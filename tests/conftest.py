@@ -1,4 +1,4 @@
-"""Small scenarios and a seeded generator shared by the tests."""
+"""Small scenarios, a seeded generator and checks shared by the tests."""
 import numpy as np
 import pytest
 
@@ -18,3 +18,17 @@ def small(n_users=4, n_uavs=2, period=12.0, seed=7, **kw):
 @pytest.fixture
 def tiny2():
     return small()
+
+
+def assert_follows_then_switches(first, staged, stage):
+    """A staged run (``staged``, a Solution) is the one-stage run ``first``'s path up to the
+    iteration where ``first``'s stopping rule fired, its switch to ``stage`` is recorded there
+    (``bound_switch``) and it runs on for at least two more iterations. Returns that iteration."""
+    assert first.history[-1]["stopped"] == "converged"
+    stop = first.iterations
+    switches = [h["iteration"] for h in staged.history if h.get("bound_switch")]
+    assert switches == [stop] and staged.history[stop]["bound_switch"] == stage
+    assert staged.history[stop]["stopped"] is None and staged.iterations >= stop + 2
+    np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
+                               [h["objective"] for h in first.history], rtol=1e-9)
+    return stop

@@ -12,7 +12,7 @@ from uavcvx.derivatives import Internal, RateModel
 from uavcvx.init import initial_trajectory
 from uavcvx.units import LENGTH_SCALE, LOG2E
 
-from .conftest import small
+from .conftest import assert_follows_then_switches, small
 
 
 def _monotone(history, rel=1e-9):
@@ -265,13 +265,7 @@ def test_staged_step_follows_the_joint_run_then_takes_full_steps(objective, m):
     kw = dict(init="kmeans", max_iter=40, tol=1e-3, window=2)
     joint = uavcvx.solve(sc, "sca", objective, joint_step=True, **kw)
     staged = uavcvx.solve(sc, "sca", objective, joint_step="staged", **kw)
-    assert joint.history[-1]["stopped"] == "converged"
-    stop = joint.iterations
-    switches = [h["iteration"] for h in staged.history if h.get("bound_switch")]
-    assert switches == [stop] and staged.history[stop]["bound_switch"] == "full"
-    assert staged.history[stop]["stopped"] is None and staged.iterations >= stop + 2
-    np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
-                               [h["objective"] for h in joint.history], rtol=1e-9)
+    stop = assert_follows_then_switches(joint, staged, "full")
     steps = [h["blocks"]["trajectory"] for h in staged.history[1:]]
     moved = [bool(t["attempts"][-1]["extras"].get("schedule")) for t in steps]
     assert moved[:stop] == [False] * stop and any(moved[stop:])

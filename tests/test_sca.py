@@ -6,7 +6,7 @@ from uavcvx import channel
 from uavcvx.blocks import power_lower_bound, trajectory_lower_bound
 from uavcvx.init import initial_trajectory
 
-from .conftest import small
+from .conftest import assert_follows_then_switches, small
 
 
 def _monotone(history, rel=1e-9):
@@ -36,13 +36,7 @@ def test_staged_bound_follows_soc_then_steps_with_exp(objective, m, tmp_path):
     kw = dict(init="kmeans", max_iter=40, tol=1e-3, window=2)
     soc = uavcvx.solve(sc, "sca", objective, trajectory_bound="soc", **kw)
     staged = uavcvx.solve(sc, "sca", objective, trajectory_bound="soc-exp", **kw)
-    assert soc.history[-1]["stopped"] == "converged"
-    stop = soc.iterations
-    switches = [h["iteration"] for h in staged.history if h.get("bound_switch")]
-    assert switches == [stop] and staged.history[stop]["bound_switch"] == "exp"
-    assert staged.history[stop]["stopped"] is None and staged.iterations >= stop + 2
-    np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
-                               [h["objective"] for h in soc.history], rtol=1e-9)
+    stop = assert_follows_then_switches(soc, staged, "exp")
     bounds = [h["blocks"]["trajectory"]["attempts"][0]["extras"]["bound"] for h in staged.history[1:]]
     assert bounds == ["soc"] * stop + ["exp"] * (staged.iterations - stop)
     assert staged.options["trajectory_bound"] == "soc-exp"
