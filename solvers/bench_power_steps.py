@@ -53,6 +53,8 @@ RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["layout", "M", "T", "init", "power_steps", "bound", "coarsen", "objective", "time_s", "iterations",
           "power_solves", "status", "winner", "feasible", "coarse_time_s", "coarse_iterations", "joint", "policy"]
 TIE = 5e-4
+#: ``--joint`` values other than "auto" (the default) as ``solve(joint_step=...)``
+JOINT_VALUES = {"off": False, "full": "full", "staged": "staged"}
 
 
 def _setting(row):
@@ -90,7 +92,8 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
     """Every case of the grid, from each start of ``inits`` (a list) with each setting; within a
     case the starts and settings take turns (their order reversed on odd layouts), so they share
     the machine's load. ``joints`` ("auto": ``joint_step``'s default; "off": False; "full": the
-    full SCA step; "staged": the joint step, then the full one) apply to the portfolio; the single starts take the first only. So do ``policies`` (names of
+    full SCA step; "staged": the joint step, then the full one) apply to the portfolio; the
+    single starts take the first only. So do ``policies`` (names of
     :data:`uavcvx.portfolio.RACE_POLICIES`, the race policy of the portfolio)."""
     done = set()
     if out.exists():
@@ -114,7 +117,7 @@ def run(steps, layouts, uavs, periods, inits, out, bounds=("exp",), coarsens=(1,
                         t0 = time.perf_counter()
                         sol = uavcvx.solve(sc, "sca", init=init, power_steps=None if k == "default" else int(k),
                                            trajectory_bound=bound, coarsen=f,
-                                           joint_step={"off": False, "full": "full", "staged": "staged"}.get(j))
+                                           joint_step=JOINT_VALUES.get(j))
                         wall = time.perf_counter() - t0
                     solves = sum(1 + len(r["blocks"]["power"].get("repeats", []))
                                  for r in sol.history[1:] if "power" in (r.get("blocks") or {}))
@@ -382,8 +385,8 @@ def main(argv=None):
     ap.add_argument("--bounds", default="exp", help="SCA trajectory bounds, comma-separated (exp,soc)")
     ap.add_argument("--coarsen", default="1", help="coarsening factors, comma-separated (1: off)")
     ap.add_argument("--joint", default="auto", help="joint_step values for the portfolio, comma-separated: "
-                    "auto (the default), off ([23]'s BCD), full (the full SCA step), staged (joint, then full); "
-                    "the single starts "
+                    "auto (the default), off ([23]'s BCD), full (the full SCA step), staged (joint, "
+                    "then full); the single starts "
                     "take the first")
     ap.add_argument("--policy", default="default", help="race policies of the portfolio (names of "
                     "uavcvx.portfolio.RACE_POLICIES), separated by ';'")

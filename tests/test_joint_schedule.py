@@ -5,8 +5,8 @@ import pytest
 
 import uavcvx
 from uavcvx import channel
-from uavcvx.blocks.joint_schedule import (SCAFullBlock, SCAStagedBlock, full_lower_bound, near_links, product_bound,
-                                          product_scale)
+from uavcvx.blocks.joint_schedule import (SCAFullBlock, SCAStagedBlock, full_lower_bound, near_links,
+                                          product_bound, product_scale)
 from uavcvx.blocks.trajectory_model import POWER_FLOOR
 from uavcvx.derivatives import Internal, RateModel
 from uavcvx.init import initial_trajectory

@@ -422,9 +422,10 @@ class BCDDriver:
         on for at least another window. With a staged trajectory step
         (``trajectory_bound="soc-exp"``, ``joint_step="staged"``) the rule moves the step on to
         its next stage instead of stopping, until the last (recorded as ``bound_switch``; the
-        run goes on for at least another window). With deferred power steps (:attr:`later_power_steps`) it then switches
-        to those instead of stopping (recorded as ``power_steps_switch``; again at least another
-        window). It also stops at ``max_iter`` iterations and after ``time_limit`` seconds.
+        run goes on for at least another window). With deferred power steps
+        (:attr:`later_power_steps`) it then switches to those instead of stopping (recorded as
+        ``power_steps_switch``; again at least another window). It also stops at ``max_iter``
+        iterations and after ``time_limit`` seconds.
         """
         state = self.state
         todo = self.max_iter if n_iter is None else int(n_iter)
@@ -889,12 +890,15 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
-    if joint_step is not None and not isinstance(joint_step, (bool, np.bool_)) and joint_step not in JOINT_STAGES:
-        raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, got {joint_step!r}")
+    if (joint_step is not None and not isinstance(joint_step, (bool, np.bool_))
+            and joint_step not in JOINT_STAGES):
+        raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, "
+                           f"got {joint_step!r}")
     why_not = joint_step_excluded(scenario, method, backend, power_control, trajectory_model, trajectory_bound)
     if joint_step and why_not:
         raise OptionsError(f"joint_step: the joint trajectory-power step does not apply here ({why_not})")
-    joint_step = why_not is None if joint_step is None else joint_step if joint_step in JOINT_STAGES else bool(joint_step)
+    joint_step = (why_not is None if joint_step is None
+                  else joint_step if joint_step in JOINT_STAGES else bool(joint_step))
     portfolio = isinstance(init, str) and init == "portfolio"
     given_power_steps = power_steps
     race_steps = power_steps

@@ -195,7 +195,7 @@ def _run(args) -> int:
                     full_polish={"auto": None, "on": True, "off": False}[args.full_polish],
                     ipopt_derivatives=args.ipopt_derivatives,
                     trajectory_bound=args.trajectory_bound,
-                    joint_step={"auto": None, "on": True, "off": False, "full": "full", "staged": "staged"}[args.joint_step],
+                    joint_step={"auto": None, "on": True, "off": False}.get(args.joint_step, args.joint_step),
                     memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:

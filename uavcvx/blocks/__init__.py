@@ -12,6 +12,6 @@ from .trajectory import QPTrajectoryBlock, SCATrajectoryBlock, trajectory_lower_
 __all__ = [
     "BlockResult", "ScheduleBlock", "optimize_schedule", "integer_schedule", "binary_schedule",
     "subslot_timetable", "clean_schedule", "SCATrajectoryBlock", "QPTrajectoryBlock",
-    "trajectory_lower_bound", "SCAJointBlock", "SCAFullBlock", "SCAStagedBlock", "SCAPowerBlock", "QPPowerBlock",
-    "power_lower_bound",
+    "trajectory_lower_bound", "SCAJointBlock", "SCAFullBlock", "SCAStagedBlock", "SCAPowerBlock",
+    "QPPowerBlock", "power_lower_bound",
 ]

@@ -44,8 +44,9 @@ from .joint import SCAJointBlock, joint_power_data
 from .scheduling import clean_schedule
 from .trajectory_model import POWER_FLOOR, model_data
 
-__all__ = ["SCAFullBlock", "SCAStagedBlock", "ScheduleStepData", "schedule_step_data", "near_links", "product_bound",
-           "full_lower_bound", "product_scale", "PRODUCT_SCALE", "SCALE_FLOOR", "WINDOW"]
+__all__ = ["SCAFullBlock", "SCAStagedBlock", "ScheduleStepData", "schedule_step_data", "near_links",
+           "product_bound", "full_lower_bound", "product_scale", "PRODUCT_SCALE", "SCALE_FLOOR",
+           "WINDOW"]
 
 #: ``c`` of the product's bound (module docstring), the weight of the schedule against the
 #: link rate [bps/Hz] in the bound's curvature term ``(c alpha - r / c)^2 / 4``: a number, or
