@@ -1,3 +1,6 @@
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -545,3 +548,20 @@ def _settings(max_iter, refine):
         setattr(st, key, val)
     st.max_iter, st.iterative_refinement_enable = max_iter, refine
     return st
+
+
+def test_the_default_path_never_imports_cvxpy():
+    """CVXPY is imported where a CVXPY model is built, not with the package: ``import uavcvx``
+    and a default max-min solve (start portfolio, direct cone programs, the schedule LP in
+    HiGHS) leave it unimported; a pf solve (its schedule step is a CVXPY model) imports it."""
+    code = ("import sys, uavcvx\n"
+            "seen = ['cvxpy' in sys.modules]\n"
+            "sc = uavcvx.Scenario.random(4, 2, 10.0, side=1000.0, rng=2)\n"
+            "uavcvx.solve(sc, max_iter=3)\n"
+            "seen.append('cvxpy' in sys.modules)\n"
+            "uavcvx.solve(sc, objective='pf', max_iter=2)\n"
+            "seen.append('cvxpy' in sys.modules)\n"
+            "print(seen)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[False, False, True]"

@@ -14,7 +14,6 @@ import time
 from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from . import interrupt
@@ -130,6 +129,8 @@ def _silence_highs_banner():
 
 def solve_cvxpy(problem, backend, **overrides) -> Attempt:
     """Solve a CVXPY problem with ``backend`` ("clarabel", "scs", "highs", "osqp")."""
+    import cvxpy as cp
+
     opts = profile(backend)
     opts.update(check_settings(backend, dict(overrides), "solver options"))
     name = CVXPY_NAMES[backend]

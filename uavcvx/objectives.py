@@ -20,7 +20,6 @@ To add an objective: subclass one of :class:`EpigraphObjective`, :class:`LinearO
 """
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 
 from .errors import OptionsError
@@ -195,6 +194,8 @@ class EpigraphObjective(Objective):
         return np.zeros(len(rates))
 
     def cvxpy(self, rates):
+        import cvxpy as cp
+
         eta = cp.Variable(name="eta")
         c = self.scales(rates.shape[0])
         return cp.Maximize(eta), [rates >= (eta if np.all(c == 1.0) else c * eta)]
@@ -231,6 +232,8 @@ class LinearObjective(Objective):
         return np.zeros(len(rates))
 
     def cvxpy(self, rates):
+        import cvxpy as cp
+
         return cp.Maximize(self.scales(rates.shape[0]) @ rates), []
 
     def cone_rows(self, variables, lb, lb_const):
@@ -268,6 +271,8 @@ class LogObjective(Objective):
         return -self.gradient(rates) ** 2
 
     def cvxpy(self, rates):
+        import cvxpy as cp
+
         return cp.Maximize(cp.sum(cp.log(rates))), []
 
     def cone_variables(self, variables, k):
@@ -307,6 +312,8 @@ class Mean(LinearObjective):
         return np.mean(r)
 
     def cvxpy(self, rates):
+        import cvxpy as cp
+
         return cp.Maximize(cp.sum(rates) / rates.shape[0]), []
 
     def linearise(self, jac, rates):

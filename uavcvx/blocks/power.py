@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import time
 
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -177,6 +176,8 @@ class SCAPowerBlock:
             if att.status in (Status.TIME_LIMIT, Status.INTERRUPTED):  # no CVXPY retry: out of time
                 return None, BlockResult(self.block, "clarabel", att.status, False, build_time=build,
                                          solve_time=info.get("solve", att.solve_time), extras=extras)
+        import cvxpy as cp
+
         p = cp.Variable(m * n, name="power")
         lb = wsig @ cp.log(1 + gsel @ p) - cp_mat @ p - ck
         cons = [p >= lo, p <= hi]

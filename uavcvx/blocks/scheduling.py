@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import time
 
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linear_sum_assignment
@@ -118,6 +117,8 @@ class ScheduleBlock:
 
     def _build(self, rates=None):
         """Build the problem: with a rates parameter, or (``rates`` given) with constant rates."""
+        import cvxpy as cp
+
         t0 = time.perf_counter()
         sc = self.scenario
         m, k, n = sc.n_uavs, sc.n_users, sc.n_slots
@@ -659,6 +660,8 @@ def integer_schedule(scenario, trajectory, power=None, objective="min"):
 
     Supports the epigraph and linear objectives (proportional fairness with binaries is an MINLP).
     """
+    import cvxpy as cp
+
     obj = scenario.objective(objective)
     if obj.kind == "log":
         raise OptionsError(f"integer_schedule: objective {obj.name!r} with binaries is an MINLP; "

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -22,6 +21,8 @@ __all__ = ["formulate", "CvxpyAssembler"]
 def formulate(V):
     """``(problem, coords)``: the CVXPY problem of the step and its position variables
     ``[qx, qy]`` (M N each), with ``h`` appended for a variable altitude."""
+    import cvxpy as cp
+
     m, n = V.m, V.n
     mn = m * n
     tile = V.tile
