@@ -32,3 +32,20 @@ def assert_follows_then_switches(first, staged, stage):
     np.testing.assert_allclose([h["objective"] for h in staged.history[:stop + 1]],
                                [h["objective"] for h in first.history], rtol=1e-9)
     return stop
+
+
+def silent_uav_point(max_iter):
+    """A point where UAV 1 of 3 is silent: an sca run's trajectory (``max_iter`` iterations
+    from the kmeans start) with that UAV's power set to zero and the schedule re-optimised.
+    Returns ``(scenario, trajectory, power, schedule, max-min objective there)``."""
+    from uavcvx import channel
+    from uavcvx.init import initial_trajectory
+
+    sc = small(n_users=4, n_uavs=3, period=10.0, seed=5)
+    q0 = initial_trajectory(sc, "kmeans", rng=1)
+    sol = uavcvx.solve(sc, "sca", init=q0, max_iter=max_iter)
+    p = sol.power.copy()
+    p[1] = 0.0
+    a, _ = uavcvx.optimize_schedule(sc, sol.trajectory, p, "min")
+    before = channel.objective_value("min", channel.user_rates(sc, sol.trajectory, p, a))
+    return sc, sol.trajectory, p, a, before

@@ -16,7 +16,7 @@ from uavcvx.init import initial_trajectory
 from uavcvx.status import Status
 from uavcvx.units import LENGTH_SCALE
 
-from .conftest import small
+from .conftest import silent_uav_point, small
 
 
 def _monotone(history, rel=1e-9):
@@ -134,16 +134,9 @@ def test_sca_with_the_joint_step_monotone_and_feasible(objective, m):
 
 def test_joint_step_with_a_silent_uav():
     """A UAV at zero power is expanded at the power floor; the run stays feasible and monotone."""
-    sc = small(n_users=4, n_uavs=3, period=10.0, seed=5)
-    q0 = initial_trajectory(sc, "kmeans", rng=1)
-    sol = uavcvx.solve(sc, "sca", init=q0, max_iter=4)
-    p = sol.power.copy()
-    p[1] = 0.0
-    a, _ = uavcvx.optimize_schedule(sc, sol.trajectory, p, "min")
-    blk = SCAJointBlock(sc)
-    (q2, p2), res = blk.solve(sol.trajectory, p, a, 100.0)
+    sc, q, p, a, before = silent_uav_point(max_iter=4)
+    (q2, p2), res = SCAJointBlock(sc).solve(q, p, a, 100.0)
     assert res.found and uavcvx.check(sc, trajectory=q2, power=p2, schedule=a).ok
-    before = channel.objective_value("min", channel.user_rates(sc, sol.trajectory, p, a))
     assert channel.objective_value("min", channel.user_rates(sc, q2, p2, a)) >= res.objective - 1e-7 >= before - 1e-6
 
 

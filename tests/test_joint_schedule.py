@@ -12,7 +12,7 @@ from uavcvx.derivatives import Internal, RateModel
 from uavcvx.init import initial_trajectory
 from uavcvx.units import LENGTH_SCALE, LOG2E
 
-from .conftest import assert_follows_then_switches, small
+from .conftest import assert_follows_then_switches, silent_uav_point, small
 
 
 def _monotone(history, rel=1e-9):
@@ -201,15 +201,9 @@ def test_sca_with_the_full_step_monotone_and_feasible(objective, m, method, alt)
 
 
 def test_full_step_with_a_silent_uav():
-    sc = small(n_users=4, n_uavs=3, period=10.0, seed=5)
-    q0 = initial_trajectory(sc, "kmeans", rng=1)
-    sol = uavcvx.solve(sc, "sca", init=q0, max_iter=3)
-    p = sol.power.copy()
-    p[1] = 0.0
-    a, _ = uavcvx.optimize_schedule(sc, sol.trajectory, p, "min")
-    (q2, p2, a2), res = SCAFullBlock(sc).solve(sol.trajectory, p, a, 100.0)
+    sc, q, p, a, before = silent_uav_point(max_iter=3)
+    (q2, p2, a2), res = SCAFullBlock(sc).solve(q, p, a, 100.0)
     assert res.found and uavcvx.check(sc, trajectory=q2, power=p2, schedule=a2).ok
-    before = channel.objective_value("min", channel.user_rates(sc, sol.trajectory, p, a))
     assert channel.objective_value("min", channel.user_rates(sc, q2, p2, a2)) >= res.objective - 1e-6 >= before - 1e-6
 
 
