@@ -11,7 +11,10 @@ package, or with several sets of options, alternating, each run in a fresh inter
 checkout once per JSON object of keyword arguments of :func:`uavcvx.solve` (``{}``: the
 default); with both, every checkout runs every set of options. The runs take turns, ``--repeats`` times, so they share the machine's load. Printed
 per checkout or options: the median wall time of ``uavcvx.solve(default_scenario(), **options)``
-(imports excluded), every run's time, the objective and the returned run's iterations.
+(imports excluded), every run's time, the objective and the returned run's iterations, and
+the time of those iterations alone (the sum of its history's ``iteration_time``: with the start
+portfolio, the winner's own iterations: what the solve would have cost had racing the other
+members cost nothing; with ``{"threads": 1}`` they ran without the other members beside them).
 
 ``--random MxKxT`` solves ``Scenario.random(K, M, T, rng=layout)`` for each of ``--layouts``
 instead (users in a 2 km square), the checkouts (or options) taking turns per layout, the
@@ -46,7 +49,8 @@ else:
 t = time.perf_counter()
 s = uavcvx.solve(sc, **kw)
 el = time.perf_counter() - t
-print(json.dumps([el, float(s.objective), s.iterations, bool(uavcvx.check(sc, s).ok)]))
+own = sum(r.get("iteration_time") or 0.0 for r in s.history)  # the returned run's own iterations
+print(json.dumps([el, float(s.objective), s.iterations, bool(uavcvx.check(sc, s).ok), own]))
 """
 FIELDS = ["checkout", "commit", "options", "M", "K", "T", "layout", "time_s", "objective", "iterations",
           "feasible"]
@@ -59,7 +63,7 @@ def _one(path, options, case=None):
     if out.returncode != 0:  # say why: the run's own error, not only its exit status
         tail = "\n".join(out.stderr.strip().splitlines()[-15:])
         raise SystemExit(f"the run at {path} with {options} {case or ''} failed:\n{tail}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(out.stdout.strip().splitlines()[-1])[:5]
 
 
 def _size(r):
@@ -106,7 +110,7 @@ def run_random(paths, options, size, layouts, out=None):
         for p, o in turn:
             if (str(p), o, (m, k, period), lay) in done:
                 continue
-            t, obj, its, ok = _one(p, o, [m, k, period, lay])
+            t, obj, its, ok = _one(p, o, [m, k, period, lay])[:4]
             row = {"checkout": str(p), "commit": commits[p], "options": o, "M": m, "K": k, "T": period,
                    "layout": lay, "time_s": t, "objective": obj, "iterations": its, "feasible": ok}
             rows.append(row)
@@ -126,7 +130,8 @@ def run(paths, repeats, options=("{}",)):
     for (p, o), v in res.items():
         label = str(p) if len(options) == 1 else (o if len(paths) == 1 else f"{p} {o}")
         print(f"{label:40s} median {statistics.median(x[0] for x in v):6.2f} s  runs "
-              f"{[round(x[0], 2) for x in v]}  objective {v[0][1]:.4f}  iterations {v[0][2]}")
+              f"{[round(x[0], 2) for x in v]}  objective {v[0][1]:.4f}  iterations {v[0][2]}  "
+              f"the returned run's own iterations: median {statistics.median(x[4] for x in v):.2f} s")
     return res
 
 
