@@ -63,7 +63,7 @@ def _one(path, options, case=None):
     if out.returncode != 0:  # say why: the run's own error, not only its exit status
         tail = "\n".join(out.stderr.strip().splitlines()[-15:])
         raise SystemExit(f"the run at {path} with {options} {case or ''} failed:\n{tail}")
-    return json.loads(out.stdout.strip().splitlines()[-1])[:5]
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def _size(r):
