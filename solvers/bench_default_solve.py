@@ -110,7 +110,7 @@ def run_random(paths, options, size, layouts, out=None):
         for p, o in turn:
             if (str(p), o, (m, k, period), lay) in done:
                 continue
-            t, obj, its, ok = _one(p, o, [m, k, period, lay])[:4]
+            t, obj, its, ok, _ = _one(p, o, [m, k, period, lay])
             row = {"checkout": str(p), "commit": commits[p], "options": o, "M": m, "K": k, "T": period,
                    "layout": lay, "time_s": t, "objective": obj, "iterations": its, "feasible": ok}
             rows.append(row)
