@@ -28,6 +28,7 @@ from . import interrupt
 from .records import IterationRecord
 from .status import Status
 from .channel import with_altitude
+from .handovers import HANDOVER_LAG, HANDOVER_PAUSE, HANDOVER_SPAN, HANDOVER_SPAN_MAX, extend_handovers, served_users
 from .init import INITS, START_CHOICES, initial_altitude, initial_trajectory
 from .profiles import TIME_LIMIT_KEYS, profile
 from .scenario import Scenario, as_rng
@@ -122,11 +123,14 @@ class BCDDriver:
     callback : callable(IterationRecord) or None, called after each iteration with its record;
         returning False stops the run ("callback"), keeping the best point so far
     label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)
+    handovers : bool, try a hand-over-extrapolated trajectory step before each trajectory
+        step (:meth:`handover_step`, :mod:`uavcvx.handovers`)
     """
 
     def __init__(self, scenario, objective, trajectory_block, power_block, backend,
                  fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
-                 max_resets=2, schedule_block=None, callback=None, label=None, power_steps=1):
+                 max_resets=2, schedule_block=None, callback=None, label=None, power_steps=1,
+                 handovers=False):
         self.sc = scenario
         self.objective = scenario.objective(objective)
         self.tblock = trajectory_block
@@ -141,6 +145,11 @@ class BCDDriver:
         self.callback = callback
         self.label = label
         self.power_steps = int(power_steps)
+        self.handovers = bool(handovers) and not getattr(trajectory_block, "moves_schedule", False) \
+            and trajectory_block is not None
+        self._ho_maps = []  # served_users of the last HANDOVER_LAG + 1 schedules
+        self._ho_span = HANDOVER_SPAN
+        self._ho_pause = 0
         #: int or None: power steps per iteration to go on with once the run has converged at
         #: :attr:`power_steps` (the stopping rule then switches to them, recorded as
         #: ``power_steps_switch``, and the run goes on for at least another window, instead of
@@ -297,6 +306,60 @@ class BCDDriver:
         record.update(accepted=False, surrogate=float("nan"))
         return record, False
 
+    def handover_step(self, state):
+        """The hand-over-extrapolated trajectory step (:mod:`uavcvx.handovers`); returns its
+        record, or None when no step was tried.
+
+        The schedule of the latest LP with each drifting hand-over moved on by the current span
+        (:func:`~uavcvx.handovers.extend_handovers`); the trajectory block's step on it at the
+        trajectory's radius; the schedule LP at the new point. Kept (``state`` updated) only if
+        feasible by :func:`uavcvx.check` and strictly above the current objective; then the
+        span doubles (up to :data:`~uavcvx.handovers.HANDOVER_SPAN_MAX`), otherwise it halves,
+        and a rejected span of 1 pauses the trials for
+        :data:`~uavcvx.handovers.HANDOVER_PAUSE` iterations. The trust region is left as it is.
+        """
+        self._ho_maps = (self._ho_maps + [served_users(state["a"])])[-(HANDOVER_LAG + 1):]
+        if self._ho_pause > 0:
+            self._ho_pause -= 1
+            return None
+        rem = self.remaining()
+        if len(self._ho_maps) <= HANDOVER_LAG or (rem is not None and rem <= 0) or \
+                getattr(self.tblock, "moves_schedule", False):
+            return None
+        a_ext, moved = extend_handovers(state["a"], self._ho_maps[0], self._ho_maps[-1], self._ho_span)
+        if not moved:
+            return None
+        t0 = time.perf_counter()
+        blk = self.tblock
+        backend = getattr(blk, "own_backend", None) or self.backend
+        options = None
+        key = TIME_LIMIT_KEYS.get(backend)
+        if rem is not None and key and rem < float(profile(backend).get(key, np.inf)):
+            options = {key: max(rem, 0.01)}
+        q, p, cur = state["q"], state["p"], state["objective"]
+        value, res = blk.solve(q, p, a_ext, self.radius_q, backend=backend, options=options)
+        record = {"span": self._ho_span, "moved": moved, "status": str(res.status), "accepted": False,
+                  "objective": float("nan"), "attempt": dict(res.to_dict(), radius=self.radius_q)}
+        if value is not None:
+            q_new, p_new = value if getattr(blk, "moves_power", False) else (value, p)
+            rem = self.remaining()
+            a_new, _ = self.schedule.solve(q_new, p_new, time_limit=None if rem is None else max(rem, 0.0))
+            if a_new is not None:
+                new = _true_objective(self.sc, self.objective, q_new, p_new, a_new)
+                record["objective"] = float(new)
+                if np.isfinite(new) and new > cur and \
+                        check(self.sc, trajectory=q_new, power=p_new, schedule=a_new).ok:
+                    state.update(q=q_new, p=p_new, a=a_new, objective=new)
+                    record["accepted"] = True
+        if record["accepted"]:
+            self._ho_span = min(2 * self._ho_span, HANDOVER_SPAN_MAX)
+        elif self._ho_span > 1:
+            self._ho_span //= 2
+        else:
+            self._ho_pause = HANDOVER_PAUSE
+        record["time"] = time.perf_counter() - t0
+        return record
+
     def _repeat_power(self, state, faults):
         """Further power steps at the same trajectory and schedule (up to ``power_steps`` in
         all), each from the point the one before reached, while each is accepted and gains at
@@ -441,9 +504,21 @@ class BCDDriver:
             accepted = {}
             blocks["schedule"], accepted["schedule"] = self._schedule_step(state, faults)
             surrogate = float("nan")
-            if self.tblock is not None and not interrupt.requested():
+            handover = None
+            if self.handovers and state["a"] is not None and not interrupt.requested() and not self.halt():
+                handover = self.handover_step(state)
+            if handover is not None and handover["accepted"]:  # in place of this iteration's trajectory step
+                attempt = handover.pop("attempt")
+                blocks["trajectory"] = {"attempts": [attempt], "accepted": True, "surrogate": attempt["objective"],
+                                        "radius": self.radius_q, "accepted_backend": attempt["backend"],
+                                        "fallback_used": False, "handover": handover}
+                accepted["trajectory"] = True
+            elif self.tblock is not None and not interrupt.requested():
                 blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
+                if handover is not None:
+                    handover.pop("attempt")
+                    blocks["trajectory"]["handover"] = handover
             if self.pblock is not None and not interrupt.requested():
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
                 if accepted["power"] and self.power_steps > 1:
@@ -677,7 +752,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           power_control=True, tol=1e-4, max_iter=60, seed=0, time_limit=None,
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound=None, threads=None, power_steps=None,
-          ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None, joint_step=None) -> Solution:
+          ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None, joint_step=None,
+          handovers=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -803,6 +879,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (:class:`~uavcvx.blocks.joint_schedule.SCAStagedBlock`; the switch recorded as
         ``bound_switch="full"``). True, "full" or "staged" where the joint step does not apply
         raises ``OptionsError``.
+    handovers : bool, optional
+        sca and hybrid: before each trajectory step, try one on the latest schedule with its
+        drifting hand-overs moved on a few slots, kept only if the objective (after the
+        schedule LP at the new point) rose (:meth:`BCDDriver.handover_step`,
+        :mod:`uavcvx.handovers`). Default: on from :data:`HANDOVER_MIN_LINKS` links M K N
+        (:func:`handover_default`), off below.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -890,6 +972,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
+    if handovers is not None and not isinstance(handovers, (bool, np.bool_)):
+        raise OptionsError(f"handovers: expected True, False or None, got {handovers!r}")
+    given_handovers = handovers
+    handovers, ho_by_size = handover_default(scenario, method, handovers)
+    by_size = by_size + ["handovers"] * ho_by_size
     if (joint_step is not None and not isinstance(joint_step, (bool, np.bool_))
             and joint_step not in JOINT_STAGES):
         raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, "
@@ -910,7 +997,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol,
-                  coarsen=coarsen, joint_step=joint_step)
+                  coarsen=coarsen, joint_step=joint_step, handovers=handovers)
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
@@ -940,8 +1027,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                "init": init if isinstance(init, str) else "array", **common, "scale_defaults": by_size}
     coarse_stop = None
     if coarsen is not None and coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str):
+        # the coarse run sets what was not given by its own size
         refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
-                                        {**common, "power_steps": given_power_steps})
+                                        {**common, "power_steps": given_power_steps, "handovers": given_handovers})
         options["coarse"] = record
         if refined is not None:
             init, p0 = refined
@@ -976,7 +1064,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                                                    nlp_solver, trajectory_bound, ipopt_derivatives, joint_step),
                         tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
-                        power_steps=1 if base_method == "nonconvex" else race_steps)
+                        power_steps=1 if base_method == "nonconvex" else race_steps,
+                        handovers=handovers and base_method == "sca")
         drivers.append(drv.start(q0, p0, t_start=t0))
         slowest = max(slowest, time.perf_counter() - t_member)
     if not drivers:
@@ -1126,6 +1215,21 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
             coarsen = SCALE_COARSEN
             by_size.append("coarsen")
     return trajectory_bound, coarsen, by_size
+
+
+#: sca and hybrid from M K N this many links on: ``handovers`` is on by default
+#: (:func:`handover_default`). Below it the default is off.
+HANDOVER_MIN_LINKS = 40_000
+
+
+def handover_default(scenario, method, handovers=None):
+    """Whether a solve extrapolates hand-overs (``solve(handovers=...)``): as given, or (None)
+    on for sca and hybrid from :data:`HANDOVER_MIN_LINKS` links on. Returns ``(on, by_size)``,
+    ``by_size`` True when the size turned it on."""
+    if handovers is not None:
+        return bool(handovers), False
+    on = method in ("sca", "hybrid") and scenario.n_links >= HANDOVER_MIN_LINKS
+    return on, on
 
 
 def _own_time_limit(res):
