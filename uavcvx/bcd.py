@@ -974,6 +974,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
     if handovers is not None and not isinstance(handovers, (bool, np.bool_)):
         raise OptionsError(f"handovers: expected True, False or None, got {handovers!r}")
+    if handovers and method not in ("sca", "hybrid"):
+        raise OptionsError(f"handovers: the hand-over extrapolation is a step of sca and hybrid, not of {method}")
     given_handovers = handovers
     handovers, ho_by_size = handover_default(scenario, method, handovers)
     by_size = by_size + ["handovers"] * ho_by_size
@@ -1065,7 +1067,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                         tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps,
-                        handovers=handovers and base_method == "sca")
+                        handovers=handovers)
         drivers.append(drv.start(q0, p0, t_start=t0))
         slowest = max(slowest, time.perf_counter() - t_member)
     if not drivers:

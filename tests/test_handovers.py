@@ -1,0 +1,121 @@
+"""Hand-over extrapolation (uavcvx.handovers, BCDDriver.handover_step, solve(handovers=...))."""
+import numpy as np
+import pytest
+
+import uavcvx
+from uavcvx.errors import OptionsError
+from uavcvx.handovers import extend_handovers, served_users
+
+
+def _schedule(served, n_users):
+    """A binary schedule (M, K, N) from the served users (M, N), -1 silent."""
+    served = np.asarray(served)
+    a = np.zeros((served.shape[0], n_users, served.shape[1]))
+    m, n = np.nonzero(served >= 0)
+    a[m, served[m, n], n] = 1.0
+    return a
+
+
+def _sums_hold(a):
+    return a.sum(axis=1).max() <= 1 + 1e-12 and a.sum(axis=0).max() <= 1 + 1e-12
+
+
+def test_served_users_marks_silent_and_time_shared_slots():
+    a = np.zeros((1, 3, 4))
+    a[0, 2, 0] = 1.0
+    a[0, 1, 1] = 0.7
+    a[0, 0, 2], a[0, 1, 2] = 0.5, 0.5  # time-shared: no user above one half
+    np.testing.assert_array_equal(served_users(a), [[2, 1, -1, -1]])
+
+
+@pytest.mark.parametrize("d", [1, -1])
+def test_a_drifting_hand_over_moves_on_the_way_it_moved(d):
+    # user 0 on slots 0-4, user 1 on 5-9; the hand-over then moved one slot (right for d = +1:
+    # user 0 took slot 5; left for d = -1: user 1 took slot 4)
+    before = np.array([[0] * 5 + [1] * 5])
+    now = before.copy()
+    now[0, 5 if d == 1 else 4] = 0 if d == 1 else 1
+    a = _schedule(now, 2)
+    moved_a, moved = extend_handovers(a, before, now, span=2)
+    expect = now.copy()
+    if d == 1:
+        expect[0, 6:8] = 0
+    else:
+        expect[0, 2:4] = 1
+    assert moved == 2
+    np.testing.assert_array_equal(served_users(moved_a), expect)
+    assert _sums_hold(moved_a)
+    np.testing.assert_array_equal(a, _schedule(now, 2))  # the input is not changed
+    # no move, no drift: nothing to extend
+    assert extend_handovers(a, now, now, span=3)[1] == 0
+    assert extend_handovers(a, before, now, span=0)[1] == 0
+
+
+def test_a_hand_over_stops_where_the_user_is_served_by_another_uav_or_the_old_user_ends():
+    before = np.array([[0] * 4 + [1] * 6, [2] * 10])
+    now = before.copy()
+    now[0, 4] = 0  # UAV 0's hand-over from user 0 to 1 moved right
+    now[1, 6] = 0  # UAV 1 serves user 0 in slot 6: UAV 0 cannot take it
+    a = _schedule(now, 3)
+    out, moved = extend_handovers(a, before, now, span=5)
+    assert moved == 1 and served_users(out)[0, 5] == 0 and served_users(out)[0, 6] == 1
+    assert _sums_hold(out)
+    # slots of a third user end the move too
+    before2 = np.array([[0] * 4 + [1] * 2 + [2] * 4])
+    now2 = before2.copy()
+    now2[0, 4] = 0
+    out2, moved2 = extend_handovers(_schedule(now2, 3), before2, now2, span=5)
+    assert moved2 == 1
+    np.testing.assert_array_equal(served_users(out2), [[0] * 6 + [2] * 4])
+
+
+def test_the_slots_are_taken_cyclically():
+    before = np.array([[1] * 8 + [0] * 2])  # user 0 on slots 8, 9
+    now = before.copy()
+    now[0, 7] = 0  # the hand-over from 1 to 0 moved left, so the one from 0 to 1 at slot 9 / 0 ...
+    now[0, 0] = 0  # ... and the other one moved right across the period's end
+    out, moved = extend_handovers(_schedule(now, 2), before, now, span=2)
+    assert moved == 4
+    np.testing.assert_array_equal(served_users(out), [[0, 0, 0, 1, 1, 0, 0, 0, 0, 0]])
+
+
+def test_a_solve_with_hand_over_steps_is_monotone_feasible_and_records_them():
+    sc = uavcvx.Scenario.random(6, 2, 60.0, rng=3)
+    sol = uavcvx.solve(sc, init="kmeans", handovers=True)
+    assert uavcvx.check(sc, sol).ok
+    obj = [h["objective"] for h in sol.history]
+    assert all(b >= a for a, b in zip(obj, obj[1:]))
+    steps = [(i, h["blocks"]["trajectory"]["handover"]) for i, h in enumerate(sol.history)
+             if "handover" in h.get("blocks", {}).get("trajectory", {})]
+    kept = [(i, s) for i, s in steps if s["accepted"]]
+    assert steps and kept  # tried, and kept at least once on this layout
+    for i, s in kept:  # a kept step rose above the iteration before, and is the iteration's trajectory step
+        assert s["objective"] > obj[i - 1] and s["moved"] > 0 and 1 <= s["span"] <= 4
+        assert sol.history[i]["blocks"]["trajectory"]["accepted"]
+    assert sol.options["handovers"] is True and "handovers" not in sol.options["scale_defaults"]
+    off = uavcvx.solve(sc, init="kmeans", handovers=False, max_iter=3)
+    assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in off.history)
+
+
+def test_hand_overs_are_on_by_size_for_sca_and_hybrid_only(monkeypatch):
+    import uavcvx.bcd as bcd
+
+    sc = uavcvx.Scenario.random(4, 2, 20.0, side=1000.0, rng=2)
+    links = sc.n_links
+    monkeypatch.setattr(bcd, "HANDOVER_MIN_LINKS", links)
+    for method in ("sca", "hybrid"):
+        assert bcd.handover_default(sc, method) == (True, True)
+        assert bcd.handover_default(sc, method, False) == (False, False)
+    for method in ("static", "circular", "nonconvex"):
+        assert bcd.handover_default(sc, method) == (False, False)
+    sol = uavcvx.solve(sc, init="kmeans", max_iter=3)
+    assert sol.options["handovers"] is True and "handovers" in sol.options["scale_defaults"]
+    assert "handovers True" in sol.summary()
+    monkeypatch.setattr(bcd, "HANDOVER_MIN_LINKS", links + 1)
+    assert bcd.handover_default(sc, "sca") == (False, False)
+    assert uavcvx.solve(sc, init="kmeans", max_iter=1).options["handovers"] is False
+    with pytest.raises(OptionsError, match="handovers"):
+        uavcvx.solve(sc, handovers="yes")
+    for method in ("static", "circular", "nonconvex"):
+        with pytest.raises(OptionsError, match="sca and hybrid"):
+            uavcvx.solve(sc, method, handovers=True)
