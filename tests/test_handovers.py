@@ -97,25 +97,22 @@ def test_a_solve_with_hand_over_steps_is_monotone_feasible_and_records_them():
     assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in off.history)
 
 
-def test_hand_overs_are_on_by_size_for_sca_and_hybrid_only(monkeypatch):
-    import uavcvx.bcd as bcd
+def test_hand_overs_are_off_by_default_and_named_options_are_checked(tmp_path, capsys):
+    from uavcvx.cli import main
 
     sc = uavcvx.Scenario.random(4, 2, 20.0, side=1000.0, rng=2)
-    links = sc.n_links
-    monkeypatch.setattr(bcd, "HANDOVER_MIN_LINKS", links)
-    for method in ("sca", "hybrid"):
-        assert bcd.handover_default(sc, method) == (True, True)
-        assert bcd.handover_default(sc, method, False) == (False, False)
-    for method in ("static", "circular", "nonconvex"):
-        assert bcd.handover_default(sc, method) == (False, False)
     sol = uavcvx.solve(sc, init="kmeans", max_iter=3)
-    assert sol.options["handovers"] is True and "handovers" in sol.options["scale_defaults"]
-    assert "handovers True" in sol.summary()
-    monkeypatch.setattr(bcd, "HANDOVER_MIN_LINKS", links + 1)
-    assert bcd.handover_default(sc, "sca") == (False, False)
-    assert uavcvx.solve(sc, init="kmeans", max_iter=1).options["handovers"] is False
+    assert sol.options["handovers"] is False
+    assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in sol.history)
     with pytest.raises(OptionsError, match="handovers"):
         uavcvx.solve(sc, handovers="yes")
     for method in ("static", "circular", "nonconvex"):
         with pytest.raises(OptionsError, match="sca and hybrid"):
             uavcvx.solve(sc, method, handovers=True)
+    # the CLI's flag turns it on
+    path, out = tmp_path / "s.toml", tmp_path / "r.json"
+    sc.to_toml(path)
+    assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "4", "--handovers", "--out", str(out)]) == 0
+    capsys.readouterr()
+    got = uavcvx.Solution.load(out)
+    assert got.options["handovers"] is True and uavcvx.check(sc, got).ok

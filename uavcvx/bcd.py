@@ -883,8 +883,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         sca and hybrid: before each trajectory step, try one on the latest schedule with its
         drifting hand-overs moved on a few slots, kept only if the objective (after the
         schedule LP at the new point) rose (:meth:`BCDDriver.handover_step`,
-        :mod:`uavcvx.handovers`). Default: on from :data:`HANDOVER_MIN_LINKS` links M K N
-        (:func:`handover_default`), off below.
+        :mod:`uavcvx.handovers`; the coarse run of ``coarsen`` too). Default off (measured in
+        solvers/README.md, "Hand-over extrapolation": higher answers more often than lower, at
+        more time).
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -976,9 +977,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         raise OptionsError(f"handovers: expected True, False or None, got {handovers!r}")
     if handovers and method not in ("sca", "hybrid"):
         raise OptionsError(f"handovers: the hand-over extrapolation is a step of sca and hybrid, not of {method}")
-    given_handovers = handovers
-    handovers, ho_by_size = handover_default(scenario, method, handovers)
-    by_size = by_size + ["handovers"] * ho_by_size
+    handovers = bool(handovers)
     if (joint_step is not None and not isinstance(joint_step, (bool, np.bool_))
             and joint_step not in JOINT_STAGES):
         raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, "
@@ -1029,9 +1028,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                "init": init if isinstance(init, str) else "array", **common, "scale_defaults": by_size}
     coarse_stop = None
     if coarsen is not None and coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str):
-        # the coarse run sets what was not given by its own size
         refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
-                                        {**common, "power_steps": given_power_steps, "handovers": given_handovers})
+                                        {**common, "power_steps": given_power_steps})
         options["coarse"] = record
         if refined is not None:
             init, p0 = refined
@@ -1217,21 +1215,6 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
             coarsen = SCALE_COARSEN
             by_size.append("coarsen")
     return trajectory_bound, coarsen, by_size
-
-
-#: sca and hybrid from M K N this many links on: ``handovers`` is on by default
-#: (:func:`handover_default`). Below it the default is off.
-HANDOVER_MIN_LINKS = 40_000
-
-
-def handover_default(scenario, method, handovers=None):
-    """Whether a solve extrapolates hand-overs (``solve(handovers=...)``): as given, or (None)
-    on for sca and hybrid from :data:`HANDOVER_MIN_LINKS` links on. Returns ``(on, by_size)``,
-    ``by_size`` True when the size turned it on."""
-    if handovers is not None:
-        return bool(handovers), False
-    on = method in ("sca", "hybrid") and scenario.n_links >= HANDOVER_MIN_LINKS
-    return on, on
 
 
 def _own_time_limit(res):

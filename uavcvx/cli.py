@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .bcd import BACKENDS, METHODS, COARSEN_MIN_LINKS, HANDOVER_MIN_LINKS, SCALE_BOUND, SCALE_COARSEN, SOC_MIN_LINKS
+from .bcd import BACKENDS, METHODS, COARSEN_MIN_LINKS, SCALE_BOUND, SCALE_COARSEN, SOC_MIN_LINKS
 from .objectives import objective_names
 from .errors import UavcvxError
 from .blocks.ipopt import DERIVATIVES
@@ -74,10 +74,9 @@ def _parser():
     s.add_argument("--coarsen", type=int, default=None,
                    help="sca and hybrid: solve on N/F slots first, then refine onto the N slots "
                         f"(1: off; default off, {SCALE_COARSEN} from M K N = {COARSEN_MIN_LINKS} links on)")
-    s.add_argument("--handovers", default="auto", choices=("auto", "on", "off"),
+    s.add_argument("--handovers", action="store_true",
                    help="sca and hybrid: before each trajectory step try one with the schedule's drifting "
-                        "hand-overs moved on a few slots, kept if the objective rose (auto: on from "
-                        f"M K N = {HANDOVER_MIN_LINKS} links)")
+                        "hand-overs moved on a few slots, kept if the objective rose (default off)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
@@ -201,7 +200,7 @@ def _run(args) -> int:
                     trajectory_bound=args.trajectory_bound,
                     joint_step={"auto": None, "on": True, "off": False}.get(args.joint_step, args.joint_step),
                     memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
-                    handovers={"auto": None, "on": True, "off": False}[args.handovers],
+                    handovers=args.handovers,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:
         progress.close()
