@@ -106,6 +106,15 @@ SCALE_BOUND = "soc"
 RACE_POWER_STEPS = 1
 
 
+def _with_time_left(backend, left, options=None):
+    """``options`` for a block call with ``left`` [s] of the solve's time: the backend's own
+    time limit set to it where that is below the limit its profile already sets."""
+    key = TIME_LIMIT_KEYS.get(backend)
+    if key and left < float(profile(backend).get(key, np.inf)):
+        return dict(options or {}, **{key: max(left, 0.01)})
+    return options
+
+
 class BCDDriver:
     """Alternates schedule / trajectory / power blocks with the acceptance rule above.
 
@@ -145,8 +154,7 @@ class BCDDriver:
         self.callback = callback
         self.label = label
         self.power_steps = int(power_steps)
-        self.handovers = bool(handovers) and not getattr(trajectory_block, "moves_schedule", False) \
-            and trajectory_block is not None
+        self.handovers = bool(handovers) and trajectory_block is not None
         self._ho_maps = []  # served_users of the last HANDOVER_LAG + 1 schedules
         self._ho_span = HANDOVER_SPAN
         self._ho_pause = 0
@@ -221,10 +229,7 @@ class BCDDriver:
                     faults.append({"block": kind, "backend": backend, "status": Status.TIME_LIMIT,
                                    "error": "time_limit reached", "action": "kept previous"})
                     break
-                key = TIME_LIMIT_KEYS.get(backend)
-                if key and rem < float(profile(backend).get(key, np.inf)):
-                    # the solver's own time limit: what is left of the solve's
-                    options = dict(options or {}, **{key: max(rem, 0.01)})
+                options = _with_time_left(backend, rem, options)
             value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
             if res.status is Status.INTERRUPTED:
                 interrupt.request()
@@ -332,10 +337,7 @@ class BCDDriver:
         t0 = time.perf_counter()
         blk = self.tblock
         backend = getattr(blk, "own_backend", None) or self.backend
-        options = None
-        key = TIME_LIMIT_KEYS.get(backend)
-        if rem is not None and key and rem < float(profile(backend).get(key, np.inf)):
-            options = {key: max(rem, 0.01)}
+        options = None if rem is None else _with_time_left(backend, rem)
         q, p, cur = state["q"], state["p"], state["objective"]
         value, res = blk.solve(q, p, a_ext, self.radius_q, backend=backend, options=options)
         record = {"span": self._ho_span, "moved": moved, "status": str(res.status), "accepted": False,
