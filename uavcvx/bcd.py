@@ -28,6 +28,7 @@ from . import interrupt
 from .records import IterationRecord
 from .status import Status
 from .channel import with_altitude
+from .focus import FOCUS_EVERY, focus_mask
 from .handovers import HANDOVER_LAG, HANDOVER_PAUSE, HANDOVER_SPAN, HANDOVER_SPAN_MAX, extend_handovers, served_users
 from .init import INITS, START_CHOICES, initial_altitude, initial_trajectory
 from .profiles import TIME_LIMIT_KEYS, profile
@@ -134,12 +135,16 @@ class BCDDriver:
     label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)
     handovers : bool, try a hand-over-extrapolated trajectory step before each trajectory
         step (:meth:`handover_step`, :mod:`uavcvx.handovers`)
+    focus : bool, focused trajectory steps (:mod:`uavcvx.focus`): on two iterations of every
+        :data:`~uavcvx.focus.FOCUS_EVERY`, first a step that moves only the UAV-slots that moved
+        most in the iteration before; the ordinary step where it is not kept. Only with a
+        trajectory block that takes ``moving`` (the SCA trajectory and joint steps, "exp" bound)
     """
 
     def __init__(self, scenario, objective, trajectory_block, power_block, backend,
                  fallback=None, tol=1e-4, max_iter=60, time_limit=None, window=STOP_WINDOW,
                  max_resets=2, schedule_block=None, callback=None, label=None, power_steps=1,
-                 handovers=False):
+                 handovers=False, focus=False):
         self.sc = scenario
         self.objective = scenario.objective(objective)
         self.tblock = trajectory_block
@@ -158,6 +163,8 @@ class BCDDriver:
         self._ho_maps = []  # served_users of the last HANDOVER_LAG + 1 schedules
         self._ho_span = HANDOVER_SPAN
         self._ho_pause = 0
+        self.focus = bool(focus) and trajectory_block is not None
+        self._last_move = None  # (M, N) [m]: how far each UAV-slot moved in the last iteration
         #: int or None: power steps per iteration to go on with once the run has converged at
         #: :attr:`power_steps` (the stopping rule then switches to them, recorded as
         #: ``power_steps_switch``, and the run goes on for at least another window, instead of
@@ -174,11 +181,12 @@ class BCDDriver:
         self.radius_p_max = 1.0
 
     # ------------------------------------------------------------------ one block, with retries
-    def _try_block(self, kind, state, faults, retry=True):
+    def _try_block(self, kind, state, faults, retry=True, moving=None):
         """Run the trajectory or power block with the retry ladder; returns (record, accepted).
 
         ``retry=False``: the first attempt only, and a rejected one leaves the trust region as
-        it is (a further power step after an accepted one)."""
+        it is (a further power step after an accepted one, a focused step). ``moving``: the
+        UAV-slots the block's own step may move (a focused step, :mod:`uavcvx.focus`)."""
         block = self.tblock if kind == "trajectory" else self.pblock
         radius = self.radius_q if kind == "trajectory" else self.radius_p
         # the fixed retry order: the region as it is, a quarter of it, a sixteenth with the
@@ -230,7 +238,8 @@ class BCDDriver:
                                    "error": "time_limit reached", "action": "kept previous"})
                     break
                 options = _with_time_left(backend, rem, options)
-            value, res = blk.solve(q, p, a, rad, backend=backend, options=options)
+            extra = {} if moving is None or blk is not block else {"moving": moving}
+            value, res = blk.solve(q, p, a, rad, backend=backend, options=options, **extra)
             if res.status is Status.INTERRUPTED:
                 interrupt.request()
             entry = res.to_dict()
@@ -361,6 +370,26 @@ class BCDDriver:
             self._ho_pause = HANDOVER_PAUSE
         record["time"] = time.perf_counter() - t0
         return record
+
+    def _focused_step(self, state, faults, it):
+        """The focused trajectory step of iteration ``it`` (:mod:`uavcvx.focus`), or None where
+        none is tried: ``(record, accepted)``, the record with ``focus`` (the share of UAV-slots
+        it moved). Its first attempt only, at the current radius; not kept, it leaves the trust
+        region as it is and the ordinary step follows (its faults say so)."""
+        blk = self.tblock
+        if not self.focus or self._last_move is None or it % FOCUS_EVERY == 0 or \
+                not getattr(blk, "takes_moving", False):
+            return None
+        mask = focus_mask(self._last_move)
+        if mask is None:
+            return None
+        n_faults = len(faults)
+        record, ok = self._try_block("trajectory", state, faults, retry=False, moving=mask)
+        record["focus"] = float(mask.mean())
+        if not ok:
+            for f in faults[n_faults:]:
+                f["action"] = "the ordinary step follows"
+        return record, ok
 
     def _repeat_power(self, state, faults):
         """Further power steps at the same trajectory and schedule (up to ``power_steps`` in
@@ -501,6 +530,7 @@ class BCDDriver:
             todo -= 1
             t_it = time.perf_counter()
             it = self.iteration + 1
+            q_before = state["q"].copy()
             faults = []
             blocks = {}
             accepted = {}
@@ -516,7 +546,13 @@ class BCDDriver:
                                         "fallback_used": False, "handover": handover}
                 accepted["trajectory"] = True
             elif self.tblock is not None and not interrupt.requested():
-                blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
+                focused = self._focused_step(state, faults, it)
+                if focused is not None and focused[1]:
+                    blocks["trajectory"], accepted["trajectory"] = focused
+                else:
+                    blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
+                    if focused is not None:  # the focused step tried first, not kept
+                        blocks["trajectory"]["focused"] = focused[0]
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
                 if handover is not None:
                     handover.pop("attempt")
@@ -525,8 +561,9 @@ class BCDDriver:
                 blocks["power"], accepted["power"] = self._try_block("power", state, faults)
                 if accepted["power"] and self.power_steps > 1:
                     blocks["power"]["repeats"] = self._repeat_power(state, faults)
+            self._last_move = np.linalg.norm(state["q"] - q_before, axis=-1)
             self._since_reset += 1
-            reset = False
+            reset = focus_off = False
             switch = steps_switch = None
             if self._window_gain_small(state["objective"]):
                 if self._collapsed() and self._resets < self.max_resets:
@@ -534,6 +571,10 @@ class BCDDriver:
                     self._resets += 1
                     self._since_reset = 0
                     reset = True
+                elif self.focus:  # the focused steps end: at least another window of ordinary ones
+                    self.focus = False
+                    self._since_reset = 0
+                    focus_off = True
                 elif (switch := self._tighten()) is not None:
                     self._since_reset = 0  # a staged bound's next stage: at least another window
                 elif self.later_power_steps is not None and self.later_power_steps != self.power_steps:
@@ -554,7 +595,7 @@ class BCDDriver:
                                   blocks=blocks, faults=tuple(faults), iteration_time=time.perf_counter() - t_it,
                                   time=time.perf_counter() - self.t_start, start=self.label,
                                   stopped=self.stopped, trust_region_reset=reset, bound_switch=switch,
-                                  power_steps_switch=steps_switch)
+                                  power_steps_switch=steps_switch, focus_off=focus_off)
             self.history.append(rec.to_dict())
             if self.callback is not None and self.callback(rec) is False and self.stopped is None:
                 self.stopped = self.history[-1]["stopped"] = "callback"
@@ -755,7 +796,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
           polish_rounds=3, trajectory_model="direct", window=STOP_WINDOW, callback=None,
           nlp_solver=None, memory_limit=None, trajectory_bound=None, threads=None, power_steps=None,
           ipopt_derivatives=None, full_polish=None, bcd_tol=None, coarsen=None, joint_step=None,
-          handovers=None) -> Solution:
+          handovers=None, focus=None) -> Solution:
     """Design trajectories, schedule and power for ``scenario``.
 
     Parameters
@@ -888,6 +929,13 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         :mod:`uavcvx.handovers`; the coarse run of ``coarsen`` too). Default off (measured in
         solvers/README.md, "Hand-over extrapolation": higher answers more often than lower, at
         more time).
+    focus : bool, optional
+        sca and hybrid: focused trajectory steps (:mod:`uavcvx.focus`): on two iterations of
+        every three the trajectory step first moves only the UAV-slots that moved most in the
+        iteration before (a smaller program), the ordinary step following where that one is
+        not kept; the stopping rule turns them off once (recorded as ``focus_off``) and the run
+        ends on ordinary steps. The joint and [23]'s trajectory steps with the "exp" bound
+        take them; other steps ignore the option. Default off.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -980,6 +1028,11 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     if handovers and method not in ("sca", "hybrid"):
         raise OptionsError(f"handovers: the hand-over extrapolation is a step of sca and hybrid, not of {method}")
     handovers = bool(handovers)
+    if focus is not None and not isinstance(focus, (bool, np.bool_)):
+        raise OptionsError(f"focus: expected True, False or None, got {focus!r}")
+    if focus and method not in ("sca", "hybrid"):
+        raise OptionsError(f"focus: focused trajectory steps are a step of sca and hybrid, not of {method}")
+    focus = bool(focus)
     if (joint_step is not None and not isinstance(joint_step, (bool, np.bool_))
             and joint_step not in JOINT_STAGES):
         raise OptionsError(f"joint_step: expected True, False, \"full\", \"staged\" or None, "
@@ -1000,7 +1053,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                   window=window, nlp_solver=nlp_solver, memory_limit=memory_limit,
                   trajectory_bound=trajectory_bound, threads=threads, power_steps=power_steps,
                   ipopt_derivatives=ipopt_derivatives, full_polish=full_polish, bcd_tol=bcd_tol,
-                  coarsen=coarsen, joint_step=joint_step, handovers=handovers)
+                  coarsen=coarsen, joint_step=joint_step, handovers=handovers, focus=focus)
     if bcd_tol is None:
         bcd_tol = tol
     if isinstance(init, str) and init == "best":
@@ -1067,7 +1120,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                         tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps,
-                        handovers=handovers)
+                        handovers=handovers, focus=focus)
         drivers.append(drv.start(q0, p0, t_start=t0))
         slowest = max(slowest, time.perf_counter() - t_member)
     if not drivers:

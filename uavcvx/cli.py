@@ -77,6 +77,9 @@ def _parser():
     s.add_argument("--handovers", action="store_true",
                    help="sca and hybrid: before each trajectory step try one with the schedule's drifting "
                         "hand-overs moved on a few slots, kept if the objective rose (default off)")
+    s.add_argument("--focus", action="store_true",
+                   help="sca and hybrid: focused trajectory steps, two of every three moving only the "
+                        "UAV-slots that moved most in the iteration before (default off)")
     s.add_argument("--threads", type=int, default=None,
                    help="portfolio members raced at once (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
@@ -200,7 +203,7 @@ def _run(args) -> int:
                     trajectory_bound=args.trajectory_bound,
                     joint_step={"auto": None, "on": True, "off": False}.get(args.joint_step, args.joint_step),
                     memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
-                    handovers=args.handovers,
+                    handovers=args.handovers, focus=args.focus,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:
         progress.close()

@@ -37,6 +37,8 @@ class IterationRecord:
     power_steps_switch : int or None, the power steps per iteration the iterations after this
         one take, when the stopping rule moved a run with deferred power steps
         (:attr:`uavcvx.bcd.BCDDriver.later_power_steps`) on to them here instead of stopping it
+    focus_off : bool, with focused trajectory steps (``solve(focus=True)``, :mod:`uavcvx.focus`):
+        the stopping rule turned them off here instead of stopping the run
     """
 
     iteration: int
@@ -55,6 +57,7 @@ class IterationRecord:
     trust_region_reset: bool = False
     bound_switch: str | None = None
     power_steps_switch: int | None = None
+    focus_off: bool = False
 
     @classmethod
     def from_dict(cls, d):
@@ -68,7 +71,7 @@ class IterationRecord:
                    trust_region_reset=bool(d.get("trust_region_reset", False)),
                    bound_switch=d.get("bound_switch"),
                    power_steps_switch=None if d.get("power_steps_switch") is None
-                   else int(d["power_steps_switch"]))
+                   else int(d["power_steps_switch"]), focus_off=bool(d.get("focus_off", False)))
 
     def attempts(self):
         """Every solver attempt of this iteration: ``(block name, attempt dict)`` pairs."""

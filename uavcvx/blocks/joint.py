@@ -34,7 +34,7 @@ from ..derivatives import RateModel
 from ..errors import OptionsError
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult
-from .trajectory import ASSEMBLERS, SCATrajectoryBlock
+from .trajectory import ASSEMBLERS, SCATrajectoryBlock, check_moving
 from .trajectory_model import POWER_FLOOR, model_data
 
 __all__ = ["SCAJointBlock", "JointPowerData", "joint_power_data", "RHO_RADIUS", "start_radius"]
@@ -118,7 +118,7 @@ class SCAJointBlock(SCATrajectoryBlock):
         build = time.perf_counter() - t0 - att.wall_time + t_asm
         return x, att, extras, build, att.solve_time - t_asm
 
-    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None, moving=None):
         """One joint step about ``(trajectory, power)``.
 
         Parameters
@@ -128,6 +128,8 @@ class SCAJointBlock(SCATrajectoryBlock):
         schedule : ndarray (M, K, N)
         radius : float [m], the trajectory's trust radius
         backend : "clarabel"
+        moving : ndarray (M, N) bool, optional: the UAV-slots whose position and power the
+            step may move, the others held (:func:`~.trajectory.check_moving`). Default: all.
         """
         if backend != "clarabel":
             raise OptionsError(f"backend: the joint SCA step takes clarabel, got {backend!r}")
@@ -137,7 +139,9 @@ class SCAJointBlock(SCATrajectoryBlock):
         a = np.asarray(schedule, dtype=float)
         qr = iu.q_in(trajectory)
         joint = joint_power_data(iu, qr, p, a, self.rho_radius(radius))
-        data = model_data(iu, self.layout, self.objective, qr, p, a, float(radius) / LENGTH_SCALE, bound="exp")
+        moving = check_moving(sc, moving)
+        data = model_data(iu, self.layout, self.objective, qr, p, a, float(radius) / LENGTH_SCALE, bound="exp",
+                          moving=moving)
         data = dataclasses.replace(data, joint=joint)
         x, att, extras, build, solve_time = self._run(data, backend, options, t0)
         if x is None:
@@ -145,7 +149,9 @@ class SCAJointBlock(SCATrajectoryBlock):
                                      solve_time=solve_time, extras=extras)
         mn = sc.n_uavs * sc.n_slots
         new_p = np.clip(np.exp(x[-mn:]).reshape(sc.n_uavs, sc.n_slots), 0.0, 1.0) * sc.p_max
+        if moving is not None:
+            new_p[~moving] = np.asarray(power, dtype=float)[~moving]
         q_m, res = self._step(x[:-mn], trajectory, new_p, a, backend, att, build, solve_time,
-                              dict(extras, joint=True), ref_power=power)
+                              dict(extras, joint=True), ref_power=power, moving=moving)
         return (q_m, new_p), res
 

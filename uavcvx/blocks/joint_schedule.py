@@ -191,6 +191,8 @@ class SCAFullBlock(SCAJointBlock):
 
     #: the driver takes the value as ``(trajectory, power, schedule)``
     moves_schedule = True
+    #: the full step holds no UAV-slots (``moving`` is the trajectory and joint steps' only)
+    takes_moving = False
 
     def __init__(self, scenario, objective="min", window="default"):
         super().__init__(scenario, objective)

@@ -37,7 +37,7 @@ from .trajectory_direct import DirectAssembler
 from .trajectory_model import (BOUNDS, FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, bound_stages, check_bound,
                                check_model, model_data, pairs)
 
-__all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound",
+__all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound", "check_moving",
            "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "ASSEMBLERS", "check_model", "check_bound"]
 
 #: model name -> the assembler that poses and solves the SCA step (one interface:
@@ -120,6 +120,21 @@ def trajectory_lower_bound(scenario, trajectory, ref_trajectory, power, schedule
 
 
 
+def check_moving(scenario, moving):
+    """Validate the ``moving`` mask of a step with held UAV-slots: None (every UAV-slot moves)
+    or a bool array (M, N) with at least one True; one with every entry True is returned as None
+    (the step's own program)."""
+    if moving is None:
+        return None
+    mv = np.asarray(moving)
+    shape = (scenario.n_uavs, scenario.n_slots)
+    if mv.shape != shape or mv.dtype != bool:
+        raise OptionsError(f"moving: expected a bool array of shape {shape}, got {mv.dtype} {mv.shape}")
+    if not mv.any():
+        raise OptionsError("moving: no UAV-slot may move")
+    return None if mv.all() else mv.copy()
+
+
 class SCATrajectoryBlock:
     """Convex SCA trajectory subproblem ([23] eq. (28)), solved by Clarabel (or SCS).
 
@@ -161,6 +176,11 @@ class SCATrajectoryBlock:
         self.build_time = 0.0
         self.layout = Layout(scenario.n_uavs, scenario.n_users, scenario.n_slots)
 
+    @property
+    def takes_moving(self):
+        """Does :meth:`solve` take ``moving`` (held UAV-slots) at the current bound? ("exp" only)"""
+        return self.bound == "exp"
+
     def tighten(self):
         """Move on to the next stage of a staged bound; returns the new bound, or None if the
         block is at its last (or only) stage."""
@@ -170,7 +190,7 @@ class SCATrajectoryBlock:
         self.bound = self.stages[i + 1]
         return self.bound
 
-    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None):
+    def solve(self, trajectory, power, schedule, radius, backend="clarabel", options=None, moving=None):
         """One SCA step about ``trajectory`` (the expansion point).
 
         Parameters
@@ -180,6 +200,8 @@ class SCATrajectoryBlock:
         schedule : ndarray (M, K, N)
         radius : float [m], the trust radius Delta
         backend : {"clarabel", "scs"}
+        moving : ndarray (M, N) bool, optional: the UAV-slots the step may move, the others
+            held where they are (:func:`check_moving`); the "exp" bound only. Default: all.
 
         Returns
         -------
@@ -192,8 +214,9 @@ class SCATrajectoryBlock:
         sc, iu = self.scenario, self.iu
         p = np.asarray(power, dtype=float) / sc.p_max
         a = np.asarray(schedule, dtype=float)
+        moving = check_moving(sc, moving)
         data = model_data(iu, self.layout, self.objective, iu.q_in(trajectory), p, a,
-                          float(radius) / LENGTH_SCALE, bound=self.bound)
+                          float(radius) / LENGTH_SCALE, bound=self.bound, moving=moving)
         order = ["direct", "cvxpy"] if (self.model == "direct" and backend == "clarabel") else ["cvxpy"]
         direct_status = None
         for name in order:
@@ -206,7 +229,8 @@ class SCATrajectoryBlock:
             if len(self.stages) > 1:  # a staged bound: which stage this step took
                 extras["bound"] = self.bound
             if x is not None:
-                return self._step(x, trajectory, power, a, backend, att, build, solve_time, extras)
+                return self._step(x, trajectory, power, a, backend, att, build, solve_time, extras,
+                                  moving=moving)
             direct_status = att.status
             if att.status in (Status.TIME_LIMIT, Status.INTERRUPTED):
                 break  # out of time, or asked to stop: the CVXPY form would not do better
@@ -214,10 +238,11 @@ class SCATrajectoryBlock:
                                  solve_time=solve_time, extras=extras)
 
     def _step(self, x, trajectory, power, a, backend, att, build, solve_time, extras, ref_power=None,
-              objective=None):
+              objective=None, moving=None):
         """The new trajectory (M, N, 2) [m] from the solver's (qx, qy) (2 M N,), and its BlockResult
         (its objective the bound at the new point; ``ref_power``: the joint step's, ``power`` then
-        being the new power; ``objective``: the bound's value where the caller has it)."""
+        being the new power; ``objective``: the bound's value where the caller has it;
+        ``moving``: the UAV-slots that moved, the others set back exactly to ``trajectory``)."""
         sc = self.scenario
         m, n = sc.n_uavs, sc.n_slots
         dim = len(x) // (m * n)
@@ -226,6 +251,11 @@ class SCATrajectoryBlock:
         if dim == 3:  # Clarabel meets bounds to its tolerance; the box is met exactly
             q[..., 2] = np.clip(q[..., 2], self.iu.h_min, self.iu.h_max)
         q_m = self.iu.q_out(q)
+        if moving is not None:  # held to the solver's tolerance: exactly, the path kept closed
+            q_m[~moving] = np.asarray(trajectory, dtype=float)[~moving]
+            last = ~moving[:, -1]
+            q_m[last, 0] = q_m[last, -1]
+            q_m[~last, -1] = q_m[~last, 0]
         if objective is None:
             lb = trajectory_lower_bound(sc, q_m, trajectory, power, a, bound=self.bound, ref_power=ref_power)
             objective = self.objective.value(lb)

@@ -34,6 +34,11 @@ def formulate(V):
         h = cp.Variable(mn, name="h")
         coords.append(h)
     cons = [sum(cp.square(c) for c in coords) <= s]
+    ref = [V.qrx, V.qry] + ([V.hr] if V.variable else [])
+    held = None if V.moving is None else ~V.moving  # held UAV-slots: pinned; constraints among them left out
+    free = (lambda *idx: slice(None)) if held is None else (lambda *idx: ~np.logical_and.reduce([held[i] for i in idx]))
+    if held is not None and held.any():
+        cons += [c[held] == r[held] for c, r in zip(coords, ref)]
     lb = V.c0 - V.fs @ s + V.fx @ qx + V.fy @ qy
     if m > 1:
         w = V.users
@@ -58,23 +63,30 @@ def formulate(V):
             z = cp.Variable(len(zi), name="z")
             cons.append(cp.log(V.h2 + slack) >= tz @ V.cz - z)
         if len(V.terms) and V.bound != "soc":
-            rows_t = [sel @ z for sel in V.sels] + [np.zeros(len(V.terms))]
+            zfix = V.zfix if V.zfix is not None else [0.0] * len(V.sels)  # held interferers: constants
+            rows_t = [sel @ z + zf for sel, zf in zip(V.sels, zfix)] + [np.zeros(len(V.terms))]
             t_all = cp.log_sum_exp(cp.vstack(rows_t), axis=0)  # one per kept link
             lb = lb - V.wt @ t_all
         dn = V.dn
-        sep = V.gc + cp.multiply(V.gx, dn @ qx) + cp.multiply(V.gy, dn @ qy)
+        keep = slice(None) if held is None else np.asarray(abs(dn) @ held.astype(float)).ravel() < 2
+        dn = dn[keep]
+        sep = V.gc[keep] + cp.multiply(V.gx[keep], dn @ qx) + cp.multiply(V.gy[keep], dn @ qy)
         if V.variable:
-            sep = sep + cp.multiply(V.gh, dn @ h)
+            sep = sep + cp.multiply(V.gh[keep], dn @ h)
         cons.append(sep >= (V.d_min * (1 + FEAS_MARGIN)) ** 2)
     diff = sp.kron(sp.eye(m), sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1],
                                        shape=(n - 1, n)), format="csr")
+    steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    diff = diff[free(steps, steps + 1)]
     cons.append(cp.norm(cp.vstack([diff @ qx, diff @ qy]), 2, axis=0) <= V.max_step * (1 - FEAS_MARGIN))
     first = np.arange(m) * n
-    cons += [c[first] == c[first + n - 1] for c in coords]
-    ref = [V.qrx, V.qry] + ([V.hr] if V.variable else [])
-    cons.append(cp.norm(cp.vstack([c - r for c, r in zip(coords, ref)]), 2, axis=0) <= V.radius)
+    first = first[free(first, first + n - 1)]
+    if len(first):
+        cons += [c[first] == c[first + n - 1] for c in coords]
+    mv = np.arange(mn)[free(np.arange(mn))]
+    cons.append(cp.norm(cp.vstack([c[mv] - r[mv] for c, r in zip(coords, ref)]), 2, axis=0) <= V.radius)
     if V.variable:
-        cons += [h >= V.h_min, h <= V.h_max,
+        cons += [h[mv] >= V.h_min, h[mv] <= V.h_max,
                  cp.abs(diff @ h) <= V.max_climb * (1 - FEAS_MARGIN)]
     obj, extra = V.objective.cvxpy(lb)
     return cp.Problem(obj, cons + extra), coords

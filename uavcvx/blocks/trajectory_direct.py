@@ -59,7 +59,7 @@ def build(V):
             x.add("slack", len(zi))
             x.add("z", len(zi))
             x.add("t", len(V.terms))
-            x.add("u", len(V.terms) * m)
+            x.add("u", len(V.u_term))
     S = V.schedule
     if S is not None:  # the full step (:mod:`.joint_schedule`): per link a weight, a rate bound, their product's
         for name in ("ar", "rl", "wl"):
@@ -84,12 +84,24 @@ def build(V):
         lb = x.put("wl", sp.csr_matrix((np.full(nl, 1.0 / n), (lk, np.arange(nl))), shape=(k, nl)))
         lb_const = np.zeros(k)
     obj_rows, obj_exp, cost = V.objective.cone_rows(x, lb, lb_const)
+    # held UAV-slots (V.moving): pinned at the expansion point; a constraint among held ones only
+    # is the expansion point's own (a constant), so it is left out
+    held = None if V.moving is None else ~V.moving
+    free = (lambda *idx: slice(None)) if held is None else (lambda *idx: ~np.logical_and.reduce([held[i] for i in idx]))
     # equalities: periodicity
     first = np.arange(m) * n
+    first = first[free(first, first + n - 1)]
     periodic = [x.eye("qx", first) - x.eye("qx", first + n - 1), x.eye("qy", first) - x.eye("qy", first + n - 1)]
     if V.variable:
         periodic.append(x.eye("h", first) - x.eye("h", first + n - 1))
-    prog.linear("zero", sp.vstack(periodic), 0.0)
+    if held is not None:
+        hi_ = np.flatnonzero(held)
+        pins = [("qx", V.qrx), ("qy", V.qry)] + ([("h", V.hr)] if V.variable else []) + \
+            ([("rho", J.rho_r)] if J is not None else [])
+        periodic += [x.eye(name, hi_) for name, _ in pins]
+        pin_const = np.concatenate([np.zeros(2 * len(first) + (len(first) if V.variable else 0))]
+                                   + [-ref[hi_] for _, ref in pins])
+    prog.linear("zero", sp.vstack(periodic), 0.0 if held is None else pin_const)
     # linear inequalities (expr >= 0)
     lin_rows, lin_const = [], []
     if m > 1:
@@ -107,26 +119,33 @@ def build(V):
             lin_const.append(lin_c)
         nt = 0 if soc else len(V.terms)
         if nt:  # sum of the log-sum-exp's exponentials <= 1
-            rows = np.repeat(np.arange(nt), m)
-            summ = sp.csr_matrix((np.ones(nt * m), (rows, np.arange(nt * m))), shape=(nt, nt * m))
+            nu = len(V.u_term)
+            summ = sp.csr_matrix((np.ones(nu), (V.u_term, np.arange(nu))), shape=(nt, nu))
             lin_rows.append(-x.put("u", summ))
             lin_const.append(np.ones(nt))
         dn = V.dn
         row = x.put("qx", sp.diags(V.gx) @ dn) + x.put("qy", sp.diags(V.gy) @ dn)
         if V.variable:  # 3-D separation
             row = row + x.put("h", sp.diags(V.gh) @ dn)
+        sep_c = V.gc - (V.d_min * (1 + FEAS_MARGIN)) ** 2
+        if held is not None:  # pairs held both at a slot: the expansion point's separation
+            keep = np.asarray(abs(dn) @ held.astype(float)).ravel() < 2
+            row, sep_c = row[keep], sep_c[keep]
         lin_rows.append(row)
-        lin_const.append(V.gc - (V.d_min * (1 + FEAS_MARGIN)) ** 2)
+        lin_const.append(sep_c)
     if V.variable:  # altitude range and climb limit
         steps_h = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+        steps_h = steps_h[free(steps_h, steps_h + 1)]
+        own_h = np.arange(mn)[free(np.arange(mn))]
         climb = V.max_climb * (1 - FEAS_MARGIN)
         dh = x.eye("h", steps_h + 1) - x.eye("h", steps_h)
-        lin_rows += [x.eye("h"), -x.eye("h"), dh, -dh]
-        lin_const += [np.full(mn, -V.h_min), np.full(mn, V.h_max), np.full(len(steps_h), climb),
+        lin_rows += [x.eye("h", own_h), -x.eye("h", own_h), dh, -dh]
+        lin_const += [np.full(len(own_h), -V.h_min), np.full(len(own_h), V.h_max), np.full(len(steps_h), climb),
                       np.full(len(steps_h), climb)]
     if J is not None:  # the log-power's box: its bounds and trust region
-        lin_rows += [x.eye("rho"), -x.eye("rho")]
-        lin_const += [-J.lo, J.hi]
+        own_r = np.arange(mn)[free(np.arange(mn))]
+        lin_rows += [x.eye("rho", own_r), -x.eye("rho", own_r)]
+        lin_const += [-J.lo[own_r], J.hi[own_r]]
     if S is not None:
         rows, consts = _schedule_rows(V, x)
         lin_rows += rows
@@ -143,13 +162,16 @@ def build(V):
         own.append((x.eye("h", None, 2.0), 0.0))
     prog.cones("soc", [(x.eye("s"), 1.0)] + own + [(x.eye("s"), -1.0)])  # qx^2 + qy^2 (+ h^2) <= s
     steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    steps = steps[free(steps, steps + 1)]
     zero = sp.csr_matrix((len(steps), x.n))
     prog.cones("soc", [(zero, V.max_step * (1 - FEAS_MARGIN)),
                        (x.eye("qx", steps + 1) - x.eye("qx", steps), 0.0),
                        (x.eye("qy", steps + 1) - x.eye("qy", steps), 0.0)])  # speed
-    prog.cones("soc", [(sp.csr_matrix((mn, x.n)), float(V.radius) * ones),
-                       (x.eye("qx"), -V.qrx), (x.eye("qy"), -V.qry)]
-               + ([(x.eye("h"), -V.hr)] if V.variable else []))  # trust region
+    mv = None if held is None else np.flatnonzero(~held)  # the trust region of the moving UAV-slots
+    sel_r = slice(None) if mv is None else mv
+    prog.cones("soc", [(sp.csr_matrix((len(ones[sel_r]), x.n)), float(V.radius) * ones[sel_r]),
+                       (x.eye("qx", mv), -V.qrx[sel_r]), (x.eye("qy", mv), -V.qry[sel_r])]
+               + ([(x.eye("h", mv), -V.hr[sel_r])] if V.variable else []))  # trust region
     if soc:  # e y >= c with y = H^2 + the linearised distance: ||(2 sqrt c, e - y)|| <= e + y
         nz = len(zi)
         prog.cones("soc", [(x.eye("e") + lin, V.h2 + lin_c), (sp.csr_matrix((nz, x.n)), 2.0 * np.sqrt(c_e)),
@@ -163,10 +185,12 @@ def build(V):
         prog.cones("exp", [zarg, (zrows, 1.0), (x.eye("slack"), V.h2)])
         nt = len(V.terms)
         if nt:
-            args = [x.put("z", sel) for sel in V.sels] + [sp.csr_matrix((nt, x.n))]
-            for r, arg in enumerate(args):  # exp(arg_r - t) <= u_r
-                prog.cones("exp", [(arg - x.eye("t"), 0.0), (sp.csr_matrix((nt, x.n)), 1.0),
-                                   (x.eye("u", np.arange(nt) * m + r), 0.0)])
+            for sel, rows, u in zip(V.sels, V.u_rows, V.u_idx):  # exp(z_r - t) <= u_r, moving r
+                arg = x.put("z", sel if rows is None else sel[rows]) - x.eye("t", rows)
+                prog.cones("exp", [(arg, 0.0), (sp.csr_matrix((arg.shape[0], x.n)), 1.0), (x.eye("u", u), 0.0)])
+            # the constant: exp(log(1 + held interference) - t) <= u_0
+            prog.cones("exp", [(sp.csr_matrix((nt, x.n)) - x.eye("t"), V.logc), (sp.csr_matrix((nt, x.n)), 1.0),
+                               (x.eye("u", V.u0), 0.0)])
     if obj_exp is not None:
         prog.cones("exp", obj_exp)
     if S is not None:  # wl <= the product bound of (ar, rl): ||(x, sigma - 1)|| <= sigma + 1

@@ -93,8 +93,15 @@ class TrajectoryModelData:
         zidx (Z,): the needed (j, k, n) links (flat MKN indices), each with ``slack`` and ``z``;
         k_idx (MKN,): the user of every flat link; jn (Z,): the (j, n) of each needed link;
         cz (M N,) = log(p g); terms (T,): the kept links (flat MKN), tk (T,): their users;
-        sels : list of M - 1 sparse (T, Z), the r-th interferer's ``z`` of each term;
-        tile : sparse (MKN, M N), the (j, n) of each link
+        sels : list of M - 1 sparse (T, Z), the r-th interferer's ``z`` of each term (a zero
+        row where that interferer is held); tile : sparse (MKN, M N), the (j, n) of each link;
+        u_rows, u_idx : lists of M - 1 index arrays, the terms whose r-th interferer moves and
+        the ``u`` of each (the exponentials of their log-sum-exp), u0 (T,) the ``u`` of each
+        term's constant, u_term (U,) the term of every ``u``
+    Held UAV-slots (``moving`` given to :func:`model_data`; None: every UAV-slot moves)
+        moving (M N,) bool; zfix : list of M - 1 (T,), the r-th interferer's ``z`` where it is
+        held (a constant; 0 where it moves); logc (T,): ``log(1 + sum of exp(zfix))`` over the
+        held interferers, the constant inside each term's log-sum-exp (0.0 when none is held)
     Collision (M > 1), linearised: ``gc + gx (dn qx) + gy (dn qy) [+ gh (dn h)] >= (d_min (1 + margin))^2``
         dn : sparse (P N, M N), differences of the pairs; gx, gy, gc (P N,)
     Variable altitude (3-D; [23]'s bound with d^2 = h^2 + ||q - w||^2, exact for free space)
@@ -147,6 +154,13 @@ class TrajectoryModelData:
     bound: str = "exp"
     joint: object = None
     schedule: object = None
+    u_rows: list = None
+    u_idx: list = None
+    u0: np.ndarray = None
+    u_term: np.ndarray = None
+    moving: np.ndarray = None
+    zfix: list = None
+    logc: object = 0.0
 
     @property
     def variable(self):
@@ -170,11 +184,14 @@ class Layout:
             dmat[r_, i], dmat[r_, j] = 1.0, -1.0
         self.dn = sp.kron(sp.csr_matrix(dmat), sp.eye(n), format="csr")
 
-    def terms(self, active):
+    def terms(self, active, moving=None):
         """Interference terms kept in the model: links (m, k, n) with ``active`` True.
 
         A link with zero schedule weight contributes exactly nothing to any user rate, so
-        dropping it is exact. Returns ``(terms, tk, zidx, sels)`` (see :class:`TrajectoryModelData`).
+        dropping it is exact. ``moving`` (M, N) bool, optional: the UAV-slots the step may move
+        (:func:`model_data`); an interferer held elsewhere needs no slack of its own. Returns
+        ``(terms, tk, zidx, sels, inter)`` (see :class:`TrajectoryModelData`), ``inter`` the
+        flat (j, k, n) index (T,) of each term's r-th interferer, one array per r.
         """
         m, k, n = self.m, self.k, self.n
         terms = np.flatnonzero(np.asarray(active).ravel())          # (m, k, n) flat indices
@@ -183,20 +200,25 @@ class Layout:
         for j in range(m):
             others = tm != j
             need[j, tk[others], tn[others]] = True
+        if moving is not None:
+            need &= np.asarray(moving, dtype=bool)[:, None, :]
         zidx = np.flatnonzero(need.ravel())                           # needed (j, k, n)
         pos = -np.ones(m * k * n, dtype=int)
         pos[zidx] = np.arange(len(zidx))
-        sels = []
+        sels, inter = [], []
         for r in range(m - 1):
             # r-th interferer of term (m, k, n): j = r if r < m else r + 1
             jr = np.where(r < tm, r, r + 1)
-            cols = pos[np.ravel_multi_index((jr, tk, tn), (m, k, n))]
-            sels.append(sp.csr_matrix((np.ones(len(terms)), (np.arange(len(terms)), cols)),
+            flat = np.ravel_multi_index((jr, tk, tn), (m, k, n))
+            cols = pos[flat]
+            rows = np.flatnonzero(cols >= 0)
+            sels.append(sp.csr_matrix((np.ones(len(rows)), (rows, cols[rows])),
                                       shape=(len(terms), len(zidx))))
-        return terms, tk, zidx, sels
+            inter.append(flat)
+        return terms, tk, zidx, sels, inter
 
 
-def model_data(iu, layout, objective, qr, p, a, radius, bound="exp"):
+def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None):
     """The :class:`TrajectoryModelData` of the step about ``qr``.
 
     Parameters
@@ -207,6 +229,8 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp"):
     p : ndarray (M, N) [normalised power]; a : ndarray (M, K, N), the schedule
     radius : float [km], the trust radius
     bound : "exp" or "soc", the interference bound (:data:`BOUNDS`)
+    moving : ndarray (M, N) bool, optional: the UAV-slots the step may move; the others are
+        held at the expansion point (:func:`held_step`). The "exp" bound only. None: all move.
     """
     m, n = qr.shape[0], qr.shape[1]
     k = iu.users.shape[0]
@@ -228,8 +252,34 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp"):
                 tile=layout.tile, k_idx=layout.k_idx, dn=layout.dn, bound=check_bound(bound, staged=False))
     if var:
         data.update(hr=qr[:, :, 2].ravel(), h_min=iu.h_min, h_max=iu.h_max, max_climb=iu.max_climb)
+    if moving is not None:
+        if bound != "exp":
+            raise OptionsError(f"a step with held UAV-slots takes the exp bound, got {bound!r}")
+        moving = np.asarray(moving, dtype=bool).reshape(m, n)
+        data["moving"] = moving.ravel()
     if m > 1:
-        terms, tk, zidx, sels = layout.terms(a > 0)
+        terms, tk, zidx, sels, inter = layout.terms(a > 0, moving)
+        nt = len(terms)
+        if moving is None:  # every interferer moves: M exponentials per term, term-major
+            data.update(u_rows=[None] * (m - 1), u_idx=[np.arange(nt) * m + r for r in range(m - 1)],
+                        u0=np.arange(nt) * m + m - 1, u_term=np.repeat(np.arange(nt), m))
+        else:
+            zc = np.log(np.maximum(p, POWER_FLOOR) * iu.gain)[:, None, :] - np.log(den)  # (M, K, N)
+            held = [~moving.ravel()[(f // (k * n)) * n + f % n] for f in inter]
+            zfix = [np.where(hd, zc.ravel()[f], 0.0) for hd, f in zip(held, inter)]
+            extra = sum(np.where(hd, np.exp(zf), 0.0) for hd, zf in zip(held, zfix))
+            # u of term t: its moving interferers' in the order of r, then its constant's
+            count = 1 + sum((~hd).astype(int) for hd in held)
+            start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(int)
+            slot = np.zeros(nt, dtype=int)
+            u_rows, u_idx = [], []
+            for hd in held:
+                rows = np.flatnonzero(~hd)
+                u_rows.append(rows)
+                u_idx.append(start[rows] + slot[rows])
+                slot[rows] += 1
+            data.update(u_rows=u_rows, u_idx=u_idx, u0=start + slot, u_term=np.repeat(np.arange(nt), count),
+                        zfix=zfix, logc=np.log1p(extra))
         wt = np.zeros((k, len(terms)))
         wt[tk, np.arange(len(terms))] = a.ravel()[terms] * (LOG2E / n)
         gx, gy, gh, gc = [], [], [], []
