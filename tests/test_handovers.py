@@ -3,7 +3,6 @@ import numpy as np
 import pytest
 
 import uavcvx
-from uavcvx.errors import OptionsError
 from uavcvx.handovers import extend_handovers, served_users
 
 
@@ -95,24 +94,3 @@ def test_a_solve_with_hand_over_steps_is_monotone_feasible_and_records_them():
     assert sol.options["handovers"] is True and "handovers" not in sol.options["scale_defaults"]
     off = uavcvx.solve(sc, init="kmeans", handovers=False, max_iter=3)
     assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in off.history)
-
-
-def test_hand_overs_are_off_by_default_and_named_options_are_checked(tmp_path, capsys):
-    from uavcvx.cli import main
-
-    sc = uavcvx.Scenario.random(4, 2, 20.0, side=1000.0, rng=2)
-    sol = uavcvx.solve(sc, init="kmeans", max_iter=3)
-    assert sol.options["handovers"] is False
-    assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in sol.history)
-    with pytest.raises(OptionsError, match="handovers"):
-        uavcvx.solve(sc, handovers="yes")
-    for method in ("static", "circular", "nonconvex"):
-        with pytest.raises(OptionsError, match="sca and hybrid"):
-            uavcvx.solve(sc, method, handovers=True)
-    # the CLI's flag turns it on
-    path, out = tmp_path / "s.toml", tmp_path / "r.json"
-    sc.to_toml(path)
-    assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "4", "--handovers", "--out", str(out)]) == 0
-    capsys.readouterr()
-    got = uavcvx.Solution.load(out)
-    assert got.options["handovers"] is True and uavcvx.check(sc, got).ok

@@ -935,7 +935,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         iteration before (a smaller program), the ordinary step following where that one is
         not kept; the stopping rule turns them off once (recorded as ``focus_off``) and the run
         ends on ordinary steps. The joint and [23]'s trajectory steps with the "exp" bound
-        take them; other steps ignore the option. Default off.
+        take them; other steps ignore the option, and so does the coarse run of ``coarsen``
+        (the fine run takes them). Default off.
     memory_limit : float [GB], optional
         Refuse (OptionsError, naming the size) a scenario whose estimated memory need
         (:func:`uavcvx.sizing.estimate_memory`) is above this; default: the memory available.
@@ -1083,8 +1084,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                "init": init if isinstance(init, str) else "array", **common, "scale_defaults": by_size}
     coarse_stop = None
     if coarsen is not None and coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str):
+        # the coarse run takes ordinary trajectory steps: its programs are small, and focused
+        # ones there moved the fine run's start (solvers/README.md, "Focused trajectory steps")
         refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
-                                        {**common, "power_steps": given_power_steps})
+                                        {**common, "power_steps": given_power_steps, "focus": False})
         options["coarse"] = record
         if refined is not None:
             init, p0 = refined
