@@ -208,6 +208,29 @@ def test_sigint_in_library_use_gives_status_interrupted(tmp_path):
     assert out.strip().splitlines()[-1] == "interrupted True"
 
 
+def test_a_stop_between_iterations_ends_the_race_of_the_finalists():
+    """A stop asked for between a member's iterations (here by the callback, after the fourth,
+    with three finalists being pruned one at a time) ends that member's run as "interrupted",
+    so the race stops too (it once went on calling the stopped members for ever). In a
+    subprocess, so that a hang fails the test instead of the suite."""
+    import textwrap
+
+    code = textwrap.dedent("""
+        import uavcvx
+        from uavcvx import interrupt
+        sc = uavcvx.Scenario.random(6, 3, 60.0, rng=3)
+        def ask(rec):
+            if rec.iteration == 4:
+                interrupt.request()
+        with interrupt.interrupt_guard():
+            sol = uavcvx.solve(sc, callback=ask, threads=1)
+        print(sol.status, sol.history[-1]["stopped"], len(sol.history), uavcvx.check(sc, sol).ok)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["interrupted", "interrupted", "5", "True"]
+
+
 def test_cli_animate_writes_a_gif(tmp_path):
     from PIL import Image
 

@@ -599,6 +599,10 @@ class BCDDriver:
             self.history.append(rec.to_dict())
             if self.callback is not None and self.callback(rec) is False and self.stopped is None:
                 self.stopped = self.history[-1]["stopped"] = "callback"
+        if self.stopped is None and interrupt.requested():
+            # asked to stop between two iterations (or by the callback, or before this call): the
+            # run ends here too, so a race waiting on its stop reason does not wait forever
+            self.stopped = self.history[-1]["stopped"] = "interrupted"
         return self.stopped is not None
 
     def run(self, q0, p0, a0=None):
