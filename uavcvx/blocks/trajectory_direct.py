@@ -9,7 +9,9 @@ Variables, in order: ``qx, qy, s`` (M N each; ``s >= qx^2 + qy^2``), ``h`` (M N,
 altitude only), ``rho`` (M N, the joint step's log-power, :mod:`.joint`), and for M > 1 ``slack, z``
 (one per needed link; ``slack <=`` the linearised squared distance, ``log(H^2 + slack) >=
 log(p g) - z``), ``t`` (one per kept link: ``t >= log(1 + sum of exp(z) over the interferers)``)
-and ``u`` (M per kept link, the exponentials of that log-sum-exp); with the "soc" bound
+and ``u`` (the exponentials of that log-sum-exp: one per interferer and one for the constant, M
+per kept link; with held UAV-slots, ``moving=``, one per moving interferer and one for the
+constant, which then holds the held interferers' part); with the "soc" bound
 ``e`` instead (one per needed link: ``e y >= p g``, a rotated second-order cone, with ``y`` =
 H^2 + the linearised squared distance); then the objective's own
 variables (:meth:`uavcvx.objectives.Objective.cone_variables`: ``eta`` for the epigraph kinds,
