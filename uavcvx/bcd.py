@@ -571,7 +571,8 @@ class BCDDriver:
                     self._resets += 1
                     self._since_reset = 0
                     reset = True
-                elif self.focus:  # the focused steps end: at least another window of ordinary ones
+                elif self.focus and getattr(self.tblock, "takes_moving", False):
+                    # the focused steps end: at least another window of ordinary ones
                     self.focus = False
                     self._since_reset = 0
                     focus_off = True
