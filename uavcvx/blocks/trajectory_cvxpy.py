@@ -35,9 +35,8 @@ def formulate(V):
         coords.append(h)
     cons = [sum(cp.square(c) for c in coords) <= s]
     ref = [V.qrx, V.qry] + ([V.hr] if V.variable else [])
-    held = None if V.moving is None else ~V.moving  # held UAV-slots: pinned; constraints among them left out
-    free = (lambda *idx: slice(None)) if held is None else (lambda *idx: ~np.logical_and.reduce([held[i] for i in idx]))
-    if held is not None and held.any():
+    held, moving = V.held, V.own  # held UAV-slots: pinned; the rows among them only left out (kept_rows)
+    if len(held):
         cons += [c[held] == r[held] for c, r in zip(coords, ref)]
     lb = V.c0 - V.fs @ s + V.fx @ qx + V.fy @ qy
     if m > 1:
@@ -68,7 +67,7 @@ def formulate(V):
             t_all = cp.log_sum_exp(cp.vstack(rows_t), axis=0)  # one per kept link
             lb = lb - V.wt @ t_all
         dn = V.dn
-        keep = slice(None) if held is None else np.asarray(abs(dn) @ held.astype(float)).ravel() < 2
+        keep = V.sep
         dn = dn[keep]
         sep = V.gc[keep] + cp.multiply(V.gx[keep], dn @ qx) + cp.multiply(V.gy[keep], dn @ qy)
         if V.variable:
@@ -76,17 +75,14 @@ def formulate(V):
         cons.append(sep >= (V.d_min * (1 + FEAS_MARGIN)) ** 2)
     diff = sp.kron(sp.eye(m), sp.diags([-np.ones(n - 1), np.ones(n - 1)], [0, 1],
                                        shape=(n - 1, n)), format="csr")
-    steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
-    diff = diff[free(steps, steps + 1)]
+    diff = diff[V.steps % n + (n - 1) * (V.steps // n)]  # the kept steps' rows
     cons.append(cp.norm(cp.vstack([diff @ qx, diff @ qy]), 2, axis=0) <= V.max_step * (1 - FEAS_MARGIN))
-    first = np.arange(m) * n
-    first = first[free(first, first + n - 1)]
+    first = V.first
     if len(first):
         cons += [c[first] == c[first + n - 1] for c in coords]
-    mv = np.arange(mn)[free(np.arange(mn))]
-    cons.append(cp.norm(cp.vstack([c[mv] - r[mv] for c, r in zip(coords, ref)]), 2, axis=0) <= V.radius)
+    cons.append(cp.norm(cp.vstack([c[moving] - r[moving] for c, r in zip(coords, ref)]), 2, axis=0) <= V.radius)
     if V.variable:
-        cons += [h[mv] >= V.h_min, h[mv] <= V.h_max,
+        cons += [h[moving] >= V.h_min, h[moving] <= V.h_max,
                  cp.abs(diff @ h) <= V.max_climb * (1 - FEAS_MARGIN)]
     obj, extra = V.objective.cvxpy(lb)
     return cp.Problem(obj, cons + extra), coords

@@ -86,24 +86,21 @@ def build(V):
         lb = x.put("wl", sp.csr_matrix((np.full(nl, 1.0 / n), (lk, np.arange(nl))), shape=(k, nl)))
         lb_const = np.zeros(k)
     obj_rows, obj_exp, cost = V.objective.cone_rows(x, lb, lb_const)
-    # held UAV-slots (V.moving): pinned at the expansion point; a constraint among held ones only
-    # is the expansion point's own (a constant), so it is left out
-    held = None if V.moving is None else ~V.moving
-    free = (lambda *idx: slice(None)) if held is None else (lambda *idx: ~np.logical_and.reduce([held[i] for i in idx]))
+    # held UAV-slots (V.moving): pinned at the expansion point; the rows among held ones only are
+    # left out (V.first, V.steps, V.own, V.sep: :func:`.trajectory_model.kept_rows`)
+    held, mov = V.held, V.own
     # equalities: periodicity
-    first = np.arange(m) * n
-    first = first[free(first, first + n - 1)]
+    first = V.first
     periodic = [x.eye("qx", first) - x.eye("qx", first + n - 1), x.eye("qy", first) - x.eye("qy", first + n - 1)]
     if V.variable:
         periodic.append(x.eye("h", first) - x.eye("h", first + n - 1))
-    if held is not None:
-        hi_ = np.flatnonzero(held)
+    pin_const = 0.0
+    if len(held):
         pins = [("qx", V.qrx), ("qy", V.qry)] + ([("h", V.hr)] if V.variable else []) + \
             ([("rho", J.rho_r)] if J is not None else [])
-        periodic += [x.eye(name, hi_) for name, _ in pins]
-        pin_const = np.concatenate([np.zeros(2 * len(first) + (len(first) if V.variable else 0))]
-                                   + [-ref[hi_] for _, ref in pins])
-    prog.linear("zero", sp.vstack(periodic), 0.0 if held is None else pin_const)
+        periodic += [x.eye(name, held) for name, _ in pins]
+        pin_const = np.concatenate([np.zeros((3 if V.variable else 2) * len(first))] + [-ref[held] for _, ref in pins])
+    prog.linear("zero", sp.vstack(periodic), pin_const)
     # linear inequalities (expr >= 0)
     lin_rows, lin_const = [], []
     if m > 1:
@@ -130,24 +127,20 @@ def build(V):
         if V.variable:  # 3-D separation
             row = row + x.put("h", sp.diags(V.gh) @ dn)
         sep_c = V.gc - (V.d_min * (1 + FEAS_MARGIN)) ** 2
-        if held is not None:  # pairs held both at a slot: the expansion point's separation
-            keep = np.asarray(abs(dn) @ held.astype(float)).ravel() < 2
-            row, sep_c = row[keep], sep_c[keep]
+        if len(held):  # pairs held both at a slot: the expansion point's separation
+            row, sep_c = row[V.sep], sep_c[V.sep]
         lin_rows.append(row)
         lin_const.append(sep_c)
     if V.variable:  # altitude range and climb limit
-        steps_h = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
-        steps_h = steps_h[free(steps_h, steps_h + 1)]
-        own_h = np.arange(mn)[free(np.arange(mn))]
+        steps_h = V.steps
         climb = V.max_climb * (1 - FEAS_MARGIN)
         dh = x.eye("h", steps_h + 1) - x.eye("h", steps_h)
-        lin_rows += [x.eye("h", own_h), -x.eye("h", own_h), dh, -dh]
-        lin_const += [np.full(len(own_h), -V.h_min), np.full(len(own_h), V.h_max), np.full(len(steps_h), climb),
+        lin_rows += [x.eye("h", mov), -x.eye("h", mov), dh, -dh]
+        lin_const += [np.full(len(mov), -V.h_min), np.full(len(mov), V.h_max), np.full(len(steps_h), climb),
                       np.full(len(steps_h), climb)]
     if J is not None:  # the log-power's box: its bounds and trust region
-        own_r = np.arange(mn)[free(np.arange(mn))]
-        lin_rows += [x.eye("rho", own_r), -x.eye("rho", own_r)]
-        lin_const += [-J.lo[own_r], J.hi[own_r]]
+        lin_rows += [x.eye("rho", mov), -x.eye("rho", mov)]
+        lin_const += [-J.lo[mov], J.hi[mov]]
     if S is not None:
         rows, consts = _schedule_rows(V, x)
         lin_rows += rows
@@ -163,17 +156,14 @@ def build(V):
     if V.variable:
         own.append((x.eye("h", None, 2.0), 0.0))
     prog.cones("soc", [(x.eye("s"), 1.0)] + own + [(x.eye("s"), -1.0)])  # qx^2 + qy^2 (+ h^2) <= s
-    steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
-    steps = steps[free(steps, steps + 1)]
+    steps = V.steps
     zero = sp.csr_matrix((len(steps), x.n))
     prog.cones("soc", [(zero, V.max_step * (1 - FEAS_MARGIN)),
                        (x.eye("qx", steps + 1) - x.eye("qx", steps), 0.0),
                        (x.eye("qy", steps + 1) - x.eye("qy", steps), 0.0)])  # speed
-    mv = None if held is None else np.flatnonzero(~held)  # the trust region of the moving UAV-slots
-    sel_r = slice(None) if mv is None else mv
-    prog.cones("soc", [(sp.csr_matrix((len(ones[sel_r]), x.n)), float(V.radius) * ones[sel_r]),
-                       (x.eye("qx", mv), -V.qrx[sel_r]), (x.eye("qy", mv), -V.qry[sel_r])]
-               + ([(x.eye("h", mv), -V.hr[sel_r])] if V.variable else []))  # trust region
+    prog.cones("soc", [(sp.csr_matrix((len(mov), x.n)), float(V.radius) * ones[mov]),
+                       (x.eye("qx", mov), -V.qrx[mov]), (x.eye("qy", mov), -V.qry[mov])]
+               + ([(x.eye("h", mov), -V.hr[mov])] if V.variable else []))  # trust region (moving UAV-slots)
     if soc:  # e y >= c with y = H^2 + the linearised distance: ||(2 sqrt c, e - y)|| <= e + y
         nz = len(zi)
         prog.cones("soc", [(x.eye("e") + lin, V.h2 + lin_c), (sp.csr_matrix((nz, x.n)), 2.0 * np.sqrt(c_e)),

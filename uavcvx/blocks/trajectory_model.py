@@ -23,7 +23,7 @@ from ..units import LOG2E
 
 __all__ = ["POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "STAGED_BOUNDS", "TRAJECTORY_BOUNDS",
            "check_model", "check_bound", "bound_stages",
-           "TrajectoryModelData", "model_data", "pairs", "soc_interference"]
+           "TrajectoryModelData", "kept_rows", "model_data", "pairs", "soc_interference"]
 
 #: Normalised power below which a UAV is treated as silent inside the exponential-cone model
 #: (log 0 is avoided); its interference is then below 1e-13 of the noise power.
@@ -102,6 +102,12 @@ class TrajectoryModelData:
         moving (M N,) bool; zfix : list of M - 1 (T,), the r-th interferer's ``z`` where it is
         held (a constant; 0 where it moves); logc (T,): ``log(1 + sum of exp(zfix))`` over the
         held interferers, the constant inside each term's log-sum-exp (0.0 when none is held)
+    Rows kept (every one when no UAV-slot is held; a constraint among held UAV-slots only is the
+    expansion point's own, a constant, and is left out; :func:`kept_rows`)
+        first (F,): the first slot (flat MN) of each closed path whose periodicity row is kept;
+        steps (S,): the flat MN index of each kept step (n, n + 1) (speed, climb); own (O,): the
+        moving UAV-slots (trust region, altitude and log-power boxes); held (MN - O,): the held
+        ones (pinned); sep (P N',): the kept collision rows
     Collision (M > 1), linearised: ``gc + gx (dn qx) + gy (dn qy) [+ gh (dn h)] >= (d_min (1 + margin))^2``
         dn : sparse (P N, M N), differences of the pairs; gx, gy, gc (P N,)
     Variable altitude (3-D; [23]'s bound with d^2 = h^2 + ||q - w||^2, exact for free space)
@@ -161,6 +167,11 @@ class TrajectoryModelData:
     moving: np.ndarray = None
     zfix: list = None
     logc: object = 0.0
+    first: np.ndarray = None
+    steps: np.ndarray = None
+    own: np.ndarray = None
+    held: np.ndarray = None
+    sep: np.ndarray = None
 
     @property
     def variable(self):
@@ -218,6 +229,23 @@ class Layout:
         return terms, tk, zidx, sels, inter
 
 
+def kept_rows(m, n, moving=None, dn=None):
+    """The rows a step keeps (:class:`TrajectoryModelData`'s ``first``, ``steps``, ``own``,
+    ``held``, ``sep``) for ``moving`` (M N,) bool or None (every UAV-slot moves); ``dn`` the
+    collision pairs' difference rows (M > 1)."""
+    first = np.arange(m) * n
+    steps = (np.arange(m)[:, None] * n + np.arange(n - 1)[None, :]).ravel()
+    own = np.arange(m * n)
+    sep = None if dn is None else np.arange(dn.shape[0])
+    if moving is None:
+        return dict(first=first, steps=steps, own=own, held=own[:0], sep=sep)
+    mv = np.asarray(moving, dtype=bool).ravel()
+    if dn is not None:  # a pair held both at a slot
+        sep = np.flatnonzero(np.asarray(abs(dn) @ (~mv).astype(float)).ravel() < 2)
+    return dict(first=first[mv[first] | mv[first + n - 1]], steps=steps[mv[steps] | mv[steps + 1]],
+                own=np.flatnonzero(mv), held=np.flatnonzero(~mv), sep=sep)
+
+
 def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None):
     """The :class:`TrajectoryModelData` of the step about ``qr``.
 
@@ -230,7 +258,8 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
     radius : float [km], the trust radius
     bound : "exp" or "soc", the interference bound (:data:`BOUNDS`)
     moving : ndarray (M, N) bool, optional: the UAV-slots the step may move; the others are
-        held at the expansion point (:func:`held_step`). The "exp" bound only. None: all move.
+        held at the expansion point (:func:`~uavcvx.blocks.trajectory.check_moving`). The "exp"
+        bound only. None: all move.
     """
     m, n = qr.shape[0], qr.shape[1]
     k = iu.users.shape[0]
@@ -257,6 +286,7 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
             raise OptionsError(f"a step with held UAV-slots takes the exp bound, got {bound!r}")
         moving = np.asarray(moving, dtype=bool).reshape(m, n)
         data["moving"] = moving.ravel()
+    data.update(kept_rows(m, n, moving, layout.dn if m > 1 else None))
     if m > 1:
         terms, tk, zidx, sels, inter = layout.terms(a > 0, moving)
         nt = len(terms)
