@@ -12,6 +12,7 @@ import dataclasses
 import functools
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -164,6 +165,10 @@ class BCDDriver:
         self._ho_span = HANDOVER_SPAN
         self._ho_pause = 0
         self.focus = bool(focus) and trajectory_block is not None
+        #: concurrent.futures.Executor or None: a worker free while this run is the only one
+        #: working. With it, an iteration's own trajectory step runs beside the hand-over trial
+        #: (:meth:`_speculate`) instead of after it; the run's iterates are the same either way.
+        self.spare = None
         self._last_move = None  # (M, N) [m]: how far each UAV-slot moved in the last iteration
         #: int or None: power steps per iteration to go on with once the run has converged at
         #: :attr:`power_steps` (the stopping rule then switches to them, recorded as
@@ -322,16 +327,16 @@ class BCDDriver:
 
     def handover_step(self, state):
         """The hand-over-extrapolated trajectory step (:mod:`uavcvx.handovers`); returns its
-        record, or None when no step was tried.
+        record, or None when no step was tried (:meth:`_handover_plan`, then
+        :meth:`_handover_trial` at the trajectory's radius)."""
+        plan = self._handover_plan(state)
+        return None if plan is None else self._handover_trial(state, plan, self.radius_q)
 
-        The schedule of the latest LP with each drifting hand-over moved on by the current span
-        (:func:`~uavcvx.handovers.extend_handovers`); the trajectory block's step on it at the
-        trajectory's radius; the schedule LP at the new point. Kept (``state`` updated) only if
-        feasible by :func:`uavcvx.check` and strictly above the current objective; then the
-        span doubles (up to :data:`~uavcvx.handovers.HANDOVER_SPAN_MAX`), otherwise it halves,
-        and a rejected span of 1 pauses the trials for
-        :data:`~uavcvx.handovers.HANDOVER_PAUSE` iterations. The trust region is left as it is.
-        """
+    def _handover_plan(self, state):
+        """The schedule a hand-over-extrapolated step would take this iteration, or None when no
+        step is tried: the schedule of the latest LP with each drifting hand-over moved on by the
+        current span (:func:`~uavcvx.handovers.extend_handovers`), as ``(schedule (M, K, N),
+        moved)``. Records the latest schedule and counts a pause down."""
         self._ho_maps = (self._ho_maps + [served_users(state["a"])])[-(HANDOVER_LAG + 1):]
         if self._ho_pause > 0:
             self._ho_pause -= 1
@@ -341,16 +346,26 @@ class BCDDriver:
                 getattr(self.tblock, "moves_schedule", False):
             return None
         a_ext, moved = extend_handovers(state["a"], self._ho_maps[0], self._ho_maps[-1], self._ho_span)
-        if not moved:
-            return None
+        return (a_ext, moved) if moved else None
+
+    def _handover_trial(self, state, plan, radius):
+        """The trajectory block's step on the planned schedule (:meth:`_handover_plan`) at
+        ``radius``, then the schedule LP at the new point. Kept (``state`` updated) only if
+        feasible by :func:`uavcvx.check` and strictly above the current objective; then the
+        span doubles (up to :data:`~uavcvx.handovers.HANDOVER_SPAN_MAX`), otherwise it halves,
+        and a rejected span of 1 pauses the trials for
+        :data:`~uavcvx.handovers.HANDOVER_PAUSE` iterations. The trust region is left as it is.
+        Returns the step's record."""
+        a_ext, moved = plan
         t0 = time.perf_counter()
         blk = self.tblock
         backend = getattr(blk, "own_backend", None) or self.backend
+        rem = self.remaining()
         options = None if rem is None else _with_time_left(backend, rem)
         q, p, cur = state["q"], state["p"], state["objective"]
-        value, res = blk.solve(q, p, a_ext, self.radius_q, backend=backend, options=options)
+        value, res = blk.solve(q, p, a_ext, radius, backend=backend, options=options)
         record = {"span": self._ho_span, "moved": moved, "status": str(res.status), "accepted": False,
-                  "objective": float("nan"), "attempt": dict(res.to_dict(), radius=self.radius_q)}
+                  "objective": float("nan"), "attempt": dict(res.to_dict(), radius=radius)}
         if value is not None:
             q_new, p_new = value if getattr(blk, "moves_power", False) else (value, p)
             rem = self.remaining()
@@ -371,6 +386,37 @@ class BCDDriver:
         record["time"] = time.perf_counter() - t0
         return record
 
+    def _trajectory_step(self, state, faults, it):
+        """This iteration's own trajectory step: the focused step first where one is due
+        (:meth:`_focused_step`), else or if it was not kept the ordinary one
+        (:meth:`_try_block`). Returns ``(record, accepted)``."""
+        focused = self._focused_step(state, faults, it)
+        if focused is not None and focused[1]:
+            return focused
+        record, ok = self._try_block("trajectory", state, faults)
+        if focused is not None:  # the focused step tried first, not kept
+            record["focused"] = focused[0]
+        return record, ok
+
+    def _speculate(self, state, it):
+        """Start this iteration's own trajectory step (:meth:`_trajectory_step`) on
+        :attr:`spare`, on a copy of ``state``, beside a hand-over trial. Returns ``finish(kept)``:
+        it waits for the step; with ``kept`` False (the trial was not kept) it hands back the
+        step's ``(record, accepted, faults)`` and moves ``state`` to the step's point, as if
+        the step had run after the trial; with ``kept`` True it undoes the step's changes of the
+        trust region and returns None, as if it had not run."""
+        copy, faults = dict(state), []
+        radii = (self.radius_q, self.radius_q_max)
+        future = self.spare.submit(self._trajectory_step, copy, faults, it)
+
+        def finish(kept):
+            record, ok = future.result()
+            if kept:
+                self.radius_q, self.radius_q_max = radii
+                return None
+            state.update(copy)
+            return record, ok, faults
+        return finish
     def _focused_step(self, state, faults, it):
         """The focused trajectory step of iteration ``it`` (:mod:`uavcvx.focus`), or None where
         none is tried: ``(record, accepted)``, the record with ``focus`` (the share of UAV-slots
@@ -536,23 +582,30 @@ class BCDDriver:
             accepted = {}
             blocks["schedule"], accepted["schedule"] = self._schedule_step(state, faults)
             surrogate = float("nan")
-            handover = None
+            handover = finish = None
             if self.handovers and state["a"] is not None and not interrupt.requested() and not self.halt():
-                handover = self.handover_step(state)
+                plan = self._handover_plan(state)
+                if plan is not None:
+                    radius = self.radius_q
+                    if self.spare is not None:  # the own step beside the trial, on the spare CPU
+                        finish = self._speculate(state, it)
+                    handover = self._handover_trial(state, plan, radius)
             if handover is not None and handover["accepted"]:  # in place of this iteration's trajectory step
+                if finish is not None:
+                    finish(kept=True)
+                    handover["beside"] = "own step not used"
                 attempt = handover.pop("attempt")
                 blocks["trajectory"] = {"attempts": [attempt], "accepted": True, "surrogate": attempt["objective"],
                                         "radius": self.radius_q, "accepted_backend": attempt["backend"],
                                         "fallback_used": False, "handover": handover}
                 accepted["trajectory"] = True
-            elif self.tblock is not None and not interrupt.requested():
-                focused = self._focused_step(state, faults, it)
-                if focused is not None and focused[1]:
-                    blocks["trajectory"], accepted["trajectory"] = focused
+            elif self.tblock is not None and (finish is not None or not interrupt.requested()):
+                if finish is not None:
+                    blocks["trajectory"], accepted["trajectory"], own_faults = finish(kept=False)
+                    faults.extend(own_faults)
+                    handover["beside"] = "own step used"
                 else:
-                    blocks["trajectory"], accepted["trajectory"] = self._try_block("trajectory", state, faults)
-                    if focused is not None:  # the focused step tried first, not kept
-                        blocks["trajectory"]["focused"] = focused[0]
+                    blocks["trajectory"], accepted["trajectory"] = self._trajectory_step(state, faults, it)
                 surrogate = blocks["trajectory"].get("surrogate", float("nan"))
                 if handover is not None:
                     handover.pop("attempt")
@@ -1152,7 +1205,18 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     else:
         winner = 0
         if coarse_stop is None:
-            drivers[0].advance()
+            from .portfolio import available_cpus
+
+            n_threads = 1 if method == "nonconvex" or not handovers else (threads or available_cpus())
+            if n_threads > 1:  # the own trajectory step beside each hand-over trial
+                with ThreadPoolExecutor(max_workers=1) as spare:
+                    drivers[0].spare = spare
+                    try:
+                        drivers[0].advance()
+                    finally:
+                        drivers[0].spare = None
+            else:
+                drivers[0].advance()
         else:  # the user stopped the coarse run: the refined point is the answer
             drivers[0].stopped = drivers[0].history[-1]["stopped"] = coarse_stop
     driver = drivers[winner]

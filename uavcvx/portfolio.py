@@ -149,7 +149,11 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
             if pool is None or len(jobs) < 2:
                 for i, k in jobs:
                     if not stop():
-                        drivers[i].advance(k)
+                        drivers[i].spare = pool  # alone: the pool's workers are free for it
+                        try:
+                            drivers[i].advance(k)
+                        finally:
+                            drivers[i].spare = None
                 return
             if stop():
                 return
