@@ -94,3 +94,28 @@ def test_a_solve_with_hand_over_steps_is_monotone_feasible_and_records_them():
     assert sol.options["handovers"] is True and "handovers" not in sol.options["scale_defaults"]
     off = uavcvx.solve(sc, init="kmeans", handovers=False, max_iter=3)
     assert not any("handover" in h.get("blocks", {}).get("trajectory", {}) for h in off.history)
+
+
+@pytest.mark.parametrize("init", ["kmeans", "portfolio"])
+def test_the_own_step_beside_the_trial_changes_nothing_but_the_time(init):
+    # with a free worker (threads=2) each hand-over trial has the iteration's own trajectory step
+    # running beside it; the run must be the one the steps make one after the other (threads=1)
+    sc = uavcvx.Scenario.random(6, 2, 60.0, rng=3)
+    one = uavcvx.solve(sc, init=init, handovers=True, threads=1)
+    two = uavcvx.solve(sc, init=init, handovers=True, threads=2)
+    assert len(one.history) == len(two.history)
+    for a, b in zip(one.history, two.history):
+        assert (a["objective"], a["radius_q"], a["radius_p"], a["accepted"]) == \
+            (b["objective"], b["radius_q"], b["radius_p"], b["accepted"])
+    np.testing.assert_array_equal(one.trajectory, two.trajectory)
+    np.testing.assert_array_equal(one.schedule, two.schedule)
+    assert uavcvx.check(sc, two).ok
+
+    def beside(sol):
+        return [h["blocks"]["trajectory"]["handover"].get("beside") for h in sol.history
+                if "handover" in h.get("blocks", {}).get("trajectory", {})]
+    assert set(beside(one)) == {None}  # one thread: the steps one after the other
+    # both ends of a trial beside the own step happened: kept (the own step undone) and not;
+    # a single start always has the free worker, racing members (several at once) do not
+    assert {"own step used", "own step not used"} <= set(beside(two))
+    assert set(beside(two)) == {"own step used", "own step not used"} or init == "portfolio"

@@ -135,7 +135,8 @@ class BCDDriver:
         returning False stops the run ("callback"), keeping the best point so far
     label : str or None, put in each record passed to ``callback`` as ``start`` (the start's name)
     handovers : bool, try a hand-over-extrapolated trajectory step before each trajectory
-        step (:meth:`handover_step`, :mod:`uavcvx.handovers`)
+        step (:meth:`handover_step`, :mod:`uavcvx.handovers`); with :attr:`spare` set, the
+        iteration's own trajectory step runs beside the trial (:meth:`_speculate`)
     focus : bool, focused trajectory steps (:mod:`uavcvx.focus`): on two iterations of every
         :data:`~uavcvx.focus.FOCUS_EVERY`, first a step that moves only the UAV-slots that moved
         most in the iteration before; the ordinary step where it is not kept. Only with a
@@ -984,7 +985,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         sca and hybrid: before each trajectory step, try one on the latest schedule with its
         drifting hand-overs moved on a few slots, kept only if the objective (after the
         schedule LP at the new point) rose (:meth:`BCDDriver.handover_step`,
-        :mod:`uavcvx.handovers`; the coarse run of ``coarsen`` too). Default off (measured in
+        :mod:`uavcvx.handovers`; the coarse run of ``coarsen`` too). With ``threads`` of 2 or
+        more, a run working alone (a single start, the race's last member) takes the
+        iteration's own trajectory step beside each trial, on a copy of its state, and keeps it
+        only if the trial is not kept: the same iterates, in less time. Default off (measured in
         solvers/README.md, "Hand-over extrapolation": higher answers more often than lower, at
         more time).
     focus : bool, optional
@@ -1009,8 +1013,9 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     threads : int, optional
         sca and hybrid with a start portfolio: members advanced at once while they race
         (threads; Clarabel's solve releases the GIL, its setup does not, HiGHS calls are taken
-        one at a time, so two threads gain about 1.2x on two cores: ``solvers/bench_threads.py``).
-        The answer does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
+        one at a time, so two threads gain about 1.2x on two cores: ``solvers/bench_threads.py``);
+        with ``handovers``, also the worker that takes a run's own trajectory step beside each
+        hand-over trial once the run works alone. The answer does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
         nonconvex races one member at a time (its NLP solvers are not run concurrently).
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that

@@ -81,7 +81,8 @@ def _parser():
                    help="sca and hybrid: focused trajectory steps, two of every three moving only the "
                         "UAV-slots that moved most in the iteration before (default off)")
     s.add_argument("--threads", type=int, default=None,
-                   help="portfolio members raced at once (default: the CPUs available)")
+                   help="portfolio members raced at once; with --handovers, 2 or more also take a run's own "
+                        "trajectory step beside each hand-over trial (default: the CPUs available)")
     s.add_argument("--memory-limit", type=float, default=None,
                    help="GB; refuse a scenario whose estimated memory need is above it (default: the memory available)")
     s.add_argument("-v", "--verbose", action="store_true",
