@@ -119,3 +119,33 @@ def test_the_own_step_beside_the_trial_changes_nothing_but_the_time(init):
     # a single start always has the free worker, racing members (several at once) do not
     assert {"own step used", "own step not used"} <= set(beside(two))
     assert set(beside(two)) == {"own step used", "own step not used"} or init == "portfolio"
+
+
+def test_sigint_during_trials_beside_the_own_step_gives_status_interrupted():
+    # Ctrl-C while a hand-over trial and the own step run at once: both stop, the run ends
+    # "interrupted" at a feasible point (in a subprocess, so that a hang fails this test only)
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent("""
+        import uavcvx
+        sc = uavcvx.Scenario.random(8, 3, 90.0, rng=3)
+        def tick(rec):
+            print("tick", flush=True)
+        sol = uavcvx.solve(sc, init="kmeans", handovers=True, threads=2, callback=tick)
+        beside = [h["blocks"]["trajectory"]["handover"].get("beside") for h in sol.history
+                  if "handover" in h.get("blocks", {}).get("trajectory", {})]
+        print(sol.status, uavcvx.check(sc, sol).ok, "own step used" in beside, flush=True)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(6):  # trials start at the third iteration
+            assert proc.stdout.readline().strip() == "tick"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert out.strip().splitlines()[-1] == "interrupted True True"
