@@ -418,6 +418,7 @@ class BCDDriver:
             state.update(copy)
             return record, ok, faults
         return finish
+
     def _focused_step(self, state, faults, it):
         """The focused trajectory step of iteration ``it`` (:mod:`uavcvx.focus`), or None where
         none is tried: ``(record, accepted)``, the record with ``focus`` (the share of UAV-slots
@@ -1015,7 +1016,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (threads; Clarabel's solve releases the GIL, its setup does not, HiGHS calls are taken
         one at a time, so two threads gain about 1.2x on two cores: ``solvers/bench_threads.py``);
         with ``handovers``, also the worker that takes a run's own trajectory step beside each
-        hand-over trial once the run works alone. The answer does not depend on it. Default: the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
+        hand-over trial once the run works alone. The answer does not depend on it. Default:
+        the CPUs available (:func:`uavcvx.portfolio.available_cpus`).
         nonconvex races one member at a time (its NLP solvers are not run concurrently).
     callback : callable(IterationRecord) -> bool or None, optional
         Called after every BCD iteration (of every portfolio member while they race) with that
