@@ -65,8 +65,10 @@ def test_held_step_is_the_step_with_the_held_positions_pinned(case):
     prob_h, _ = formulate(held_data)
     prob_h.solve(solver="CLARABEL")
     assert prob_h.value == pytest.approx(pinned.value, rel=1e-5, abs=1e-7)
-    if sc.n_uavs > 1:  # held interferers need no slack: the held program is smaller
+    if sc.n_uavs > 1:  # held interferers need no slack, and a link whose every interferer is
+        # held has a constant interference term: the held program is smaller
         assert len(held_data.zidx) < len(full.zidx) and len(held_data.u_term) < len(full.u_term)
+        assert len(held_data.terms) < len(full.terms)
     for model in ("direct", "cvxpy"):
         block.model = model
         new, res = block.solve(q, p, a, 200.0, moving=mv)

@@ -92,7 +92,8 @@ class TrajectoryModelData:
     Interference (M > 1)
         zidx (Z,): the needed (j, k, n) links (flat MKN indices), each with ``slack`` and ``z``;
         k_idx (MKN,): the user of every flat link; jn (Z,): the (j, n) of each needed link;
-        cz (M N,) = log(p g); terms (T,): the kept links (flat MKN), tk (T,): their users;
+        cz (M N,) = log(p g); terms (T,): the kept links (flat MKN; with held UAV-slots only
+        those with a moving interferer, the others' interference a constant in ``c0``), tk (T,): their users;
         sels : list of M - 1 sparse (T, Z), the r-th interferer's ``z`` of each term (a zero
         row where that interferer is held); tile : sparse (MKN, M N), the (j, n) of each link;
         u_rows, u_idx : lists of M - 1 index arrays, the terms whose r-th interferer moves and
@@ -289,6 +290,8 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
     data.update(kept_rows(m, n, moving, layout.dn if m > 1 else None))
     if m > 1:
         terms, tk, zidx, sels, inter = layout.terms(a > 0, moving)
+        if moving is not None:
+            terms, tk, sels, inter = _drop_constant_terms(data, iu, moving, p, den, a, terms, tk, sels, inter)
         nt = len(terms)
         if moving is None:  # every interferer moves: M exponentials per term, term-major
             data.update(u_rows=[None] * (m - 1), u_idx=[np.arange(nt) * m + r for r in range(m - 1)],
@@ -325,6 +328,25 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
                     r2=np.sum(qr**2, axis=-1).ravel(), cz=np.log(np.maximum(p, POWER_FLOOR) * iu.gain).ravel(),
                     wt=wt, gx=np.concatenate(gx), gy=np.concatenate(gy), gc=np.concatenate(gc))
     return TrajectoryModelData(**data)
+
+
+def _drop_constant_terms(data, iu, moving, p, den, a, terms, tk, sels, inter):
+    """Leave out the kept links whose every interferer is held (``moving`` (M, N) bool): their
+    interference term ``-wt log(1 + I)`` is the expansion point's, a constant, and goes into
+    ``data["c0"]`` (K,). Returns ``(terms, tk, sels, inter)`` for the links left."""
+    m, k, n = a.shape
+    mv = moving.ravel()
+    live = np.zeros(len(terms), dtype=bool)
+    for f in inter:
+        live |= mv[(f // (k * n)) * n + f % n]
+    if live.all():
+        return terms, tk, sels, inter
+    zc = (np.log(np.maximum(p, POWER_FLOOR) * iu.gain)[:, None, :] - np.log(den)).ravel()  # (M K N,)
+    dead = ~live
+    interference = sum(np.exp(zc[f[dead]]) for f in inter)
+    wt = a.ravel()[terms[dead]] * (LOG2E / n)
+    data["c0"] = data["c0"] - np.bincount(tk[dead], weights=wt * np.log1p(interference), minlength=k)
+    return terms[live], tk[live], [s[live] for s in sels], [f[live] for f in inter]
 
 
 def soc_interference(V):
