@@ -291,15 +291,15 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
     if m > 1:
         terms, tk, zidx, sels, inter = layout.terms(a > 0, moving)
         if moving is not None:
-            terms, tk, sels, inter = _drop_constant_terms(data, iu, moving, p, den, a, terms, tk, sels, inter)
+            zc = (np.log(np.maximum(p, POWER_FLOOR) * iu.gain)[:, None, :] - np.log(den)).ravel()  # (M K N,)
+            terms, tk, sels, inter = _drop_constant_terms(data, zc, moving, a, terms, tk, sels, inter)
         nt = len(terms)
         if moving is None:  # every interferer moves: M exponentials per term, term-major
             data.update(u_rows=[None] * (m - 1), u_idx=[np.arange(nt) * m + r for r in range(m - 1)],
                         u0=np.arange(nt) * m + m - 1, u_term=np.repeat(np.arange(nt), m))
         else:
-            zc = np.log(np.maximum(p, POWER_FLOOR) * iu.gain)[:, None, :] - np.log(den)  # (M, K, N)
             held = [~moving.ravel()[(f // (k * n)) * n + f % n] for f in inter]
-            zfix = [np.where(hd, zc.ravel()[f], 0.0) for hd, f in zip(held, inter)]
+            zfix = [np.where(hd, zc[f], 0.0) for hd, f in zip(held, inter)]
             extra = sum(np.where(hd, np.exp(zf), 0.0) for hd, zf in zip(held, zfix))
             # u of term t: its moving interferers' in the order of r, then its constant's
             count = 1 + sum((~hd).astype(int) for hd in held)
@@ -330,10 +330,11 @@ def model_data(iu, layout, objective, qr, p, a, radius, bound="exp", moving=None
     return TrajectoryModelData(**data)
 
 
-def _drop_constant_terms(data, iu, moving, p, den, a, terms, tk, sels, inter):
+def _drop_constant_terms(data, zc, moving, a, terms, tk, sels, inter):
     """Leave out the kept links whose every interferer is held (``moving`` (M, N) bool): their
     interference term ``-wt log(1 + I)`` is the expansion point's, a constant, and goes into
-    ``data["c0"]`` (K,). Returns ``(terms, tk, sels, inter)`` for the links left."""
+    ``data["c0"]`` (K,). ``zc`` (M K N,): ``log(p g) - log(H^2 + d^2)`` of every link at the
+    expansion point. Returns ``(terms, tk, sels, inter)`` for the links left."""
     m, k, n = a.shape
     mv = moving.ravel()
     live = np.zeros(len(terms), dtype=bool)
@@ -341,7 +342,6 @@ def _drop_constant_terms(data, iu, moving, p, den, a, terms, tk, sels, inter):
         live |= mv[(f // (k * n)) * n + f % n]
     if live.all():
         return terms, tk, sels, inter
-    zc = (np.log(np.maximum(p, POWER_FLOOR) * iu.gain)[:, None, :] - np.log(den)).ravel()  # (M K N,)
     dead = ~live
     interference = sum(np.exp(zc[f[dead]]) for f in inter)
     wt = a.ravel()[terms[dead]] * (LOG2E / n)
