@@ -89,9 +89,17 @@ def test_cli_says_which_options_a_large_network_took_by_size(tmp_path, capsys, m
     monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots)
     path, out = _scenario_file(tmp_path, sc)
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0
-    assert "by size    trajectory_bound soc, coarsen 4" in capsys.readouterr().out
+    assert "by size    trajectory_bound soc, coarsen 4, handovers coarse" in capsys.readouterr().out
     sol = uavcvx.Solution.load(out)
-    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"] and uavcvx.check(sc, sol).ok
+    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen", "handovers"]
+    assert sol.options["coarse"]["handovers"] is True and uavcvx.check(sc, sol).ok
+    # --handovers alone: trials in every run; "off": in none; either is the user's, not set by size
+    for flag, value in ((["--handovers"], True), (["--handovers", "off"], False)):
+        assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", *flag, "--out", str(out)]) == 0
+        sol = uavcvx.Solution.load(out)
+        assert sol.options["handovers"] is value and sol.options["coarse"]["handovers"] is value
+        assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"]
+    capsys.readouterr()
     # named on the command line, an option is the user's, not set by size
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--trajectory-bound", "exp",
                  "--coarsen", "1", "--out", str(out)]) == 0

@@ -1,4 +1,6 @@
 """Hand-over extrapolation (uavcvx.handovers, BCDDriver.handover_step, solve(handovers=...))."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -149,3 +151,36 @@ def test_sigint_during_trials_beside_the_own_step_gives_status_interrupted():
         proc.kill()
     assert proc.returncode == 0, err
     assert out.strip().splitlines()[-1] == "interrupted True True"
+
+
+@pytest.mark.parametrize("handovers, in_coarse", [(None, True), ("coarse", True), (False, False), (True, True)])
+def test_the_coarse_run_tries_hand_overs_by_default_and_the_fine_run_only_when_asked(handovers, in_coarse):
+    from uavcvx.multilevel import coarse_scenario
+
+    sc = uavcvx.Scenario.random(6, 2, 60.0, rng=3)
+    seen = []
+    sol = uavcvx.solve(sc, init="kmeans", coarsen=2, handovers=handovers, max_iter=12, callback=seen.append)
+
+    def trials(records):
+        return sum("handover" in r["blocks"].get("trajectory", {}) for r in records)
+
+    coarse_records = [dataclasses.asdict(r) for r in seen if r.phase == "coarse"]
+    assert coarse_records and sol.options["coarse"]["applied"]
+    assert sol.options["coarse"]["handovers"] is in_coarse
+    assert (trials(coarse_records) > 0) is in_coarse
+    assert (trials(sol.history) > 0) is (handovers is True)
+    assert sol.options["handovers"] == ("coarse" if handovers is None else handovers)
+    assert "handovers" not in sol.options["scale_defaults"]  # a given coarsen is not a size default
+    # the coarse run is the coarse scenario's own solve with (or without) the trials
+    alone = uavcvx.solve(coarse_scenario(sc, 2), init="kmeans", handovers=in_coarse, max_iter=12)
+    assert sol.options["coarse"]["objective"] == pytest.approx(alone.objective, rel=1e-9)
+    assert uavcvx.check(sc, sol).ok
+
+
+def test_handovers_takes_only_a_bool_coarse_or_none():
+    sc = uavcvx.Scenario.random(4, 2, 20.0, rng=1)
+    for bad in ("fine", 1, np.array([True])):
+        with pytest.raises(uavcvx.OptionsError, match="handovers"):
+            uavcvx.solve(sc, handovers=bad, max_iter=1)
+    with pytest.raises(uavcvx.OptionsError, match="not of nonconvex"):
+        uavcvx.solve(sc, "nonconvex", handovers="coarse", max_iter=1)

@@ -982,16 +982,20 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         (:class:`~uavcvx.blocks.joint_schedule.SCAStagedBlock`; the switch recorded as
         ``bound_switch="full"``). True, "full" or "staged" where the joint step does not apply
         raises ``OptionsError``.
-    handovers : bool, optional
+    handovers : bool or "coarse", optional
         sca and hybrid: before each trajectory step, try one on the latest schedule with its
         drifting hand-overs moved on a few slots, kept only if the objective (after the
         schedule LP at the new point) rose (:meth:`BCDDriver.handover_step`,
-        :mod:`uavcvx.handovers`; the coarse run of ``coarsen`` too). With ``threads`` of 2 or
-        more, a run working alone (a single start, the race's last member) takes the
+        :mod:`uavcvx.handovers`). True: in every run (the coarse run of ``coarsen`` too);
+        "coarse": in the coarse run of ``coarsen`` only; False: in none. With ``threads`` of 2
+        or more, a run working alone (a single start, the race's last member) takes the
         iteration's own trajectory step beside each trial, on a copy of its state, and keeps it
-        only if the trial is not kept: the same iterates, in less time. Default off (measured in
-        solvers/README.md, "Hand-over extrapolation": higher answers more often than lower, at
-        more time).
+        only if the trial is not kept: the same iterates, in less time. Default (None): "coarse"
+        where there is a coarse run (so by size, from :data:`COARSEN_MIN_LINKS` links on, and
+        with a given ``coarsen`` above 1), otherwise False (measured in solvers/README.md,
+        "Hand-over extrapolation" and "Hand-over trials in the coarse run only": in every run,
+        higher answers more often than lower at more time; in the coarse run only, higher
+        answers in less time at 4 x 30 x 400 and 5 x 20 x 400).
     focus : bool, optional
         sca and hybrid: focused trajectory steps (:mod:`uavcvx.focus`): on two iterations of
         every three the trajectory step first moves only the UAV-slots that moved most in the
@@ -1088,12 +1092,14 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     _check_positive_int("coarsen", coarsen, allow_none=True)
     if method in ("static", "circular"):
         init = "static" if method == "static" else "circle"
-    trajectory_bound, coarsen, by_size = scale_defaults(scenario, method, backend, init, trajectory_bound, coarsen)
-    if handovers is not None and not isinstance(handovers, (bool, np.bool_)):
-        raise OptionsError(f"handovers: expected True, False or None, got {handovers!r}")
+    if handovers is not None and not isinstance(handovers, (bool, np.bool_)) and not (
+            isinstance(handovers, str) and handovers == "coarse"):
+        raise OptionsError(f"handovers: expected True, False, \"coarse\" or None, got {handovers!r}")
     if handovers and method not in ("sca", "hybrid"):
         raise OptionsError(f"handovers: the hand-over extrapolation is a step of sca and hybrid, not of {method}")
-    handovers = bool(handovers)
+    trajectory_bound, coarsen, handovers, by_size = scale_defaults(scenario, method, backend, init,
+                                                                   trajectory_bound, coarsen, handovers)
+    fine_handovers = handovers is True  # the trials in the run on the scenario's own slots
     if focus is not None and not isinstance(focus, (bool, np.bool_)):
         raise OptionsError(f"focus: expected True, False or None, got {focus!r}")
     if focus and method not in ("sca", "hybrid"):
@@ -1152,7 +1158,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         # the coarse run takes ordinary trajectory steps: its programs are small, and focused
         # ones there moved the fine run's start (solvers/README.md, "Focused trajectory steps")
         refined, record = _coarse_start(scenario, objective, init, coarsen, callback,
-                                        {**common, "power_steps": given_power_steps, "focus": False})
+                                        {**common, "power_steps": given_power_steps, "focus": False,
+                                         "handovers": bool(handovers)})
         options["coarse"] = record
         if refined is not None:
             init, p0 = refined
@@ -1188,7 +1195,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
                         tol=bcd_tol, max_iter=max_iter, time_limit=time_limit, window=window,
                         callback=callback, label=name if len(builders) > 1 else None,
                         power_steps=1 if base_method == "nonconvex" else race_steps,
-                        handovers=handovers, focus=focus)
+                        handovers=fine_handovers, focus=focus)
         drivers.append(drv.start(q0, p0, t_start=t0))
         slowest = max(slowest, time.perf_counter() - t_member)
     if not drivers:
@@ -1214,7 +1221,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if coarse_stop is None:
             from .portfolio import available_cpus
 
-            n_threads = 1 if method == "nonconvex" or not handovers else (threads or available_cpus())
+            n_threads = 1 if method == "nonconvex" or not fine_handovers else (threads or available_cpus())
             if n_threads > 1:  # the own trajectory step beside each hand-over trial
                 with ThreadPoolExecutor(max_workers=1) as spare:
                     drivers[0].spare = spare
@@ -1269,8 +1276,8 @@ def _coarse_start(scenario, objective, init, factor, callback, options):
 
     Returns ``((trajectory (M, N, D) [m], power (M, N) [W]) or None, record)``: None when the
     coarsening is not applied (``record["applied"]`` False and ``record["why"]``); the record
-    (JSON-ready) has the coarse slots, separation, objective, iterations, status, time, and
-    the coarse race's record when it raced a portfolio.
+    (JSON-ready) has the coarse slots, separation, whether the coarse run tried hand-overs,
+    objective, iterations, status, time, and the coarse race's record when it raced a portfolio.
     """
     from .multilevel import MIN_COARSE_SLOTS, coarse_scenario, coarse_slots, refine
 
@@ -1296,7 +1303,8 @@ def _coarse_start(scenario, objective, init, factor, callback, options):
     coarse = _solve(coarse_sc, "sca", objective, init, callback=callback, **sub)
     q, p = refine(coarse.positions, coarse.power, scenario.n_slots)  # (M, N, 3) at a variable altitude
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
-    record.update(d_min=float(coarse_sc.d_min), objective=float(coarse.objective),
+    record.update(d_min=float(coarse_sc.d_min), handovers=bool(sub["handovers"]),
+                  objective=float(coarse.objective),
                   iterations=int(coarse.iterations), status=str(coarse.status),
                   time=time.perf_counter() - t)
     if "portfolio" in coarse.options:
@@ -1326,15 +1334,18 @@ def _polish_block(scenario, objective, joint, nlp_solver, ipopt_derivatives):
                                                                        ipopt_derivatives)
 
 
-def scale_defaults(scenario, method, backend="clarabel", init="portfolio", trajectory_bound=None, coarsen=None):
-    """The trajectory bound and coarsening factor of a solve, the ones not given (None) set by
-    size: for sca and hybrid, :data:`SCALE_COARSEN` from a named start from
+def scale_defaults(scenario, method, backend="clarabel", init="portfolio", trajectory_bound=None, coarsen=None,
+                   handovers=None):
+    """The trajectory bound, coarsening factor and hand-over trials of a solve, the ones not
+    given (None) set by size: for sca and hybrid, :data:`SCALE_COARSEN` from a named start from
     :data:`COARSEN_MIN_LINKS` links M K N on, and "soc" (:data:`SCALE_BOUND`; with Clarabel,
     where [23]'s convex bound applies) from :data:`SOC_MIN_LINKS` on; otherwise 1 (off) and
-    "exp".
+    "exp". ``handovers`` not given is "coarse" (trials in the coarse run only) wherever there
+    is a coarse run (``coarsen`` above 1, by size or given), otherwise False.
 
-    Returns ``(trajectory_bound, coarsen, by_size)``, ``by_size`` the names (of
-    "trajectory_bound", "coarsen") that took their large-network value here.
+    Returns ``(trajectory_bound, coarsen, handovers, by_size)``, ``handovers`` True, False or
+    "coarse", ``by_size`` the names (of "trajectory_bound", "coarsen", "handovers") that took
+    their large-network value here.
     """
     links = scenario.n_links if method in ("sca", "hybrid") else 0
     by_size = []
@@ -1348,7 +1359,12 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
         if links >= COARSEN_MIN_LINKS and isinstance(init, str):
             coarsen = SCALE_COARSEN
             by_size.append("coarsen")
-    return trajectory_bound, coarsen, by_size
+    if handovers is None:
+        coarse_run = coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str)
+        handovers = "coarse" if coarse_run else False
+        if coarse_run and "coarsen" in by_size:
+            by_size.append("handovers")
+    return trajectory_bound, coarsen, handovers if handovers == "coarse" else bool(handovers), by_size
 
 
 def _own_time_limit(res):

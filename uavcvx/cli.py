@@ -74,9 +74,11 @@ def _parser():
     s.add_argument("--coarsen", type=int, default=None,
                    help="sca and hybrid: solve on N/F slots first, then refine onto the N slots "
                         f"(1: off; default off, {SCALE_COARSEN} from M K N = {COARSEN_MIN_LINKS} links on)")
-    s.add_argument("--handovers", action="store_true",
+    s.add_argument("--handovers", nargs="?", const="on", default=None, choices=["on", "off", "coarse"],
                    help="sca and hybrid: before each trajectory step try one with the schedule's drifting "
-                        "hand-overs moved on a few slots, kept if the objective rose (default off)")
+                        "hand-overs moved on a few slots, kept if the objective rose; on (the flag alone): "
+                        "in every run, coarse: in the coarse run of --coarsen only, off: in none (default: "
+                        "coarse where there is a coarse run, otherwise off)")
     s.add_argument("--focus", action="store_true",
                    help="sca and hybrid: focused trajectory steps, two of every three moving only the "
                         "UAV-slots that moved most in the iteration before (default off)")
@@ -204,7 +206,8 @@ def _run(args) -> int:
                     trajectory_bound=args.trajectory_bound,
                     joint_step={"auto": None, "on": True, "off": False}.get(args.joint_step, args.joint_step),
                     memory_limit=args.memory_limit, threads=args.threads, coarsen=args.coarsen,
-                    handovers=args.handovers, focus=args.focus,
+                    handovers={None: None, "on": True, "off": False, "coarse": "coarse"}[args.handovers],
+                    focus=args.focus,
                     callback=progress, **({} if args.power_steps is None else {"power_steps": args.power_steps}))
     finally:
         progress.close()
