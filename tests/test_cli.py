@@ -89,17 +89,25 @@ def test_cli_says_which_options_a_large_network_took_by_size(tmp_path, capsys, m
     monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots)
     path, out = _scenario_file(tmp_path, sc)
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0
-    assert "by size    trajectory_bound soc, coarsen 4, handovers coarse" in capsys.readouterr().out
+    assert "by size    trajectory_bound soc, coarsen 4 (" in capsys.readouterr().out
     sol = uavcvx.Solution.load(out)
-    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen", "handovers"]
-    assert sol.options["coarse"]["handovers"] is True and uavcvx.check(sc, sol).ok
-    # --handovers alone: trials in every run; "off": in none; either is the user's, not set by size
-    for flag, value in ((["--handovers"], True), (["--handovers", "off"], False)):
+    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"] and uavcvx.check(sc, sol).ok
+    assert sol.options["handovers"] is False and sol.options["coarse"]["handovers"] is False
+    # --handovers alone: trials in every run; "coarse": in the coarse run; "off": in none; each
+    # is the user's, not set by size
+    for flag, value, coarse in ((["--handovers"], True, True), (["--handovers", "coarse"], "coarse", True),
+                                (["--handovers", "off"], False, False)):
         assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", *flag, "--out", str(out)]) == 0
         sol = uavcvx.Solution.load(out)
-        assert sol.options["handovers"] is value and sol.options["coarse"]["handovers"] is value
+        assert sol.options["handovers"] == value and sol.options["coarse"]["handovers"] is coarse
         assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"]
+    # below the soc threshold the coarse run's trials are a large-network default too
+    monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots + 1)
     capsys.readouterr()
+    assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0
+    assert "by size    coarsen 4, handovers coarse (" in capsys.readouterr().out
+    sol = uavcvx.Solution.load(out)
+    assert sol.options["scale_defaults"] == ["coarsen", "handovers"] and sol.options["coarse"]["handovers"] is True
     # named on the command line, an option is the user's, not set by size
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--trajectory-bound", "exp",
                  "--coarsen", "1", "--out", str(out)]) == 0
