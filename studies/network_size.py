@@ -6,12 +6,13 @@ raced portfolio, the joint trajectory-power step), each with the schedule (and, 
 optimised; with the upper bound min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). sca runs
 with the package's defaults, which depend on the size (``uavcvx.bcd.scale_defaults``): from
 M K N = 40 000 links on (M >= 2 here) the trajectory and power steps are first taken on every
-4th slot (``coarsen=4``), and from 200 000 (M = 10) the trajectory block uses the
-second-order-cone interference bound. ``--bound exp|soc`` names the trajectory bound for every M
+4th slot (``coarsen=4``), with hand-over trials in that coarse run (``handovers="coarse"``, M =
+2-9), and from 200 000 (M = 10) the trajectory block uses the second-order-cone interference
+bound (and the coarse run no trials). ``--bound exp|soc`` names the trajectory bound for every M
 instead (part of each sca case's identity, so such a run keeps its own rows).
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
-    python -m studies.network_size --versus-earlier   # the sca rows against EARLIER's, per M
+    python -m studies.network_size --versus-earlier [CSV]   # the sca rows against EARLIER's (or CSV's), per M
 """
 from __future__ import annotations
 
@@ -120,9 +121,13 @@ def versus_earlier(rows, earlier):
 
 
 if __name__ == "__main__":
-    if "--versus-earlier" in sys.argv:
+    if "--versus-earlier" in sys.argv:  # optionally followed by the earlier rows' CSV
+        from pathlib import Path
+
         from uavcvx.sweep import read_rows
-        print("\n".join(versus_earlier(read_rows(c.RESULTS / f"{NAME}.csv"), read_rows(EARLIER))))
+        i = sys.argv.index("--versus-earlier")
+        earlier = Path(sys.argv[i + 1]) if len(sys.argv) > i + 1 else EARLIER
+        print("\n".join(versus_earlier(read_rows(c.RESULTS / f"{NAME}.csv"), read_rows(earlier))))
         sys.exit(0)
     if "--bound" in sys.argv:
         i = sys.argv.index("--bound")
