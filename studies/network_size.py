@@ -126,7 +126,8 @@ if __name__ == "__main__":
 
         from uavcvx.sweep import read_rows
         i = sys.argv.index("--versus-earlier")
-        earlier = Path(sys.argv[i + 1]) if len(sys.argv) > i + 1 else EARLIER
+        given = sys.argv[i + 1:i + 2]
+        earlier = Path(given[0]) if given and not given[0].startswith("-") else EARLIER
         print("\n".join(versus_earlier(read_rows(c.RESULTS / f"{NAME}.csv"), read_rows(earlier))))
         sys.exit(0)
     if "--bound" in sys.argv:
