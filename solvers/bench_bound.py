@@ -91,7 +91,7 @@ def report(out):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--layouts", type=int, default=20)
     ap.add_argument("--uavs", default="2,3")

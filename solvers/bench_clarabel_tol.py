@@ -103,7 +103,7 @@ def report(out, ref):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--tols", default="1e-7,1e-6")
     ap.add_argument("--layouts", type=int, default=20)
     ap.add_argument("--uavs", default="2,3")

@@ -136,7 +136,7 @@ def run(paths, repeats, options=("{}",)):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--other", type=Path, help="another checkout of the repository")
     ap.add_argument("--options", nargs="+", default=None, metavar="JSON",
                     help="keyword arguments of uavcvx.solve, one JSON object per variant ('{}': the default)")

@@ -117,7 +117,7 @@ def report(out, mults, tol=1e-4):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="5x20x400", help="MxKxN,...")
     ap.add_argument("--layouts", default="1,2,3,4,5,6,7", help="seeds of Scenario.random, comma-separated")
     ap.add_argument("--mults", default="1,2,3,4,8", help="multiples of tol replayed for the fine run")

@@ -53,7 +53,7 @@ def _members(path, case):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sizes", default="5x20x400,10x50x400,20x100x400")
     ap.add_argument("--layouts", default="1,2,3")
     ap.add_argument("--other", type=Path, default=None, help="another checkout, run in turn with this one")

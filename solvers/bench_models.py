@@ -74,7 +74,7 @@ def _run(spec):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", default=None, help="MxKxN,... (default: the built-in list)")
     ap.add_argument("--modes", default="cvxpy,direct")

@@ -273,7 +273,7 @@ def end_to_end(layouts, uavs, out, skip=()):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--layouts", type=int, default=5)
     ap.add_argument("--out", type=Path, default=None)

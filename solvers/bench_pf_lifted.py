@@ -89,7 +89,7 @@ def report(rows, tie=5e-4):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--other", type=Path, help="another checkout of the repository")
     ap.add_argument("--cases", type=int, default=24)
     ap.add_argument("--out", type=Path, default=None, help="append the runs to this CSV")

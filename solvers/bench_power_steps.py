@@ -374,7 +374,7 @@ def pair_report(base_path, other_path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--steps", default="1,3,6", help="power_steps values, comma-separated; 'default' "
                     "runs solve's default (with the portfolio: one step in the race, six after)")

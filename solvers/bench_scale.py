@@ -216,7 +216,7 @@ def report(out):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", default="targets,slopes")
     ap.add_argument("--init", default="kmeans", help="sca's start (default kmeans; 'portfolio' is the package default)")

@@ -97,7 +97,7 @@ def report(out):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", default="3x6x180,5x20x400,10x50x400,10x100x400")
     ap.add_argument("--layouts", type=int, default=1)

@@ -61,7 +61,7 @@ def time_study(path, study):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--other", type=Path, required=True, help="another checkout of the repository")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--studies", default="", help="comma-separated names (default: every study in both)")

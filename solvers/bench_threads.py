@@ -77,7 +77,7 @@ def _both(job, repeats):
 def main(argv=None):
     import clarabel
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=8)
     ap.add_argument("--race-repeats", type=int, default=2)
     args = ap.parse_args(argv)

@@ -130,7 +130,7 @@ def figure(nrows=1, ncols=1, size=(6.4, 4.2)):
 
 
 def main(module, argv=None):
-    ap = argparse.ArgumentParser(prog=f"python -m studies.{module.NAME}", description=module.__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog=f"python -m studies.{module.NAME}", description=module.__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a small version of the study (for CI)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="run the cases on this Dask distributed scheduler")
     ap.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPUs; 0: in-process)")

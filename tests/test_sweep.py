@@ -293,3 +293,43 @@ def test_a_case_without_the_joint_step_keeps_the_identity_of_the_rows_made_befor
     assert case.options["joint_step"] is False
     assert _common.case(0, 3, 2, 4.0, "sca", options={"joint_step": None}).options["joint_step"] is None
     assert "joint_step" not in _common.case(0, 3, 2, 4.0, "nonconvex").options
+
+
+def test_the_progress_line_moves_while_cases_run_and_estimates_the_time_left():
+    import io
+    from uavcvx.sweep import _Progress
+    stream = io.StringIO()
+    bar = _Progress(10, 4, stream, period=0.01)
+    bar.show(2)
+    deadline = time.monotonic() + 30
+    while stream.getvalue().count("\r") < 4 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    # the ticker redrew the line by itself, with the running count last shown
+    assert stream.getvalue().count("\r") >= 4
+    assert stream.getvalue().rsplit("\r", 1)[1].startswith("[")
+    assert "4/10 done, 2 running, 4 left" in bar.line()
+    # no estimate before a case of this run has finished (the 4 done came from an earlier run)
+    assert "to go" not in bar.line()
+    bar.done += 2
+    bar.t0 -= 100.0  # as if the run had started 100 s ago
+    text = bar.line()
+    assert "6/10 done" in text and "s to go" in text
+    seconds = float(text.split(", ")[-2].split()[0])
+    to_go = float(text.split("about ")[1].split()[0])
+    # 2 cases in about 100 s, 4 left: about twice as long again
+    assert seconds == pytest.approx(100, abs=2)
+    assert to_go == pytest.approx(2 * seconds, abs=2)
+    bar.finish()
+    assert stream.getvalue().endswith("\n")
+    assert not bar._ticker.is_alive()
+    written = len(stream.getvalue())
+    time.sleep(0.05)
+    assert len(stream.getvalue()) == written
+
+
+def test_a_silent_progress_line_starts_no_thread():
+    from uavcvx.sweep import _Progress
+    bar = _Progress(3, 0, None)
+    assert bar._ticker is None
+    bar.show(1)
+    bar.finish()

@@ -317,27 +317,63 @@ def _write_sidecar(path, cases, config, done, run, runs):
 # ---------------------------------------------------------------------- progress
 
 class _Progress:
-    def __init__(self, total, done, stream):
+    """The sweep's progress line on ``stream`` (None: silent): cases done, running and left, the
+    time since the start and, once a case of this run has finished, an estimate of the time
+    still to go (this run's cases per second so far). A ticker thread redraws it every
+    ``period`` seconds (1 s on a terminal, 30 s into a file or pipe), so the clock moves while
+    long cases run."""
+
+    def __init__(self, total, done, stream, period=None):
         self.total, self.done, self.stream = total, done, stream
+        self.done0 = done
+        self.running = 0
         self.t0 = time.perf_counter()
         self.enabled = stream is not None
+        if period is None:
+            period = 1.0 if self.enabled and getattr(stream, "isatty", lambda: False)() else 30.0
+        self.period = period
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._ticker = None
+        if self.enabled:
+            self._ticker = threading.Thread(target=self._tick, name="sweep-progress", daemon=True)
+            self._ticker.start()
 
-    def show(self, running):
-        if not self.enabled:
-            return
+    def _tick(self):
+        while not self._stop.wait(self.period):
+            self.show()
+
+    def line(self):
+        """The progress line's text (no carriage return)."""
         width = 30
         frac = self.done / self.total if self.total else 1.0
         bar = "#" * int(round(width * frac))
-        left = self.total - self.done - running
+        left = self.total - self.done - self.running
         el = time.perf_counter() - self.t0
-        self.stream.write(f"\r[{bar:<{width}}] {self.done}/{self.total} done, {running} running, "
-                          f"{left} left, {el:.0f} s")
-        self.stream.flush()
+        text = (f"[{bar:<{width}}] {self.done}/{self.total} done, {self.running} running, "
+                f"{left} left, {el:.0f} s")
+        finished = self.done - self.done0
+        if finished > 0 and self.done < self.total:
+            text += f", about {el / finished * (self.total - self.done):.0f} s to go"
+        return text
+
+    def show(self, running=None):
+        if not self.enabled:
+            return
+        with self._lock:
+            if running is not None:
+                self.running = running
+            self.stream.write("\r" + self.line())
+            self.stream.flush()
 
     def finish(self):
+        self._stop.set()
+        if self._ticker is not None:
+            self._ticker.join()
         if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+            with self._lock:
+                self.stream.write("\n")
+                self.stream.flush()
 
 
 # ---------------------------------------------------------------------- executors
