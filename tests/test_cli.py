@@ -89,10 +89,11 @@ def test_cli_says_which_options_a_large_network_took_by_size(tmp_path, capsys, m
     monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots)
     path, out = _scenario_file(tmp_path, sc)
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0
-    assert "by size    trajectory_bound soc, coarsen 4 (" in capsys.readouterr().out
+    assert "by size    trajectory_bound soc, coarsen 4, handovers coarse (" in capsys.readouterr().out
     sol = uavcvx.Solution.load(out)
-    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"] and uavcvx.check(sc, sol).ok
-    assert sol.options["handovers"] is False and sol.options["coarse"]["handovers"] is False
+    assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen", "handovers"]
+    assert uavcvx.check(sc, sol).ok
+    assert sol.options["handovers"] == "coarse" and sol.options["coarse"]["handovers"] is True
     # --handovers alone: trials in every run; "coarse": in the coarse run; "off": in none; each
     # is the user's, not set by size
     for flag, value, coarse in ((["--handovers"], True, True), (["--handovers", "coarse"], "coarse", True),
@@ -101,7 +102,7 @@ def test_cli_says_which_options_a_large_network_took_by_size(tmp_path, capsys, m
         sol = uavcvx.Solution.load(out)
         assert sol.options["handovers"] == value and sol.options["coarse"]["handovers"] is coarse
         assert sol.options["scale_defaults"] == ["trajectory_bound", "coarsen"]
-    # below the soc threshold the coarse run's trials are a large-network default too
+    # below the soc threshold: the coarse run and its trials by size, the exp bound
     monkeypatch.setattr(bcd, "SOC_MIN_LINKS", sc.n_uavs * sc.n_users * sc.n_slots + 1)
     capsys.readouterr()
     assert main(["solve", str(path), "--init", "kmeans", "--max-iter", "2", "--out", str(out)]) == 0

@@ -166,21 +166,21 @@ def test_scale_defaults_switch_at_their_thresholds_for_sca_and_hybrid_only():
         assert scale_defaults(below, method) == ("exp", 1, False, [])
         assert scale_defaults(coarse, method) == ("exp", SCALE_COARSEN, "coarse", by_size)
         assert scale_defaults(below_soc, method) == ("exp", SCALE_COARSEN, "coarse", by_size)
-        # with the soc bound by size, no trials
-        assert scale_defaults(soc, method) == (SCALE_BOUND, SCALE_COARSEN, False, ["trajectory_bound", "coarsen"])
+        # with the soc bound by size as well
+        assert scale_defaults(soc, method) == (SCALE_BOUND, SCALE_COARSEN, "coarse", ["trajectory_bound", *by_size])
     for method in ("static", "circular", "nonconvex"):
         assert scale_defaults(soc, method) == ("exp", 1, False, [])
     # what is given is kept, and only the rest is set by size
     assert scale_defaults(soc, "sca", trajectory_bound="exp") == ("exp", SCALE_COARSEN, "coarse", by_size)
     assert scale_defaults(soc, "sca", coarsen=1) == (SCALE_BOUND, 1, False, ["trajectory_bound"])
-    assert scale_defaults(soc, "sca", handovers="coarse") == (SCALE_BOUND, SCALE_COARSEN, "coarse",
-                                                               ["trajectory_bound", "coarsen"])
+    assert scale_defaults(soc, "sca", handovers=False) == (SCALE_BOUND, SCALE_COARSEN, False,
+                                                           ["trajectory_bound", "coarsen"])
     assert scale_defaults(coarse, "sca", handovers=False) == ("exp", SCALE_COARSEN, False, ["coarsen"])
     assert scale_defaults(coarse, "sca", handovers=True) == ("exp", SCALE_COARSEN, True, ["coarsen"])
-    # a given coarsening brings the coarse run's trials (with the exp bound), but not as a
+    # a given coarsening brings the coarse run's trials (with either bound), but not as a
     # large-network default
     assert scale_defaults(below, "sca", coarsen=2) == ("exp", 2, "coarse", [])
-    assert scale_defaults(below, "sca", trajectory_bound="soc", coarsen=2) == ("soc", 2, False, [])
+    assert scale_defaults(below, "sca", trajectory_bound="soc", coarsen=2) == ("soc", 2, "coarse", [])
     # the soc bound only where the sca block is Clarabel's [23] cone program; coarsening from named starts
     assert scale_defaults(soc, "sca", "osqp") == ("exp", SCALE_COARSEN, "coarse", by_size)
     assert scale_defaults(soc.replace(channel="urban"), "sca")[:3] == ("exp", SCALE_COARSEN, "coarse")
@@ -197,16 +197,16 @@ def test_a_large_network_default_solve_is_the_solve_with_those_options_named(mon
     monkeypatch.setattr(bcd, "SOC_MIN_LINKS", links)
     auto = uavcvx.solve(sc, max_iter=4)
     named = uavcvx.solve(sc, max_iter=4, trajectory_bound=bcd.SCALE_BOUND, coarsen=bcd.SCALE_COARSEN)
-    assert auto.options["scale_defaults"] == ["trajectory_bound", "coarsen"]
+    assert auto.options["scale_defaults"] == ["trajectory_bound", "coarsen", "handovers"]
     assert named.options["scale_defaults"] == []
     assert auto.options["trajectory_bound"] == "soc" and auto.options["coarsen"] == 4
-    assert auto.options["handovers"] is named.options["handovers"] is False  # soc: no trials
+    assert auto.options["handovers"] == named.options["handovers"] == "coarse"
+    assert auto.options["coarse"]["handovers"] is True
     assert auto.options["coarse"]["applied"] and auto.options["coarse"]["n_slots"] == 20
     assert uavcvx.check(sc, auto).ok
     assert auto.objective == pytest.approx(named.objective, rel=1e-9)
     np.testing.assert_allclose(auto.trajectory, named.trajectory, atol=1e-6)
-    assert "by size    trajectory_bound soc, coarsen 4" in auto.summary()
-    assert "handovers" not in auto.summary()
+    assert "by size    trajectory_bound soc, coarsen 4, handovers coarse" in auto.summary()
     assert "by size" not in named.summary()
     # one link fewer than the thresholds: the small-network defaults, recorded as not set by size
     monkeypatch.setattr(bcd, "COARSEN_MIN_LINKS", links + 1)

@@ -991,12 +991,12 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         or more, a run working alone (a single start, the race's last member) takes the
         iteration's own trajectory step beside each trial, on a copy of its state, and keeps it
         only if the trial is not kept: the same iterates, in less time. Default (None): "coarse"
-        where there is a coarse run with the "exp" trajectory bound (so by size from
-        :data:`COARSEN_MIN_LINKS` to :data:`SOC_MIN_LINKS` links, and with a given ``coarsen``
-        above 1), otherwise False (measured in solvers/README.md, "Hand-over extrapolation" and
-        "Hand-over trials in the coarse run": in every run, higher answers more often than lower
-        at more time; in the coarse run only, higher answers in less time at 4 x 30 x 400 and
-        5 x 20 x 400, a lower one at 10 x 50 x 400 with the soc bound).
+        where there is a coarse run (so by size from :data:`COARSEN_MIN_LINKS` links on, with
+        either trajectory bound, and with a given ``coarsen`` above 1), otherwise False
+        (measured in solvers/README.md, "Hand-over extrapolation" and "Hand-over trials in the
+        coarse run": in every run, higher answers more often than lower at more time; in the
+        coarse run only, higher answers in less time at 4 x 30 x 400 and 5 x 20 x 400, and at
+        10 x 50 x 400 with the soc bound higher on 5 of 6 layouts in 1.11 times the time).
     focus : bool, optional
         sca and hybrid: focused trajectory steps (:mod:`uavcvx.focus`): on two iterations of
         every three the trajectory step first moves only the UAV-slots that moved most in the
@@ -1342,8 +1342,7 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
     :data:`COARSEN_MIN_LINKS` links M K N on, and "soc" (:data:`SCALE_BOUND`; with Clarabel,
     where [23]'s convex bound applies) from :data:`SOC_MIN_LINKS` on; otherwise 1 (off) and
     "exp". ``handovers`` not given is "coarse" (trials in the coarse run only) wherever there
-    is a coarse run (``coarsen`` above 1, by size or given) with the "exp" bound, otherwise
-    False (so not from :data:`SOC_MIN_LINKS` on, where the bound is "soc" by size).
+    is a coarse run (``coarsen`` above 1, by size or given), with either bound; otherwise False.
 
     Returns ``(trajectory_bound, coarsen, handovers, by_size)``, ``handovers`` True, False or
     "coarse", ``by_size`` the names (of "trajectory_bound", "coarsen", "handovers") that took
@@ -1363,7 +1362,7 @@ def scale_defaults(scenario, method, backend="clarabel", init="portfolio", traje
             by_size.append("coarsen")
     if handovers is None:
         coarse_run = coarsen > 1 and method in ("sca", "hybrid") and isinstance(init, str)
-        handovers = "coarse" if coarse_run and trajectory_bound == "exp" else False
+        handovers = "coarse" if coarse_run else False
         if handovers and "coarsen" in by_size:
             by_size.append("handovers")
     return trajectory_bound, coarsen, handovers if handovers == "coarse" else bool(handovers), by_size

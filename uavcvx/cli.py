@@ -78,7 +78,7 @@ def _parser():
                    help="sca and hybrid: before each trajectory step try one with the schedule's drifting "
                         "hand-overs moved on a few slots, kept if the objective rose; on (the flag alone): "
                         "in every run, coarse: in the coarse run of --coarsen only, off: in none (default: "
-                        "coarse where there is a coarse run with the exp bound, otherwise off)")
+                        "coarse where there is a coarse run, otherwise off)")
     s.add_argument("--focus", action="store_true",
                    help="sca and hybrid: focused trajectory steps, two of every three moving only the "
                         "UAV-slots that moved most in the iteration before (default off)")
