@@ -6,10 +6,9 @@ raced portfolio, the joint trajectory-power step), each with the schedule (and, 
 optimised; with the upper bound min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). sca runs
 with the package's defaults, which depend on the size (``uavcvx.bcd.scale_defaults``): from
 M K N = 40 000 links on (M >= 2 here) the trajectory and power steps are first taken on every
-4th slot (``coarsen=4``), with hand-over trials in that coarse run (``handovers="coarse"``, M =
-2-9), and from 200 000 (M = 10) the trajectory block uses the second-order-cone interference
-bound (and the coarse run no trials). ``--bound exp|soc`` names the trajectory bound for every M
-instead (part of each sca case's identity, so such a run keeps its own rows).
+4th slot (``coarsen=4``), with hand-over trials in that coarse run (``handovers="coarse"``), and
+from 200 000 (M = 10) the trajectory block uses the second-order-cone interference bound.
+``--bound exp|soc`` names the trajectory bound for every M instead (part of each sca case's identity, so such a run keeps its own rows).
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
     python -m studies.network_size --versus-earlier [CSV]   # the sca rows against EARLIER's (or CSV's), per M
