@@ -8,7 +8,8 @@ with the package's defaults, which depend on the size (``uavcvx.bcd.scale_defaul
 M K N = 40 000 links on (M >= 2 here) the trajectory and power steps are first taken on every
 4th slot (``coarsen=4``), with hand-over trials in that coarse run (``handovers="coarse"``), and
 from 200 000 (M = 10) the trajectory block uses the second-order-cone interference bound.
-``--bound exp|soc`` names the trajectory bound for every M instead (part of each sca case's identity, so such a run keeps its own rows).
+``--bound exp|soc`` names the trajectory bound for every M instead (part of each sca case's
+identity, so such a run keeps its own rows).
 
     python -m studies.network_size [--quick] [--workers N] [--bound exp|soc]
     python -m studies.network_size --versus-earlier [CSV]   # the sca rows against EARLIER's (or CSV's), per M

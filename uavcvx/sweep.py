@@ -330,7 +330,11 @@ class _Progress:
         self.t0 = time.perf_counter()
         self.enabled = stream is not None
         if period is None:
-            period = 1.0 if self.enabled and getattr(stream, "isatty", lambda: False)() else 30.0
+            try:
+                tty = self.enabled and stream.isatty()
+            except (AttributeError, ValueError):  # no isatty, or a closed stream
+                tty = False
+            period = 1.0 if tty else 30.0
         self.period = period
         self._lock = threading.Lock()
         self._stop = threading.Event()
