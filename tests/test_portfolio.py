@@ -228,6 +228,74 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
         assert (by["creep"]["left_at"] is None) is kept and rec["policy"]["horizon"] == horizon
 
 
+class _Slow(_Fake):
+    """A fake driver whose iterations take a random few milliseconds (so that racing threads
+    interleave differently from run to run)."""
+
+    def __init__(self, path, max_iter, seed):
+        super().__init__(path, max_iter)
+        self.rng = np.random.default_rng(seed)
+
+    def advance(self, n=None):
+        import time as _time
+
+        _time.sleep(float(self.rng.uniform(0.0, 0.003)))
+        self.r.advance(n)
+
+
+def _rounds_one_after_another(paths, names, rung, finalists, horizon, max_iter):
+    """The race's rule run plainly, one round after another (the halving, then the finalists'
+    pruning rounds): the oracle for the race's interleaved pruning."""
+    from uavcvx.portfolio import _projection, _score
+
+    ds = [_Fake(p, max_iter) for p in paths]
+    alive, budget, left = list(range(len(ds))), rung, {}
+    while len(alive) > finalists:
+        for i in alive:
+            ds[i].advance(max(budget - ds[i].iteration, 0))
+        order = sorted(alive, key=lambda i: (-_score(ds[i]), i))
+        alive, budget = order[: max(1, finalists, len(order) // 2)], budget * 2
+    while len(alive) > 1:
+        for i in alive:
+            ds[i].advance(rung)
+        lead = max(alive, key=lambda i: (_score(ds[i]), -i))
+        keep = [i for i in alive if i == lead or (ds[i].stopped is None and _projection(
+            ds[i], rung, horizon) >= _score(ds[lead]))]
+        left.update({names[i]: _score(ds[i]) for i in alive if i not in keep})
+        alive = keep
+        if all(ds[i].stopped is not None for i in keep):
+            break
+    for i in alive:
+        ds[i].advance(None)
+    winner = max(alive, key=lambda i: (_score(ds[i]), -i))
+    return names[winner], _score(ds[winner]), left
+
+
+def test_race_pruning_in_threads_decides_as_rounds_one_after_another():
+    """Finalists sharing fewer threads than there are of them advance out of step (a leader
+    ahead, a finalist pruned before its round ends); every decision still equals the one of
+    rounds run one after another: the same pruned finalists, their records, the winner."""
+    from uavcvx.portfolio import race
+
+    rng = np.random.default_rng(7)
+    names = ["a", "b", "c", "d", "e"]
+    for case in range(40):
+        max_iter = 40
+        paths = []
+        for _ in names:  # non-decreasing objectives, each stopping at its own iteration
+            n = int(rng.integers(3, max_iter + 1))
+            gains = rng.exponential(1.0, n) * rng.uniform(0.001, 0.05) * (rng.random(n) < 0.8)
+            paths.append(list(rng.uniform(0.5, 1.5) + np.concatenate([[0.0], np.cumsum(gains[1:])])))
+        horizon = [None, 20][case % 2]
+        want = _rounds_one_after_another(paths, names, 2, 3, horizon, max_iter)
+        for threads in (1, 2, 3):
+            ds = [_Slow(p, max_iter, seed=100 * case + k) for k, p in enumerate(paths)]
+            w, rec = race(ds, names, rung=2, finalists=3, threads=threads, horizon=horizon)
+            pruned = {m["name"]: m["final"] for m in rec["members"] if m["left_at"] == "pruned"}
+            assert (rec["winner"], float(ds[w].state["objective"]), pruned) == want, (case, threads)
+            assert ds[w].stopped is not None
+
+
 def test_race_sets_the_final_power_steps_on_the_finalists_only():
     """``final_power_steps`` reaches the finalists (pruned or not) once the halving is over,
     and no member halved away before."""

@@ -9,7 +9,9 @@ never fewer than :data:`FINALISTS` = 3 (so with four members one leaves after th
 The finalists then run on ``rung`` iterations at a time, and a trailing finalist is dropped as
 soon as even its optimistic projection (its current gain per iteration kept up for the
 iterations left, at most :data:`PRUNE_HORIZON` = 20) falls below the leader's objective; the
-survivor runs to the end. Each member's run is the one it would have made alone, so the
+survivor runs to the end. In threads, the finalists' rounds overlap (the leader runs ahead, a
+finalist leaves as soon as it is behind, :func:`_prune`) so that three finalists keep two
+threads busy; the decisions are still those of rounds run in turn. Each member's run is the one it would have made alone, so the
 winner's history is a complete BCD history. The policy was chosen by replaying every member's
 single-start history through this function (``solvers/bench_portfolio.py``) and then measured
 live against the policy before it (two finalists, no horizon) on the 120-case race grid
@@ -22,7 +24,7 @@ its start.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
 import numpy as np
 
@@ -44,6 +46,10 @@ FINALISTS = 3
 #: None: all those left before ``max_iter``, as before), so that a third finalist far behind
 #: leaves early.
 PRUNE_HORIZON = 20
+#: Pruning rounds the finalists' leader may run ahead of the undecided round while other
+#: finalists wait for a thread (others run one at most): the leader's iterations are rarely lost,
+#: since the leader mostly wins, and its lead keeps it from finishing alone at the end.
+LEAD_AHEAD = 4
 
 #: Race policies (keyword arguments of :func:`race`) compared by ``solvers/bench_portfolio``;
 #: "default" is the one :func:`uavcvx.solve` uses.
@@ -182,20 +188,8 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
                     drivers[i].later_power_steps = int(final_power_steps)
                 else:
                     drivers[i].power_steps = int(final_power_steps)
-        while prune and len(alive) > 1 and not halt():
-            advance([(i, rung) for i in alive if drivers[i].stopped is None], stop=halt)
-            lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
-            keep = [i for i in alive if i == lead or (drivers[i].stopped is None
-                                                      and _projection(drivers[i], rung, horizon)
-                                                      >= _score(drivers[lead]))]
-            for i in alive:
-                if i not in keep:
-                    members[i]["left_at"] = "pruned"
-                    members[i]["final"] = float(drivers[i].state["objective"])
-            if all(drivers[i].stopped is not None for i in keep):
-                alive = keep
-                break
-            alive = keep
+        if prune and len(alive) > 1 and not halt():
+            alive = _prune(drivers, alive, members, rung, horizon, pool, int(threads), halt)
         advance([(i, None) for i in alive])  # the finalists, each run to its end
     finally:
         if pool is not None:
@@ -203,8 +197,11 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     for i in alive:
         members[i]["final"] = float(drivers[i].state["objective"])
     winner = max(alive, key=lambda i: (_score(drivers[i]), -i))
-    # by construction the winner is the best; guard against a tie broken the other way
-    best = max(range(len(drivers)), key=lambda i: (_score(drivers[i]), -i))
+    # by construction the winner is the best; guard against a tie broken the other way (a
+    # pruned member is behind the winner by construction, and may have run a round past its
+    # pruning: its state is not the one the race recorded)
+    best = max((i for i in range(len(drivers)) if members[i]["left_at"] != "pruned"),
+               key=lambda i: (_score(drivers[i]), -i))
     if _score(drivers[best]) > _score(drivers[winner]):
         winner = best
     policy = {"rung": int(rung), "finalists": int(finalists), "growth": growth, "prune": bool(prune),
@@ -212,18 +209,128 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     return winner, {"members": members, "rungs": rungs, "winner": names[winner], "policy": policy}
 
 
-def _projection(driver, span, horizon=None):
-    """An optimistic final objective: the current one plus the mean gain per iteration over the
-    last ``span`` iterations for every iteration left before ``max_iter`` (at most ``horizon``
-    of them, if given)."""
-    it = driver.iteration
+def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
+    """The finalists' pruning of :func:`race`; returns the finalists left.
+
+    Round ``r`` takes each finalist to ``r * rung`` iterations past where the pruning found it
+    (or to its stop); once every finalist has ended the round, the leader (best objective there)
+    stays, and so does every other finalist that has not stopped and whose projection
+    (:func:`_projection`) there reaches the leader's objective. The pruning ends with one
+    finalist, or when those kept have all stopped, or at ``halt()``.
+
+    Work flows: with a pool (of ``workers`` threads), the finalists advance one iteration at a
+    time, the leader of the last decided round first and as far ahead as it goes, the others
+    the one fewest iterations into the pruning first and at most one round past the undecided
+    one, so that no worker idles while three finalists share two. Every decision is read from
+    the finalists' histories at the round's end, never from a point past it, so the decisions,
+    the record and the answer are those of rounds run one after another. A finalist that has
+    ended the undecided round leaves as soon as its projection there (or its objective, if it
+    stopped) is below the objective another finalist has already reached within the round: the
+    objectives never fall, so the round's leader will be at least as far ahead, and the
+    decision at the round's end would be the same. A finalist pruned while ahead has its record
+    (``final``) at the round where it left; the iterations it ran past it are lost work.
+    """
+    base = {i: drivers[i].iteration for i in alive}
+    running = {}  # finalist -> (the future of the one iteration it runs, its iteration at the submit)
+    decided = 0   # rounds decided
+    lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
+
+    def ahead(i):
+        """Rounds finalist ``i`` may run past the undecided one: none on one worker (nothing is
+        lost there by running the rounds in turn), one, or :data:`LEAD_AHEAD` for the leader."""
+        return 0 if workers < 2 else LEAD_AHEAD if i == lead else 1
+
+    def known(i):
+        """Finalist ``i``'s last iteration that is settled (not being run) and if it stopped there."""
+        if i in running:
+            return running[i][1], False
+        return drivers[i].iteration, drivers[i].stopped is not None
+
+    def at_end(i, end):
+        """Finalist ``i`` at iteration ``end`` or its stop before: (iteration, stopped there), or
+        None while it has not got there."""
+        it, stopped = known(i)
+        if it < end and not stopped:
+            return None
+        return min(it, end), stopped and it <= end
+
+    def decide():
+        """Take every decision the settled iterations allow; True when the pruning is over."""
+        nonlocal alive, decided, lead
+        while len(alive) > 1 and not halt():
+            end = {i: base[i] + (decided + 1) * rung for i in alive}
+            ends = {i: at_end(i, end[i]) for i in alive}
+            reached = {i: _score(drivers[i], min(known(i)[0], end[i])) for i in alive}
+            for i in [i for i in alive if ends[i] is not None]:
+                # its best hope: its objective if it stopped there, else its projection
+                own = _score(drivers[i], ends[i][0]) if ends[i][1] else \
+                    _projection(drivers[i], rung, horizon, at=ends[i][0])
+                if own < max(reached[j] for j in alive if j != i):  # behind already: it leaves
+                    members[i]["left_at"] = "pruned"
+                    members[i]["final"] = _score(drivers[i], ends[i][0])
+                    alive = [j for j in alive if j != i]
+                    if len(alive) == 1:
+                        return True
+            if any(ends[i] is None for i in alive):
+                return False  # the round is not complete
+            score = {i: _score(drivers[i], ends[i][0]) for i in alive}
+            lead = max(alive, key=lambda i: (score[i], -i))
+            keep = [i for i in alive if i == lead or (not ends[i][1] and _projection(
+                drivers[i], rung, horizon, at=ends[i][0]) >= score[lead])]
+            for i in alive:
+                if i not in keep:
+                    members[i]["left_at"] = "pruned"
+                    members[i]["final"] = score[i]
+            decided += 1
+            alive = keep
+            if all(ends[i][1] for i in keep):
+                return True
+        return True
+
+    try:
+        while not decide():
+            ready = [i for i in alive if i not in running and drivers[i].stopped is None
+                     and drivers[i].iteration < base[i] + (decided + 1 + ahead(i)) * rung]
+            ready.sort(key=lambda i: (i != lead, drivers[i].iteration - base[i], i))
+            for i in ready[: max(workers - len(running), 0)]:
+                if pool is None:
+                    before = drivers[i].iteration
+                    drivers[i].advance(1)
+                    if drivers[i].iteration == before and drivers[i].stopped is None:
+                        return alive  # it would not move (a stop asked for): no round can end
+                else:
+                    running[i] = (pool.submit(drivers[i].advance, 1), drivers[i].iteration)
+            if pool is None:
+                if not ready:
+                    return alive
+                continue
+            if not running:
+                return alive  # nothing can move and no round can end (a stop asked for)
+            done, _ = wait([f for f, _ in running.values()], return_when=FIRST_COMPLETED)
+            for i in [i for i, (f, _) in running.items() if f in done]:
+                f, before = running.pop(i)
+                f.result()
+                if drivers[i].iteration == before and drivers[i].stopped is None:
+                    return alive  # it would not move (a stop asked for): no round can end
+    finally:
+        for f, _ in running.values():  # finalists pruned mid-iteration, or a failure: let them end
+            f.exception()
+    return alive
+
+
+def _projection(driver, span, horizon=None, at=None):
+    """An optimistic final objective: the objective at iteration ``at`` (default: the current
+    one) plus the mean gain per iteration over the ``span`` iterations before it, for every
+    iteration left there before ``max_iter`` (at most ``horizon`` of them, if given)."""
+    it = driver.iteration if at is None else int(at)
     back = driver.history[max(it - span, 0)]["objective"]
-    now = _score(driver)
+    now = _score(driver, it)
     rate = max(now - float(back), 0.0) / max(min(span, it), 1)
     left = max(driver.max_iter - it, 0)
     return now + rate * (left if horizon is None else min(left, int(horizon)))
 
 
-def _score(driver):
-    v = driver.state["objective"]
+def _score(driver, at=None):
+    """The objective (-inf if not finite) now, or after iteration ``at`` of the history."""
+    v = driver.state["objective"] if at is None else driver.history[int(at)]["objective"]
     return float(v) if np.isfinite(v) else -np.inf
