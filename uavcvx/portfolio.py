@@ -46,10 +46,6 @@ FINALISTS = 3
 #: None: all those left before ``max_iter``, as before), so that a third finalist far behind
 #: leaves early.
 PRUNE_HORIZON = 20
-#: Pruning rounds the finalists' leader may run ahead of the undecided round while other
-#: finalists wait for a thread (others run one at most): the leader's iterations are rarely lost,
-#: since the leader mostly wins, and its lead keeps it from finishing alone at the end.
-LEAD_AHEAD = 4
 
 #: Race policies (keyword arguments of :func:`race`) compared by ``solvers/bench_portfolio``;
 #: "default" is the one :func:`uavcvx.solve` uses.
@@ -219,10 +215,11 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
     finalist, or when those kept have all stopped, or at ``halt()``.
 
     Work flows: with a pool (of ``workers`` threads), the finalists advance one iteration at a
-    time, the leader of the last decided round first and as far ahead as it goes, the others
-    the one fewest iterations into the pruning first and at most one round past the undecided
-    one, so that no worker idles while three finalists share two. Every decision is read from
-    the finalists' histories at the round's end, never from a point past it, so the decisions,
+    time, the one furthest into the pruning first and as far ahead as it goes, the others the
+    one fewest iterations into the pruning first and at most one round past the undecided one,
+    so that no worker idles while three finalists share two, and the finalist that has run
+    longest, most often the winner, does not end alone. Every decision is read from the
+    finalists' histories at the round's end, never from a point past it, so the decisions,
     the record and the answer are those of rounds run one after another. A finalist that has
     ended the undecided round leaves as soon as its projection there (or its objective, if it
     stopped) is below the objective another finalist has already reached within the round: the
@@ -233,12 +230,27 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
     base = {i: drivers[i].iteration for i in alive}
     running = {}  # finalist -> (the future of the one iteration it runs, its iteration at the submit)
     decided = 0   # rounds decided
-    lead = max(alive, key=lambda i: (_score(drivers[i]), -i))
 
-    def ahead(i):
-        """Rounds finalist ``i`` may run past the undecided one: none on one worker (nothing is
-        lost there by running the rounds in turn), one, or :data:`LEAD_AHEAD` for the leader."""
-        return 0 if workers < 2 else LEAD_AHEAD if i == lead else 1
+    def runner():
+        """The finalist run ahead on more than one worker: the one furthest into the pruning
+        (at the start the best one there) that has not stopped, so that the finalist that has
+        run longest, most often the winner, does not end alone while the others had the workers."""
+        free = [(known(i)[0], i) for i in alive if not known(i)[1]]
+        return max(free, key=lambda t: (t[0] - base[t[1]], _score(drivers[t[1]], t[0]), -t[1]))[1] if free else None
+
+    def ready():
+        """The finalists that may run their next iteration, in turn: on one worker only those
+        within the undecided round (nothing is gained there by running ahead); on more, the
+        runner first and as far as it goes (its iterations are lost only if it is overtaken
+        and then pruned, and then it has stalled, so its own stopping rule is near), then the
+        others, the one fewest iterations into the pruning first, within one round past it."""
+        lead = runner() if workers > 1 else None
+        rounds = decided + (1 if workers < 2 else 2)
+        rest = sorted((drivers[i].iteration - base[i], i) for i in alive
+                      if i != lead and drivers[i].stopped is None
+                      and drivers[i].iteration < base[i] + rounds * rung)
+        order = ([lead] if lead is not None else []) + [i for _, i in rest]
+        return [i for i in order if i not in running]
 
     def known(i):
         """Finalist ``i``'s last iteration that is settled (not being run) and if it stopped there."""
@@ -256,7 +268,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
 
     def decide():
         """Take every decision the settled iterations allow; True when the pruning is over."""
-        nonlocal alive, decided, lead
+        nonlocal alive, decided
         while len(alive) > 1 and not halt():
             end = {i: base[i] + (decided + 1) * rung for i in alive}
             ends = {i: at_end(i, end[i]) for i in alive}
@@ -289,10 +301,8 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
 
     try:
         while not decide():
-            ready = [i for i in alive if i not in running and drivers[i].stopped is None
-                     and drivers[i].iteration < base[i] + (decided + 1 + ahead(i)) * rung]
-            ready.sort(key=lambda i: (i != lead, drivers[i].iteration - base[i], i))
-            for i in ready[: max(workers - len(running), 0)]:
+            todo = ready()
+            for i in todo[: max(workers - len(running), 0)]:
                 if pool is None:
                     before = drivers[i].iteration
                     drivers[i].advance(1)
@@ -301,7 +311,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
                 else:
                     running[i] = (pool.submit(drivers[i].advance, 1), drivers[i].iteration)
             if pool is None:
-                if not ready:
+                if not todo:
                     return alive
                 continue
             if not running:
