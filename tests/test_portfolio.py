@@ -296,6 +296,69 @@ def test_race_pruning_in_threads_decides_as_rounds_one_after_another():
             assert ds[w].stopped is not None
 
 
+class _StopsAt(_Fake):
+    """A fake driver that, from iteration ``at`` on, either records a user stop ("callback")
+    or, with ``record=False``, no longer moves and records nothing (a driver asked to stop
+    between two iterations). ``flag`` (a threading.Event) is set once it has got there."""
+
+    def __init__(self, path, at, record, flag):
+        super().__init__(path)
+        self.at, self.record, self.flag = at, record, flag
+
+    @property
+    def stopped(self):
+        if self.r.iteration >= self.at and self.record:
+            return "callback"
+        return self.r.stopped
+
+    def advance(self, n=None):
+        if self.r.iteration < self.at:
+            self.r.advance(1 if n is None else min(int(n), self.at - self.r.iteration))
+        if self.r.iteration >= self.at:
+            self.flag.set()
+
+
+class _Counted(_Fake):
+    """A fake driver counting the advances it starts once ``flag`` is set."""
+
+    def __init__(self, path, flag):
+        super().__init__(path)
+        self.flag, self.after = flag, 0
+
+    def advance(self, n=None):
+        self.after += self.flag.is_set()
+        self.r.advance(n)
+
+
+def test_race_pruning_ends_on_a_stop_in_any_thread_count():
+    """A user stop of one finalist mid-pruning ends the race: no other finalist starts an
+    iteration once the stop is seen (in threads, one already handed to a worker may start just
+    after it is recorded); a finalist that stops moving without a stop reason
+    (asked to stop between iterations) ends the pruning too, never a loop."""
+    import threading
+
+    from uavcvx.portfolio import race
+
+    for record in (True, False):
+        for threads in (1, 2):
+            flag = threading.Event()
+            ds = [_Counted([1.0 + 0.01 * i for i in range(60)], flag),
+                  _StopsAt([0.9 + 0.01 * i for i in range(60)], 7, record, flag),
+                  _Counted([0.8 + 0.01 * i for i in range(60)], flag), _Counted([0.1] * 60, flag)]
+            out = {}
+            t = threading.Thread(target=lambda: out.update(r=race(ds, list("abcd"), rung=2, finalists=3,
+                                                                  threads=threads, horizon=None)))
+            t.start()
+            t.join(timeout=20)
+            assert not t.is_alive() and "r" in out, (record, threads)
+            assert flag.is_set() and ds[1].iteration == 7
+            if record:  # (one submitted while the stop was being recorded may start after it)
+                assert max(ds[0].after, ds[2].after) <= (0 if threads == 1 else 1), (threads, ds[0].after)
+                assert ds[0].iteration < 30
+            else:  # the pruning ends; the others run to their ends
+                assert ds[0].stopped is not None and ds[2].stopped is not None
+
+
 def test_race_sets_the_final_power_steps_on_the_finalists_only():
     """``final_power_steps`` reaches the finalists (pruned or not) once the halving is over,
     and no member halved away before."""

@@ -279,7 +279,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
                     _projection(drivers[i], rung, horizon, at=ends[i][0])
                 if own < max(reached[j] for j in alive if j != i):  # behind already: it leaves
                     members[i]["left_at"] = "pruned"
-                    members[i]["final"] = _score(drivers[i], ends[i][0])
+                    members[i]["final"] = float(drivers[i].history[ends[i][0]]["objective"])
                     alive = [j for j in alive if j != i]
                     if len(alive) == 1:
                         return True
@@ -292,7 +292,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
             for i in alive:
                 if i not in keep:
                     members[i]["left_at"] = "pruned"
-                    members[i]["final"] = score[i]
+                    members[i]["final"] = float(drivers[i].history[ends[i][0]]["objective"])
             decided += 1
             alive = keep
             if all(ends[i][1] for i in keep):
