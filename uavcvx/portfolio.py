@@ -9,8 +9,8 @@ never fewer than :data:`FINALISTS` = 3 (so with four members one leaves after th
 The finalists then run on ``rung`` iterations at a time, and a trailing finalist is dropped as
 soon as even its optimistic projection (its current gain per iteration kept up for the
 iterations left, at most :data:`PRUNE_HORIZON` = 20) falls below the leader's objective; the
-survivor runs to the end. In threads, the finalists' rounds overlap (the leader runs ahead, a
-finalist leaves as soon as it is behind, :func:`_prune`) so that three finalists keep two
+survivor runs to the end. In threads, the finalists' rounds overlap (one that has ended a
+round goes on into the next, one leaves as soon as it is behind, :func:`_prune`) so that three finalists keep two
 threads busy; the decisions are still those of rounds run in turn. Each member's run is the one it would have made alone, so the
 winner's history is a complete BCD history. The policy was chosen by replaying every member's
 single-start history through this function (``solvers/bench_portfolio.py``) and then measured
@@ -215,10 +215,12 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
     finalist, or when those kept have all stopped, or at ``halt()``.
 
     Work flows: with a pool (of ``workers`` threads), the finalists advance one iteration at a
-    time, the one furthest into the pruning first and as far ahead as it goes, the others the
-    one fewest iterations into the pruning first and at most one round past the undecided one,
-    so that no worker idles while three finalists share two, and the finalist that has run
-    longest, most often the winner, does not end alone. Every decision is read from the
+    time, the one fewest iterations into the pruning first, and one that has ended the
+    undecided round goes on into the next (one round ahead at most) while the others catch
+    up, so that no worker idles while three finalists share two. (Running the finalist furthest
+    ahead first instead, without a limit, was faster on the default scenario but up to 1.56
+    times slower than rounds in turn on a replay of the 120-case race grid; this order was at
+    most 1.01 times: ``solvers/README.md``.) Every decision is read from the
     finalists' histories at the round's end, never from a point past it, so the decisions,
     the record and the answer are those of rounds run one after another. A finalist that has
     ended the undecided round leaves as soon as its projection there (or its objective, if it
@@ -231,26 +233,14 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
     running = {}  # finalist -> (the future of the one iteration it runs, its iteration at the submit)
     decided = 0   # rounds decided
 
-    def runner():
-        """The finalist run ahead on more than one worker: the one furthest into the pruning
-        (at the start the best one there) that has not stopped, so that the finalist that has
-        run longest, most often the winner, does not end alone while the others had the workers."""
-        free = [(known(i)[0], i) for i in alive if not known(i)[1]]
-        return max(free, key=lambda t: (t[0] - base[t[1]], _score(drivers[t[1]], t[0]), -t[1]))[1] if free else None
-
     def ready():
-        """The finalists that may run their next iteration, in turn: on one worker only those
-        within the undecided round (nothing is gained there by running ahead); on more, the
-        runner first and as far as it goes (its iterations are lost only if it is overtaken
-        and then pruned, and then it has stalled, so its own stopping rule is near), then the
-        others, the one fewest iterations into the pruning first, within one round past it."""
-        lead = runner() if workers > 1 else None
+        """The finalists that may run their next iteration, the one fewest iterations into the
+        pruning first: on one worker only those within the undecided round (nothing is gained
+        there by running ahead), on more also those one round past it."""
         rounds = decided + (1 if workers < 2 else 2)
-        rest = sorted((drivers[i].iteration - base[i], i) for i in alive
-                      if i != lead and drivers[i].stopped is None
-                      and drivers[i].iteration < base[i] + rounds * rung)
-        order = ([lead] if lead is not None else []) + [i for _, i in rest]
-        return [i for i in order if i not in running]
+        return [i for _, i in sorted((drivers[i].iteration - base[i], i) for i in alive
+                                     if i not in running and drivers[i].stopped is None
+                                     and drivers[i].iteration < base[i] + rounds * rung)]
 
     def known(i):
         """Finalist ``i``'s last iteration that is settled (not being run) and if it stopped there."""
