@@ -543,3 +543,13 @@ def test_bench_race_policy_hook_sets_and_restores_the_policy_solve_uses():
     assert default.options["portfolio"]["rungs"][0]["iterations"] == default.options["portfolio"]["policy"]["rung"]
     assert _setting({"power_steps": "default", "policy": "x"}) == "default [x]"
     assert _setting({"power_steps": "default", "policy": ""}) == "default"
+
+
+def test_bench_race_order_agrees_with_barrier_rounds_on_recorded_histories(capsys):
+    """The benchmark's barrier-round pruning and the package's overlapping one pick the same
+    winner with the same answer on the race grid's recorded member histories."""
+    from solvers.bench_race_order import main
+
+    assert main(["--cases", "6", "--scale", "0.002"]) == 0
+    out = capsys.readouterr().out
+    assert "winner and answer equal on 6 of 6 cases" in out and "DIFFERS" not in out
