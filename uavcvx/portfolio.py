@@ -218,9 +218,9 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
     time, the one fewest iterations into the pruning first, and one that has ended the
     undecided round goes on into the next (one round ahead at most) while the others catch
     up, so that no worker idles while three finalists share two. (Running the finalist furthest
-    ahead first instead, without a limit, was faster on the default scenario but up to 1.56
-    times slower than rounds in turn on a replay of the 120-case race grid; this order was at
-    most 1.01 times: ``solvers/README.md``.) Every decision is read from the
+    ahead first instead, without a limit, was no faster live on the default scenario and up to
+    1.56 times slower than rounds in turn on a replay of the 120-case race grid, where this
+    order took a median 0.92 of their time: ``solvers/bench_race_order.py``.) Every decision is read from the
     finalists' histories at the round's end, never from a point past it, so the decisions,
     the record and the answer are those of rounds run one after another. A finalist that has
     ended the undecided round leaves as soon as its projection there (or its objective, if it
