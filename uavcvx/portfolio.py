@@ -256,6 +256,11 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
             return None
         return min(it, end), stopped and it <= end
 
+    def leave(i, at):
+        """Finalist ``i`` is pruned; its record is its objective after iteration ``at``."""
+        members[i]["left_at"] = "pruned"
+        members[i]["final"] = float(drivers[i].history[at]["objective"])
+
     def decide():
         """Take every decision the settled iterations allow; True when the pruning is over."""
         nonlocal alive, decided
@@ -268,8 +273,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
                 own = _score(drivers[i], ends[i][0]) if ends[i][1] else \
                     _projection(drivers[i], rung, horizon, at=ends[i][0])
                 if own < max(reached[j] for j in alive if j != i):  # behind already: it leaves
-                    members[i]["left_at"] = "pruned"
-                    members[i]["final"] = float(drivers[i].history[ends[i][0]]["objective"])
+                    leave(i, ends[i][0])
                     alive = [j for j in alive if j != i]
                     if len(alive) == 1:
                         return True
@@ -281,8 +285,7 @@ def _prune(drivers, alive, members, rung, horizon, pool, workers, halt):
                 drivers[i], rung, horizon, at=ends[i][0]) >= score[lead])]
             for i in alive:
                 if i not in keep:
-                    members[i]["left_at"] = "pruned"
-                    members[i]["final"] = float(drivers[i].history[ends[i][0]]["objective"])
+                    leave(i, ends[i][0])
             decided += 1
             alive = keep
             if all(ends[i][1] for i in keep):
