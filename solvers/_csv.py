@@ -1,9 +1,24 @@
 """What the benchmarks that keep their own CSV (not a sweep's) share: the one CSV-row appender,
-the rows already done, and the commit of the checkout a row was measured at."""
+the rows already done, and the commit of the checkout a row was measured at.
+
+Each CSV written through :func:`append_row` gets a sidecar ``<csv>.json`` (as a sweep's CSV
+does): ``runs``, one entry per process that appended to it, with the commit of the checkout the
+benchmark ran from, the package and solver versions, when it started and last wrote, and the
+rows before and after it. So a CSV filled by several runs says which code and which installed
+solvers wrote which of its rows."""
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
+import time
+from pathlib import Path
+
+from uavcvx.fileio import atomic_write_text
+from uavcvx.sweep import versions
+
+#: This process's entry in each sidecar it writes, by the CSV's resolved path.
+_RUNS = {}
 
 
 def append_row(path, fields, row):
@@ -15,6 +30,36 @@ def append_row(path, fields, row):
         if new:
             w.writeheader()
         w.writerow(row)
+    record_run(path)
+
+
+def _rows(path):
+    """Data rows in the CSV at ``path``."""
+    with path.open(newline="") as fh:
+        return sum(1 for _ in csv.DictReader(fh))
+
+
+def record_run(path, appended=1, fresh=False):
+    """Update this process's entry in the sidecar of the CSV at ``path`` (a Path), just after
+    ``appended`` rows were written to it, keeping the entries of earlier runs; ``fresh``: this
+    process rewrote the CSV from its header, so the earlier runs' entries are dropped (read at
+    this process's first call only). :func:`append_row` calls it; a benchmark that writes its
+    CSV itself calls it after each write."""
+    side = Path(str(path) + ".json")
+    now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    run = _RUNS.get(str(path.resolve()))
+    if run is None:
+        try:
+            earlier = [] if fresh else json.loads(side.read_text()).get("runs", [])
+        except (OSError, ValueError):
+            earlier = []
+        run = {"git_commit": checkout_commit(Path(__file__).resolve().parent), "versions": versions(),
+               "started": now, "updated": now, "rows_before": _rows(path) - appended, "rows_after": None,
+               "earlier": earlier}
+        _RUNS[str(path.resolve())] = run
+    run["updated"], run["rows_after"] = now, _rows(path)
+    mine = {k: v for k, v in run.items() if k != "earlier"}
+    atomic_write_text(str(side), json.dumps({"csv": path.name, "runs": run["earlier"] + [mine]}, indent=1))
 
 
 def done_keys(path, key):

@@ -25,6 +25,7 @@ from uavcvx.blocks.nonconvex import NonconvexPowerBlock, NonconvexTrajectoryBloc
 from uavcvx.blocks.power import QPPowerBlock, SCAPowerBlock
 from uavcvx.blocks.scheduling import ScheduleBlock
 from uavcvx.blocks.trajectory import QPTrajectoryBlock, SCATrajectoryBlock
+from solvers._csv import record_run
 
 RESULTS = Path(__file__).resolve().parent / "results"
 GRID = [(2, 6, 100), (3, 6, 240), (3, 10, 400), (5, 20, 400)]
@@ -80,6 +81,7 @@ def run(grid, repeats, nonconvex_max_n, out):
         w.writeheader()
         for r in rows:
             w.writerow({f: (f"{v:.6g}" if isinstance(v, float) else v) for f, v in r.items()})
+    record_run(out, appended=len(rows), fresh=True)
     plot(rows, out.with_suffix(".png"))
     return rows
 

@@ -151,6 +151,7 @@ def plot(rows, path):
 
 
 def main(argv=None):
+    from solvers._csv import record_run  # here: the runs' fresh processes need not import it
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--parts", default="grid,naive,scaling")
@@ -181,6 +182,7 @@ def main(argv=None):
             rows.append(r)
             w.writerow({f: (f"{v:.6g}" if isinstance(v, float) else v) for f, v in r.items() if f in FIELDS})
             fh.flush()
+            record_run(out, fresh=not args.append)
             print(f"{r['part']:9s} M={r['M']} K={r['K']} N={r['N']} {r['method']:9s} {r['implementation']:7s}: "
                   f"{r['wall_s']:8.1f} s, {r['iterations']} it ({r['time_per_iter_s']:.2f} s/it, later "
                   f"{r['later_iter_s']:.2f}), obj {r['objective']:.5f}, peak {r['peak_rss_mb']:.0f} MB, "

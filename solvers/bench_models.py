@@ -74,6 +74,7 @@ def _run(spec):
 
 
 def main(argv=None):
+    from solvers._csv import record_run  # here: the runs' fresh processes need not import it
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", default=None, help="MxKxN,... (default: the built-in list)")
@@ -104,6 +105,7 @@ def main(argv=None):
                 rows.append(r)
                 w.writerow({f: (f"{r[f]:.6g}" if isinstance(r.get(f), float) else r.get(f, "")) for f in FIELDS})
                 fh.flush()
+                record_run(out, fresh=True)
                 print(f"M={m} K={k} N={n} {mode:8s}: first {r.get('first_call_s', float('nan')):7.2f} s, "
                       f"later {r.get('later_call_s', float('nan')):6.2f} s, peak {r['peak_rss_mb']:7.0f} MB, "
                       f"objective {r.get('objective', float('nan')):.8f}, direct failed {r.get('direct_failed', '')}, "

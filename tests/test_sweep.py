@@ -1,5 +1,6 @@
 """The sweep runner: rows complete and unique after a kill, resume, Dask = local."""
 import csv
+import json
 import os
 import signal
 import subprocess
@@ -333,3 +334,35 @@ def test_a_silent_progress_line_starts_no_thread():
     assert bar._ticker is None
     bar.show(1)
     bar.finish()
+
+
+def test_benchmark_csv_sidecar_records_each_run_with_its_versions(tmp_path):
+    """A benchmark's own CSV (``solvers._csv.append_row``) gets a sidecar like a sweep's: one
+    entry per process that wrote rows, with the installed versions, the commit and the rows
+    before and after; a rewrite from the header (``fresh``) drops the earlier entries."""
+    from importlib import metadata
+
+    from solvers import _csv
+
+    path = tmp_path / "bench.csv"
+    _csv._RUNS.clear()
+    for i in range(3):
+        _csv.append_row(path, ["a", "b"], {"a": i, "b": 2 * i})
+    meta = json.loads((tmp_path / "bench.csv.json").read_text())
+    assert meta["csv"] == "bench.csv" and len(meta["runs"]) == 1
+    run = meta["runs"][0]
+    assert (run["rows_before"], run["rows_after"]) == (0, 3)
+    assert run["versions"]["numpy"] == metadata.version("numpy")
+    assert run["versions"]["sklearn"] == metadata.version("scikit-learn")
+    assert run["git_commit"]
+    _csv._RUNS.clear()  # a second process resumes the file
+    _csv.append_row(path, ["a", "b"], {"a": 3, "b": 6})
+    runs = json.loads((tmp_path / "bench.csv.json").read_text())["runs"]
+    assert [(r["rows_before"], r["rows_after"]) for r in runs] == [(0, 3), (3, 4)]
+    assert runs[0] == run
+    _csv._RUNS.clear()  # a third rewrites it from its header
+    path.write_text("a,b\n1,2\n")
+    _csv.record_run(path, fresh=True)
+    runs = json.loads((tmp_path / "bench.csv.json").read_text())["runs"]
+    assert [(r["rows_before"], r["rows_after"]) for r in runs] == [(0, 1)]
+    _csv._RUNS.clear()

@@ -41,7 +41,7 @@ import numpy as np
 from .errors import OptionsError
 from .solution import atomic_write_text
 
-__all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS"]
+__all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS", "versions"]
 
 #: Columns every row has, in this order; tag columns follow, then ``history`` (the objective
 #: after each record of ``Solution.history``, "v;v;...") and ``history_time`` (each record's time
@@ -260,15 +260,25 @@ class _Writer:
 
 # ---------------------------------------------------------------------- metadata
 
-def _versions():
+#: The distributions whose versions :func:`versions` reports, by the key it reports them under.
+VERSIONED = {"uavcvx": "uavcvx", "numpy": "numpy", "scipy": "scipy", "cvxpy": "cvxpy", "clarabel": "clarabel",
+             "osqp": "osqp", "highspy": "highspy", "scs": "scs", "sklearn": "scikit-learn", "casadi": "casadi",
+             "distributed": "distributed"}
+
+
+def versions():
+    """The Python version, the platform and the installed versions of the package and its
+    solvers (:data:`VERSIONED`; None for one not installed), as a sweep's sidecar and the
+    benchmarks' sidecars record them. Read from the installed distributions' metadata, so
+    nothing is imported."""
+    from importlib import metadata
+
     out = {"python": platform.python_version(), "platform": platform.platform()}
-    for name in ("uavcvx", "numpy", "scipy", "cvxpy", "clarabel", "osqp", "highspy", "scs",
-                 "sklearn", "distributed"):
+    for key, dist in VERSIONED.items():
         try:
-            mod = __import__(name)
-            out[name] = getattr(mod, "__version__", "unknown")
-        except Exception:
-            out[name] = None
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[key] = None
     return out
 
 
@@ -306,7 +316,7 @@ def _write_sidecar(path, cases, config, done, run, runs):
     ones."""
     now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     run["updated"], run["rows_after"] = now, done
-    meta = {"csv": Path(path).name, "versions": _versions(), "git_commit": run["git_commit"],
+    meta = {"csv": Path(path).name, "versions": versions(), "git_commit": run["git_commit"],
             "started": run["started"], "updated": now,
             "config": config, "n_cases": len(cases), "n_done": done,
             "runs": runs + [run],
