@@ -190,6 +190,7 @@ def report(out):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     for ax, var in zip(axes, ("N", "K", "M")):
@@ -202,6 +203,8 @@ def report(out):
         slopes[var] = slope
         ax.loglog(x, y, "o-")
         ax.loglog(x, np.exp(icpt) * x**slope, "k--", lw=1, label=f"slope {slope:.2f}")
+        ax.set_xticks(x, [f"{v:g}" for v in x])  # the sizes measured; no crowded minor labels
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(var)
         ax.set_ylabel("s per BCD iteration")
         ax.legend()
