@@ -53,11 +53,14 @@ def record_run(path, appended=1, fresh=False):
             earlier = [] if fresh else json.loads(side.read_text()).get("runs", [])
         except (OSError, ValueError):
             earlier = []
+        rows = _rows(path)  # read once; later calls count the rows this process appends
         run = {"git_commit": checkout_commit(Path(__file__).resolve().parent), "versions": versions(),
-               "started": now, "updated": now, "rows_before": _rows(path) - appended, "rows_after": None,
+               "started": now, "updated": now, "rows_before": rows - appended, "rows_after": rows,
                "earlier": earlier}
         _RUNS[str(path.resolve())] = run
-    run["updated"], run["rows_after"] = now, _rows(path)
+    else:
+        run["rows_after"] += appended
+    run["updated"] = now
     mine = {k: v for k, v in run.items() if k != "earlier"}
     atomic_write_text(str(side), json.dumps({"csv": path.name, "runs": run["earlier"] + [mine]}, indent=1))
 
