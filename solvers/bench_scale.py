@@ -19,9 +19,13 @@ coarsening factor (``solve(coarsen=)``; method "sca coarsen 2" in the CSV, its c
 and iterations in ``coarse_s`` and ``coarse_iterations``; ``init_s`` then includes the coarse run).
 
 ``slopes``: three one-factor sweeps around M = 3, K = 10, N = 200 (N in 100-800, K in 5-40,
-M in 1-8), sca from the given start for 4 iterations; the time per iteration is the BCD loop's
-time (history) divided by the iterations. Fits log-log slopes and draws them (the PNG beside
-the CSV; none when the CSV has no slope rows).
+M in 1-8), sca from the given start for 4 iterations, on each of ``--layouts``; the time per
+iteration is the BCD loop's time (history) divided by the iterations. Fits log-log slopes to
+the median over the layouts at each size and draws them (the PNG beside the CSV; none when the
+CSV has no slope rows). The report also splits each block's time per BCD iteration into its
+solver's iterations (``blocks_iterations``: Clarabel's interior-point iterations, HiGHS's
+simplex iterations) and the time per solver iteration, with a slope for each, so that a
+superlinear slope can be traced to the solver's iteration count or to its cost per iteration.
 
 Every row is appended to the CSV as it finishes; a rerun skips the rows already there.
 """
@@ -41,7 +45,7 @@ from solvers._csv import append_row
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ["part", "M", "K", "N", "method", "init", "max_iter", "objective", "static_objective",
           "time_s", "init_s", "iterations", "s_per_iteration", "peak_mb", "feasible", "blocks_s", "error",
-          "coarse_s", "coarse_iterations", "rng"]
+          "coarse_s", "coarse_iterations", "rng", "blocks_iterations"]
 TARGETS = [(5, 20, 400), (10, 50, 400), (10, 100, 400)]
 QUICK_TARGETS = [(2, 6, 40)]
 BASE = (3, 10, 200)
@@ -65,18 +69,20 @@ elif method != "static":  # "sca", "sca-soc", "sca coarsen 2": each option named
 t = time.perf_counter()
 sol = uavcvx.solve(sc, method, init=init, max_iter=max_iter, **kw)
 dt = time.perf_counter() - t
-blocks = defaultdict(float)
+blocks, solver_iterations = defaultdict(float), defaultdict(int)
 for h in sol.history[1:]:
     for b, r in (h.get("blocks") or {}).items():
-        for a in r.get("attempts", [r]):
+        for a in r.get("attempts", [r]) + r.get("repeats", []):  # a power step's repeats too
             blocks[b] += a.get("build_time", 0.0) + a.get("solve_time", 0.0)
+            solver_iterations[b] += int(a.get("iterations") or 0)
 loop = sol.history[-1]["time"] - sol.history[0]["time"]
 print(json.dumps({"objective": sol.objective, "time_s": dt, "init_s": sol.history[0]["time"],
                   "iterations": sol.iterations,
                   "s_per_iteration": loop / max(sol.iterations, 1),
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
                   "feasible": bool(uavcvx.check(sc, sol).ok),
-                  "blocks_s": {b: round(v, 2) for b, v in blocks.items()},
+                  "blocks_s": {b: round(v, 4) for b, v in blocks.items()},
+                  "blocks_iterations": dict(solver_iterations),
                   **({"coarse_s": sol.options["coarse"].get("time"), "coarse_iterations": sol.options["coarse"].get("iterations")}
                      if "coarse" in sol.options else {})}))
 """
@@ -116,8 +122,9 @@ def _case(path, part, m, k, n, method, init, max_iter, extra=None, timeout=3600.
     res = _run(m, k, n, method, init, max_iter, timeout, rng)
     row = {"part": part, "M": m, "K": k, "N": n, "method": method, "init": init, "max_iter": max_iter, "rng": rng,
            **{f: res.get(f, "") for f in FIELDS if f in res}, **(extra or {})}
-    if isinstance(row.get("blocks_s"), dict):
-        row["blocks_s"] = json.dumps(row["blocks_s"])
+    for f in ("blocks_s", "blocks_iterations"):
+        if isinstance(row.get(f), dict):
+            row[f] = json.dumps(row[f])
     row["error"] = res.get("error", "")
     _append(path, row)
     print({k_: row[k_] for k_ in ("part", "M", "K", "N", "method", "init") if k_ in row},
@@ -138,11 +145,12 @@ def run(parts, quick, init, out, bounds=("exp",), targets=None, timeout=3600.0, 
                             "" if f == 1 else f" coarsen {f}")
                         _case(out, "targets", m, k, n, label, init, 60, timeout=timeout, rng=rng)
     if "slopes" in parts:
-        for var, values in sweeps.items():
-            for v in values:
-                m, k, n = BASE if not quick else (2, 4, 40)
-                m, k, n = {"M": (v, k, n), "K": (m, v, n), "N": (m, k, v)}[var]
-                _case(out, f"slope_{var}", m, k, n, "sca", init, 4)
+        for rng in layouts:
+            for var, values in sweeps.items():
+                for v in values:
+                    m, k, n = BASE if not quick else (2, 4, 40)
+                    m, k, n = {"M": (v, k, n), "K": (m, v, n), "N": (m, k, v)}[var]
+                    _case(out, f"slope_{var}", m, k, n, "sca", init, 4, rng=rng)
 
 
 def _ratios(rows, base="sca", tie=5e-4):
@@ -194,11 +202,9 @@ def report(out):
 
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     for ax, var in zip(axes, ("N", "K", "M")):
-        pts = [(float(r[var]), float(r["s_per_iteration"])) for r in rows
-               if r["part"] == f"slope_{var}" and r["s_per_iteration"]]
-        if len(pts) < 2:
+        x, y = _slope_points(rows, var, lambda r: float(r["s_per_iteration"]) if r["s_per_iteration"] else None)
+        if len(x) < 2:
             continue
-        x, y = np.array(pts).T
         slope, icpt = np.polyfit(np.log(x), np.log(y), 1)
         slopes[var] = slope
         ax.loglog(x, y, "o-")
@@ -211,11 +217,62 @@ def report(out):
     fig.tight_layout()
     fig.savefig(out.with_suffix(".png"), dpi=110)
     plt.close(fig)
-    print("\n| sweep | points | fitted slope (log time per iteration / log size) |")
-    print("|---|---|---|")
+    n_layouts = len({r.get("rng", LAYOUT) for r in rows if r["part"].startswith("slope_")})
+    print("\n| sweep | points | layouts | fitted slope (log median time per iteration / log size) |")
+    print("|---|---|---|---|")
     for var, s in slopes.items():
-        print(f"| {var} | {sum(r['part'] == f'slope_{var}' for r in rows)} | {s:.2f} |")
+        print(f"| {var} | {len(_slope_points(rows, var, lambda r: 1.0)[0])} | {n_layouts} | {s:.2f} |")
+    _slope_causes(rows)
     return out.with_suffix(".png")
+
+
+def _slope_points(rows, var, value):
+    """The sizes of sweep ``var`` and, at each, the median of ``value(row)`` over its layouts
+    (rows where it is None left out): two arrays, by size."""
+    at = {}
+    for r in rows:
+        if r["part"] == f"slope_{var}" and not r["error"]:
+            v = value(r)
+            if v is not None and np.isfinite(v):
+                at.setdefault(float(r[var]), []).append(v)
+    x = np.array(sorted(at))
+    return x, np.array([np.median(at[v]) for v in x])
+
+
+def _slope_causes(rows):
+    """Per sweep and block: the fitted slopes of the block's time per BCD iteration, of its
+    solver iterations per BCD iteration, and of its time per solver iteration (the first is
+    the sum of the other two); from rows with ``blocks_iterations`` only."""
+    rows = [r for r in rows if r.get("blocks_iterations")]
+    if not rows:
+        return
+    print("\n| sweep | block | time per BCD iteration: slope | solver iterations per BCD iteration: slope "
+          "| time per solver iteration: slope | at the smallest / largest size: solver iterations per BCD "
+          "iteration, ms per solver iteration |")
+    print("|---|---|---|---|---|---|")
+    for var in ("N", "K", "M"):
+        for blk in ("schedule", "trajectory", "power"):
+            def per(r, what):
+                t = json.loads(r["blocks_s"] or "{}").get(blk)
+                k = json.loads(r["blocks_iterations"]).get(blk)
+                its = max(int(r["iterations"] or 0), 1)
+                if not t or not k:
+                    return None
+                return {"time": t / its, "iterations": k / its, "per": t / k}[what]
+            fits, ends = {}, None
+            for what in ("time", "iterations", "per"):
+                x, y = _slope_points(rows, var, lambda r, w=what: per(r, w))
+                if len(x) >= 2:
+                    fits[what] = np.polyfit(np.log(x), np.log(y), 1)[0]
+                    if what == "iterations":
+                        ends = (x, y)
+                    elif what == "per" and ends is not None:
+                        ends = ends + (y,)
+            if len(fits) == 3 and ends is not None and len(ends) == 3:
+                x, k, t = ends
+                print(f"| {var} | {blk} | {fits['time']:.2f} | {fits['iterations']:.2f} | {fits['per']:.2f} "
+                      f"| {var} = {x[0]:g}: {k[0]:.0f}, {1e3 * t[0]:.2f} ms; {var} = {x[-1]:g}: {k[-1]:.0f}, "
+                      f"{1e3 * t[-1]:.2f} ms |")
 
 
 def main(argv=None):

@@ -444,7 +444,8 @@ class BCDDriver:
         all), each from the point the one before reached, while each is accepted and gains at
         least ``tol`` (relative). The power bound is cheap and tight only at its expansion
         point, so a few steps take the power much nearer its optimum for this trajectory than
-        one. Returns the steps' records, compact: objective, status, solve time."""
+        one. Returns the steps' records, compact: objective, status, build and solve time [s],
+        solver iterations."""
         out = []
         for _ in range(self.power_steps - 1):
             if interrupt.requested() or self.halt() or (self.remaining() is not None and self.remaining() <= 0):
@@ -453,7 +454,8 @@ class BCDDriver:
             rec, ok = self._try_block("power", state, faults, retry=False)
             last = rec["attempts"][-1] if rec.get("attempts") else {}
             out.append({"accepted": ok, "objective": float(state["objective"]),
-                        "status": str(last.get("status", "")), "solve_time": last.get("solve_time", 0.0)})
+                        "status": str(last.get("status", "")), "build_time": last.get("build_time", 0.0),
+                        "solve_time": last.get("solve_time", 0.0), "iterations": int(last.get("iterations") or 0)})
             if not ok or state["objective"] - before < self.tol * max(abs(before), 1e-12):
                 break
         return out
