@@ -241,8 +241,9 @@ def _slope_points(rows, var, value):
 
 def _slope_causes(rows):
     """Per sweep and block: the fitted slopes of the block's time per BCD iteration, of its
-    solver iterations per BCD iteration, and of its time per solver iteration (the first is
-    the sum of the other two); from rows with ``blocks_iterations`` only."""
+    solver iterations per BCD iteration, and of its time per solver iteration. With one layout
+    the first is the sum of the other two; with several, each is fitted to its own medians, so
+    the sum holds about. From rows with ``blocks_iterations`` only."""
     rows = [r for r in rows if r.get("blocks_iterations")]
     if not rows:
         return
@@ -259,20 +260,14 @@ def _slope_causes(rows):
                 if not t or not k:
                     return None
                 return {"time": t / its, "iterations": k / its, "per": t / k}[what]
-            fits, ends = {}, None
-            for what in ("time", "iterations", "per"):
-                x, y = _slope_points(rows, var, lambda r, w=what: per(r, w))
-                if len(x) >= 2:
-                    fits[what] = np.polyfit(np.log(x), np.log(y), 1)[0]
-                    if what == "iterations":
-                        ends = (x, y)
-                    elif what == "per" and ends is not None:
-                        ends = ends + (y,)
-            if len(fits) == 3 and ends is not None and len(ends) == 3:
-                x, k, t = ends
-                print(f"| {var} | {blk} | {fits['time']:.2f} | {fits['iterations']:.2f} | {fits['per']:.2f} "
-                      f"| {var} = {x[0]:g}: {k[0]:.0f}, {1e3 * t[0]:.2f} ms; {var} = {x[-1]:g}: {k[-1]:.0f}, "
-                      f"{1e3 * t[-1]:.2f} ms |")
+            pts = {w: _slope_points(rows, var, lambda r, w=w: per(r, w)) for w in ("time", "iterations", "per")}
+            if any(len(x) < 2 for x, _ in pts.values()):
+                continue  # the block does not run at two sizes (no power block at M = 1)
+            fit = {w: np.polyfit(np.log(x), np.log(y), 1)[0] for w, (x, y) in pts.items()}
+            (x, k), (_, t) = pts["iterations"], pts["per"]
+            print(f"| {var} | {blk} | {fit['time']:.2f} | {fit['iterations']:.2f} | {fit['per']:.2f} "
+                  f"| {var} = {x[0]:g}: {k[0]:.0f}, {1e3 * t[0]:.2f} ms; {var} = {x[-1]:g}: {k[-1]:.0f}, "
+                  f"{1e3 * t[-1]:.2f} ms |")
 
 
 def main(argv=None):
