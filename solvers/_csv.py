@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import time
 from pathlib import Path
 
 from uavcvx.fileio import atomic_write_text
-from uavcvx.sweep import versions
+from uavcvx.sweep import checkout_commit as sweep_commit, versions
 
 #: This process's entry in each sidecar it writes, by the CSV's resolved path.
 _RUNS = {}
@@ -76,8 +75,6 @@ def done_keys(path, key):
 
 def checkout_commit(path):
     """The short commit of the git checkout at ``path``, with "+changes" when tracked files differ
-    from it ("?" outside a checkout)."""
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=path, capture_output=True, text=True)
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=path,
-                           capture_output=True, text=True).stdout.strip()
-    return (out.stdout.strip() or "?") + ("+changes" if dirty else "")
+    from it ("?" outside a checkout): :func:`uavcvx.sweep.checkout_commit` in the form the
+    benchmarks' CSVs and sidecars have always had."""
+    return sweep_commit(path, short=True, mark="+changes", missing="?")

@@ -366,3 +366,29 @@ def test_benchmark_csv_sidecar_records_each_run_with_its_versions(tmp_path):
     runs = json.loads((tmp_path / "bench.csv.json").read_text())["runs"]
     assert [(r["rows_before"], r["rows_after"]) for r in runs] == [(0, 1)]
     _csv._RUNS.clear()
+
+
+def test_checkout_commit_names_the_commit_and_marks_changes(tmp_path):
+    """One helper names a checkout's commit for the sweeps ("+dirty", full hash) and the benchmarks
+    ("+changes", short hash, "?" outside a checkout)."""
+    from solvers._csv import checkout_commit as bench_commit
+    from uavcvx.sweep import checkout_commit
+
+    outside = tmp_path / "plain"
+    outside.mkdir()
+    assert checkout_commit(outside) is None and bench_commit(outside) == "?"
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-c", "commit.gpgsign=false"]
+    subprocess.run(git + ["init", "-q"], cwd=repo, check=True)
+    (repo / "a.txt").write_text("one\n")
+    subprocess.run(git + ["add", "a.txt"], cwd=repo, check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "first"], cwd=repo, check=True)
+    full = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True).stdout.strip()
+    assert checkout_commit(repo) == full and len(full) == 40
+    short = bench_commit(repo)
+    assert full.startswith(short) and 4 <= len(short) < 40
+    (repo / "untracked.txt").write_text("not tracked\n")  # untracked files are no change
+    assert checkout_commit(repo) == full
+    (repo / "a.txt").write_text("two\n")
+    assert checkout_commit(repo) == full + "+dirty" and bench_commit(repo) == short + "+changes"

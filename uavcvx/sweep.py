@@ -41,7 +41,7 @@ import numpy as np
 from .errors import OptionsError
 from .solution import atomic_write_text
 
-__all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS", "versions"]
+__all__ = ["Case", "run_case", "run_sweep", "read_rows", "CORE_FIELDS", "versions", "checkout_commit"]
 
 #: Columns every row has, in this order; tag columns follow, then ``history`` (the objective
 #: after each record of ``Solution.history``, "v;v;...") and ``history_time`` (each record's time
@@ -282,17 +282,31 @@ def versions():
     return out
 
 
-def _git_commit():
+def checkout_commit(path=None, short=False, mark="+dirty", missing=None):
+    """The commit of the git checkout at ``path`` (default: the one this package is imported
+    from), with ``mark`` appended when tracked files differ from it; ``missing`` outside a
+    checkout (or without git).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+    short : bool
+        The abbreviated hash instead of the full one.
+    mark : str
+        Appended when the working tree has changes to tracked files (sweeps' sidecars "+dirty",
+        the benchmarks' "+changes", :func:`solvers._csv.checkout_commit`).
+    """
+    root = Path(__file__).resolve().parent.parent if path is None else Path(path)
     try:
-        root = Path(__file__).resolve().parent.parent
-        res = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
-        if res.returncode == 0:
+        res = subprocess.run(["git", "rev-parse"] + (["--short"] if short else []) + ["HEAD"], cwd=root,
+                             capture_output=True, text=True, timeout=10)
+        if res.returncode == 0 and res.stdout.strip():
             dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
                                    capture_output=True, text=True, timeout=10).stdout.strip()
-            return res.stdout.strip() + ("+dirty" if dirty else "")
-    except Exception:
+            return res.stdout.strip() + (mark if dirty else "")
+    except (OSError, subprocess.SubprocessError):
         pass
-    return None
+    return missing
 
 
 def _previous_runs(path):
@@ -489,7 +503,7 @@ def _run_sweep_locked(cases, ids, out, workers, scheduler, config, progress, sol
     todo = [c for c in cases if c.case_id not in have]
     done = len(cases) - len(todo)
     # the code the sweep's workers run (read once, at the start)
-    run = {"git_commit": _git_commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    run = {"git_commit": checkout_commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            "updated": None, "rows_before": len(rows0), "rows_after": None}
     _write_sidecar(out, cases, config or {}, len(rows0), run, runs)
     bar = _Progress(len(cases), done, sys.stderr if progress else None)
