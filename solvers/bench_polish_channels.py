@@ -1,0 +1,154 @@
+"""The non-convex polish under each channel: how many IPOPT iterations it takes, what it costs,
+what it gains.
+
+    python -m solvers.bench_polish_channels [--quick] [--layouts 3]
+                                            [--channels free-space,suburban,...]
+                                            [--out solvers/results/bench_polish_channels.csv]
+    python -m solvers.bench_polish_channels --report-only [--out CSV]
+
+Cases: ``Scenario.random(6, M, T, side=S, rng=layout, channel=C)`` for two geometries (M = 3,
+T = 20 s, N = 40 in a 500 m square; M = 2, T = 60 s, N = 120 in a 1 km square), every channel
+of :data:`uavcvx.CHANNELS`' environments, at the fixed default altitude and with the altitude a
+variable in [60, 200] m. Variants, each solved with the package's defaults otherwise:
+
+- ``hybrid``: the default hybrid (the start portfolio, then the full polish with IPOPT);
+- ``hybrid (no full polish)``: ``full_polish=False``, so the polish is the joint
+  trajectory-power NLP at the BCD's schedule (the hybrid's polish with trust-constr too);
+- ``nonconvex``: the seed's method (IPOPT blocks from the K-means + GA tour, then the full polish).
+
+Per solve: wall time, objective, the objective where the BCD stopped (before any polish), the
+IPOPT iterations in the polish and in the BCD's own NLP blocks, and how many IPOPT calls ended at
+their iteration cap (``[ipopt]``'s 300 in the blocks, ``[ipopt_full]``'s 3000 in the full
+polish). Each solve runs in this process, one after the other; a row is appended as it finishes
+and a rerun skips the rows already there. ``--report-only`` prints the table per channel.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import time
+from pathlib import Path
+
+import uavcvx
+from solvers._csv import append_row, done_keys
+
+RESULTS = Path(__file__).resolve().parent / "results"
+FIELDS = ["geometry", "M", "K", "N", "channel", "altitude", "layout", "variant", "time_s", "objective",
+          "bcd_objective", "polish_rounds", "polish_ipopt_iterations", "polish_capped", "bcd_ipopt_iterations",
+          "bcd_capped", "status", "feasible"]
+#: name -> (M, T [s], side [m])
+GEOMETRIES = {"3x6x40": (3, 20.0, 500.0), "2x6x120": (2, 60.0, 1000.0)}
+QUICK_GEOMETRIES = {"2x4x16": (2, 8.0, 400.0)}
+ALTITUDES = {"fixed": None, "60-200": (60.0, 200.0)}
+#: name -> solve keyword arguments
+VARIANTS = {"hybrid": {"method": "hybrid"},
+            "hybrid (no full polish)": {"method": "hybrid", "full_polish": False},
+            "nonconvex": {"method": "nonconvex"}}
+
+
+def _ipopt_calls(record):
+    """The IPOPT results of one history record: each block result whose backend is IPOPT, the
+    polish's attempts one by one."""
+    out = []
+    for res in (record.get("blocks") or {}).values():
+        if not isinstance(res, dict):
+            continue
+        for r in res.get("attempts", [res]):
+            if r.get("backend") == "ipopt":
+                out.append(r)
+    return out
+
+
+def summarise(sol):
+    """The polish and BCD figures of one solution (``FIELDS``' solver columns)."""
+    bcd = [h for h in sol.history if h.get("phase") != "polish"]
+    pol = [h for h in sol.history if h.get("phase") == "polish"]
+
+    def its(records):
+        calls = [c for h in records for c in _ipopt_calls(h)]
+        return (sum(max(int(c.get("iterations", 0)), 0) for c in calls),
+                sum(1 for c in calls if c.get("status") == "iteration_limit"))
+
+    pi, pc = its(pol)
+    bi, bc = its(bcd)
+    return {"bcd_objective": bcd[-1]["objective"] if bcd else float("nan"), "polish_rounds": len(pol),
+            "polish_ipopt_iterations": pi, "polish_capped": pc, "bcd_ipopt_iterations": bi, "bcd_capped": bc}
+
+
+def cases(quick, layouts, channels):
+    geos = QUICK_GEOMETRIES if quick else GEOMETRIES
+    for geo, (m, period, side) in geos.items():
+        for ch in channels:
+            for alt_name, alt in ALTITUDES.items():
+                for layout in range(layouts):
+                    kw = {"channel": ch} if alt is None else {"channel": ch, "altitude": list(alt)}
+                    sc = uavcvx.Scenario.random(6 if not quick else 4, m, period, side=side, rng=layout, **kw)
+                    yield {"geometry": geo, "M": m, "K": sc.n_users, "N": sc.n_slots, "channel": ch,
+                           "altitude": alt_name, "layout": layout}, sc
+
+
+def run(out, quick, layouts, channels, variants):
+    key = lambda r: (r["geometry"], r["channel"], r["altitude"], str(r["layout"]), r["variant"])  # noqa: E731
+    done = done_keys(out, key)
+    for base, sc in cases(quick, layouts, channels):
+        for name in variants:
+            row = {**base, "variant": name}
+            if key({k: str(v) for k, v in row.items()}) in done:
+                continue
+            opts = dict(VARIANTS[name])
+            method = opts.pop("method")
+            t0 = time.perf_counter()
+            sol = uavcvx.solve(sc, method, "min", **opts)
+            row.update(time_s=round(time.perf_counter() - t0, 3), objective=sol.objective,
+                       status=str(sol.status), feasible=uavcvx.check(sc, sol).ok, **summarise(sol))
+            append_row(out, FIELDS, row)
+            print(f"{row['geometry']} {row['channel']:>11} {row['altitude']:>6} layout {row['layout']} "
+                  f"{name:<24} {row['time_s']:7.1f} s  {row['objective']:.5f} (BCD {row['bcd_objective']:.5f})  "
+                  f"polish {row['polish_ipopt_iterations']} IPOPT its, {row['polish_capped']} capped", flush=True)
+
+
+def report(out):
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    print("| channel | variant | solves | median time [s] | max time [s] | polish gain over the BCD, median "
+          "[min, max] | median polish IPOPT iterations | capped IPOPT calls (polish / BCD) | all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    chans = list(dict.fromkeys(r["channel"] for r in rows))
+    for ch in chans:
+        for name in VARIANTS:
+            sel = [r for r in rows if r["channel"] == ch and r["variant"] == name]
+            if not sel:
+                continue
+            t = [float(r["time_s"]) for r in sel]
+            g = [float(r["objective"]) / float(r["bcd_objective"]) - 1 for r in sel]
+            it = [int(r["polish_ipopt_iterations"]) for r in sel]
+            pc = sum(int(r["polish_capped"]) for r in sel)
+            bc = sum(int(r["bcd_capped"]) for r in sel)
+            feas = all(r["feasible"] == "True" for r in sel)
+            print(f"| {ch} | {name} | {len(sel)} | {statistics.median(t):.1f} | {max(t):.1f} | "
+                  f"{100 * statistics.median(g):+.2f} % [{100 * min(g):+.2f}, {100 * max(g):+.2f}] | "
+                  f"{statistics.median(it):.0f} | {pc} / {bc} | {'yes' if feas else 'no'} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--layouts", type=int, default=3)
+    ap.add_argument("--channels", default="free-space,suburban,urban,dense-urban,high-rise")
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args(argv)
+    out = args.out or RESULTS / ("bench_polish_channels_quick.csv" if args.quick else "bench_polish_channels.csv")
+    if not args.report_only:
+        variants = [v for v in args.variants.split(",") if v]
+        unknown = [v for v in variants if v not in VARIANTS]
+        if unknown:
+            ap.error(f"unknown variant(s) {unknown}; expected some of {list(VARIANTS)}")
+        run(out, args.quick, 1 if args.quick else args.layouts, args.channels.split(","), variants)
+    report(out)
+
+
+if __name__ == "__main__":
+    main()
