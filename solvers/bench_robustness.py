@@ -1,0 +1,163 @@
+"""Random scenarios and random option combinations through :func:`uavcvx.solve`.
+
+    python -m solvers.bench_robustness [--cases 300] [--seed 1] [--time-limit 60]
+                                       [--out solvers/results/bench_robustness.csv]
+    python -m solvers.bench_robustness --report-only [--out CSV]
+
+Every call must either return a solution that passes :func:`uavcvx.check`, or refuse with a
+:class:`uavcvx.UavcvxError` (a ``ScenarioError`` or ``OptionsError`` naming what is wrong).
+Anything else (another exception, an infeasible solution, a solve far over its time limit) is
+a failure. Case ``i`` is drawn from ``numpy.random.default_rng(seed * 100000 + i)``:
+
+- the scenario: K = 1-7 users, M = 1-3 UAVs, T in {8, 20, 45, 90} s, users in a square of side
+  50 m-6 km; with some probability a probabilistic-LoS environment, a variable altitude in
+  [30 or 60, 200 or 400] m, user weights, or an explicit slot count of 4-59;
+- the method (sca twice as likely as each of hybrid, nonconvex, static and circular) and
+  objective (any of :data:`uavcvx.OBJECTIVES`);
+- options: ``max_iter`` in {3, 8, 20} and the ``--time-limit``; for sca and hybrid sometimes a
+  named start, the OSQP backend, ``power_control=False``; for sca sometimes ``joint_step``,
+  ``trajectory_bound``, ``coarsen=2``, ``handovers``, ``focus``; for nonconvex and hybrid
+  sometimes trust-constr.
+
+Options that do not apply to a scenario (for example the joint step with one UAV) are meant to
+be refused; the report counts the refusals by message. Rows are appended as each case ends; a
+rerun skips the cases already there.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+import traceback
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+import uavcvx
+from solvers._csv import append_row, done_keys
+
+RESULTS = Path(__file__).resolve().parent / "results"
+FIELDS = ["seed", "case", "K", "M", "T", "side", "scenario_options", "method", "objective", "options", "outcome",
+          "status", "objective_value", "time_s", "message"]
+#: A solve this many times over its time limit (plus a second) counts as a failure.
+OVER_LIMIT = 1.2
+ENVIRONMENTS = ("suburban", "urban", "dense-urban", "high-rise")
+STARTS = ("circle", "kmeans", "kmeans_noga", "kmeans_circles", "hover_tour", "hover", "static", "portfolio")
+
+
+def draw(rng):
+    """``(scenario keyword arguments, K, M, T, side, method, objective, solve options)`` of one case."""
+    k, m = int(rng.integers(1, 8)), int(rng.integers(1, 4))
+    period = float(rng.choice([8.0, 20.0, 45.0, 90.0]))
+    sc_kw = {}
+    if rng.random() < 0.3:
+        sc_kw["channel"] = str(rng.choice(ENVIRONMENTS))
+    if rng.random() < 0.3:
+        sc_kw["altitude"] = [float(rng.choice([30, 60])), float(rng.choice([200, 400]))]
+    if rng.random() < 0.2:
+        sc_kw["weights"] = [round(float(w), 3) for w in rng.uniform(0.5, 2.0, k)]
+    if rng.random() < 0.2:
+        sc_kw["n_slots"] = int(rng.integers(4, 60))
+    side = float(rng.choice([50.0, 500.0, 2000.0, 6000.0]))
+    method = str(rng.choice(["sca", "sca", "hybrid", "nonconvex", "static", "circular"]))
+    objective = str(rng.choice(list(uavcvx.OBJECTIVES)))
+    opts = {"max_iter": int(rng.choice([3, 8, 20]))}
+    if method in ("sca", "hybrid"):
+        if rng.random() < 0.5:
+            opts["init"] = str(rng.choice(STARTS))
+        if rng.random() < 0.3:
+            opts["backend"] = str(rng.choice(["osqp", "clarabel"]))
+    if rng.random() < 0.2:
+        opts["power_control"] = False
+    if method == "sca":
+        if rng.random() < 0.3:
+            opts["joint_step"] = [None, True, False, "full", "staged"][int(rng.integers(5))]
+        if rng.random() < 0.2:
+            opts["trajectory_bound"] = str(rng.choice(["exp", "soc", "soc-exp"]))
+        if rng.random() < 0.15:
+            opts["coarsen"] = 2
+        if rng.random() < 0.15:
+            opts["handovers"] = True
+        if rng.random() < 0.1:
+            opts["focus"] = True
+    if method in ("nonconvex", "hybrid") and rng.random() < 0.3:
+        opts["nlp_solver"] = "trust-constr"
+    return sc_kw, k, m, period, side, method, objective, opts
+
+
+def run_case(seed, i, time_limit):
+    rng = np.random.default_rng(seed * 100000 + i)
+    sc_kw, k, m, period, side, method, objective, opts = draw(rng)
+    row = {"seed": seed, "case": i, "K": k, "M": m, "T": period, "side": side,
+           "scenario_options": json.dumps(sc_kw), "method": method, "objective": objective,
+           "options": json.dumps(opts), "status": "", "objective_value": "", "message": ""}
+    t0 = time.perf_counter()
+    try:
+        sc = uavcvx.Scenario.random(k, m, period, side=side, rng=int(rng.integers(1_000_000)), **sc_kw)
+        sol = uavcvx.solve(sc, method, objective, time_limit=time_limit, **opts)
+        elapsed = time.perf_counter() - t0
+        rep = uavcvx.check(sc, sol)
+        row.update(status=str(sol.status), objective_value=sol.objective)
+        if not rep.ok:
+            row.update(outcome="infeasible", message=rep.message)
+        elif elapsed > OVER_LIMIT * time_limit + 1.0:
+            row.update(outcome="over time limit")
+        else:
+            row.update(outcome="solved")
+    except uavcvx.UavcvxError as exc:
+        row.update(outcome="refused", message=f"{type(exc).__name__}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - what this benchmark looks for
+        row.update(outcome="crashed", message=f"{type(exc).__name__}: {exc} | "
+                   + traceback.format_exc(limit=3).replace("\n", " / ")[-600:])
+    row["time_s"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def report(out):
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    outcomes = Counter(r["outcome"] for r in rows)
+    print(f"{len(rows)} cases: " + ", ".join(f"{n} {o}" for o, n in outcomes.most_common()))
+    by_method = Counter((r["method"], r["outcome"]) for r in rows)
+    for meth in sorted({r["method"] for r in rows}):
+        sel = [r for r in rows if r["method"] == meth]
+        t = sorted(float(r["time_s"]) for r in sel)
+        print(f"  {meth:<10} {len(sel):4d} cases, " + ", ".join(
+            f"{n} {o}" for (mm, o), n in sorted(by_method.items()) if mm == meth)
+            + f"; time median {t[len(t) // 2]:.1f} s, max {t[-1]:.1f} s")
+    refusals = Counter(r["message"].split(" (")[0] for r in rows if r["outcome"] == "refused")
+    for msg, n in refusals.most_common():
+        print(f"  refused {n}x: {msg}")
+    for r in rows:
+        if r["outcome"] not in ("solved", "refused"):
+            print(f"  {r['outcome']}: case {r['case']} (seed {r['seed']}) {r['method']} {r['objective']} "
+                  f"{r['scenario_options']} {r['options']} {r['time_s']} s: {r['message'][:300]}")
+    slow = sorted(rows, key=lambda r: -float(r["time_s"]))[:5]
+    print("  slowest: " + "; ".join(f"case {r['case']} {r['method']} {r['scenario_options']} "
+                                    f"{r['time_s']} s" for r in slow))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--cases", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--time-limit", type=float, default=60.0)
+    ap.add_argument("--out", type=Path, default=RESULTS / "bench_robustness.csv")
+    ap.add_argument("--report-only", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.report_only:
+        done = done_keys(args.out, lambda r: (r["seed"], r["case"]))
+        for i in range(args.cases):
+            if (str(args.seed), str(i)) in done:
+                continue
+            row = run_case(args.seed, i, args.time_limit)
+            append_row(args.out, FIELDS, row)
+            print(f"case {i}: {row['method']} {row['outcome']} {row['time_s']:.1f} s {row['message'][:120]}",
+                  flush=True)
+    report(args.out)
+
+
+if __name__ == "__main__":
+    main()
