@@ -9,7 +9,7 @@ import pytest
 import uavcvx
 from uavcvx.blocks.trajectory import trajectory_lower_bound
 from uavcvx.channel import with_altitude
-from uavcvx.channels import CHANNELS, ELEVATION_FLOOR, get_channel
+from uavcvx.channels import CHANNELS, ELEVATION_FLOOR, NLP_ELEVATION_FLOOR, FreeSpace, get_channel
 from uavcvx.derivatives import Internal, RateModel, blocks_to_sparse_q
 
 ENVIRONMENTS = ("suburban", "urban", "dense-urban", "high-rise")
@@ -51,6 +51,63 @@ def test_los_gain_matches_the_published_model(name, rtol):
     assert ELEVATION_FLOOR == 0.1
 
 
+@pytest.mark.parametrize("name", ENVIRONMENTS)
+def test_smoothed_channel_is_the_same_environment_on_the_nlp_floor(name):
+    ch = get_channel(name, beta0=1e-6)
+    sm = ch.smoothed()
+    assert sm.elevation_floor == NLP_ELEVATION_FLOOR > ch.elevation_floor == ELEVATION_FLOOR
+    assert (sm.a, sm.b, sm.eta_los_db, sm.eta_nlos_db, sm.beta0) == (ch.a, ch.b, ch.eta_los_db, ch.eta_nlos_db, ch.beta0)
+    assert sm != ch and sm.smoothed() is sm
+    assert "elevation_floor" not in ch.to_dict() and sm.to_dict()["elevation_floor"] == NLP_ELEVATION_FLOOR
+    params = sm.to_dict()
+    assert get_channel(params.pop("name"), **params) == sm
+    h = np.linspace(20.0, 1000.0, 40)[:, None]
+    r = np.r_[0.0, np.geomspace(1e-2, 3000.0, 60)][None, :]
+    g, gs = ch.gain(h, r**2), sm.gain(h, r**2)
+    assert np.all(gs <= g * (1 + 1e-12))  # a wider floor only lowers the elevation
+    far = r[0] >= 100.0
+    np.testing.assert_allclose(gs[:, far], g[:, far], rtol=1e-4)
+    free = FreeSpace(1e-6)
+    assert free.smoothed() is free
+
+
+def test_smoothed_channel_derivatives_near_the_user_against_finite_differences():
+    """Within a few metres of the user, where the wider floor shapes the gain."""
+    ch = get_channel("high-rise", beta0=1e-6).smoothed()
+    for h in (40.0, 120.0):
+        for u in (0.0, 0.3, 2.0, 9.0):
+            d = ch.derivatives(h, u)
+            eu, eh = 1e-4, 1e-4 * h
+            uu = u + 2 * eu  # one-sided room at u = 0 (u is a squared distance)
+            d1 = ch.derivatives(h, uu)
+            assert d1.g_u == pytest.approx((ch.gain(h, uu + eu) - ch.gain(h, uu - eu)) / (2 * eu), rel=1e-5)
+            assert d1.g_uu == pytest.approx((ch.derivatives(h, uu + eu).g_u - ch.derivatives(h, uu - eu).g_u)
+                                            / (2 * eu), rel=1e-4)
+            assert d.g_h == pytest.approx((ch.gain(h + eh, u) - ch.gain(h - eh, u)) / (2 * eh), rel=1e-5)
+            assert d.g_hu == pytest.approx((ch.derivatives(h + eh, u).g_u - ch.derivatives(h - eh, u).g_u)
+                                           / (2 * eh), rel=1e-4)
+
+
+def test_nonconvex_blocks_build_on_the_smoothed_gain_and_report_the_scenario_own():
+    from uavcvx.blocks.nonconvex import NonconvexFullBlock, NonconvexTrajectoryBlock
+
+    sc = uavcvx.Scenario.random(4, 2, 8.0, side=400.0, rng=2, channel="high-rise")
+    blk = NonconvexTrajectoryBlock(sc, "min")
+    assert blk.scenario is sc and blk.nlp_scenario.channel == sc.channel.smoothed()
+    assert blk.nlp_scenario.replace(channel=sc.channel) == sc  # nothing else differs
+    free = uavcvx.Scenario.random(4, 2, 8.0, side=400.0, rng=2)
+    assert NonconvexFullBlock(free, "min").nlp_scenario is free
+    q = uavcvx.initial_trajectory(sc, "kmeans")
+    p = np.full((2, sc.n_slots), sc.p_max)
+    a = uavcvx.optimize_schedule(sc, q, p, "min")[0]
+    value, res = blk.solve(q, p, a, radius=50.0)
+    assert res.found and uavcvx.check(sc, trajectory=value, power=p, schedule=a).ok
+    own = sc.objective("min").value(uavcvx.user_rates(sc, value, p, a))
+    smooth = sc.objective("min").value(uavcvx.user_rates(blk.nlp_scenario, value, p, a))
+    assert res.objective == pytest.approx(own, rel=1e-12)
+    assert smooth < own  # the two gains differ at the returned point, and the scenario's is reported
+
+
 @pytest.mark.parametrize("name", ["free-space", "urban", "high-rise"])
 def test_rate_derivatives_in_x_y_h_against_finite_differences(name):
     sc = uavcvx.Scenario.random(3, 2, 4.0, side=800.0, rng=3, altitude=(60.0, 400.0), channel=name)
@@ -86,6 +143,8 @@ def test_rate_derivatives_in_x_y_h_against_finite_differences(name):
                                 "eta_los_db": 1.0, "eta_nlos_db": 20.0}}),
     ("channel eta_nlos_db", {"channel": {"name": "urban", "eta_nlos_db": float("inf")}}),
     ("channel", {"channel": {"name": "urban", "colour": 3}}),
+    ("channel elevation_floor", {"channel": {"name": "urban", "elevation_floor": 0.0}}),
+    ("channel elevation_floor", {"channel": {"name": "high-rise", "elevation_floor": -1.0}}),
 ])
 def test_bad_altitude_and_channel_input(field, kw):
     with pytest.raises(uavcvx.ScenarioError, match=field):

@@ -22,7 +22,7 @@ from .errors import ScenarioError
 from .registry import Registry
 
 __all__ = ["Channel", "FreeSpace", "ProbabilisticLoS", "Suburban", "Urban", "DenseUrban", "HighRise",
-           "CHANNELS", "register", "get_channel", "GainDerivatives", "ELEVATION_FLOOR"]
+           "CHANNELS", "register", "get_channel", "GainDerivatives", "ELEVATION_FLOOR", "NLP_ELEVATION_FLOOR"]
 
 #: name -> Channel subclass.
 CHANNELS = Registry("channel")
@@ -69,6 +69,14 @@ class Channel:
     def inverse_square(self):
         """``beta`` if the gain is exactly ``beta / (h^2 + u)`` for all h, u (else None)."""
         return None
+
+    def smoothed(self):
+        """The channel whose gain the non-convex blocks' NLPs are built on (default: this one).
+
+        A channel with a sharp feature (:class:`ProbabilisticLoS`' peak right above a user)
+        returns a smoother neighbour of itself; every NLP step is still judged, and reported,
+        with the scenario's own channel."""
+        return self
 
     def to_dict(self):
         """JSON/TOML-ready description (``name`` plus parameters)."""
@@ -133,6 +141,14 @@ class FreeSpace(Channel):
 #: 20 m; measured over h in [20, 1000] m and every distance, tested).
 ELEVATION_FLOOR = 0.1
 
+#: The elevation floor [m] of the channel the non-convex blocks' NLPs are built on
+#: (:meth:`ProbabilisticLoS.smoothed`). With the 0.1 m floor the gain right above a user is a
+#: peak 0.1 m wide, and max-min designs hover right on it (most served links within 0.1 m in
+#: the high-rise environment); IPOPT's Newton steps cannot settle on a peak that narrow and ran
+#: to their iteration caps there. On a 1 m floor they converge, and each step is still judged
+#: with the scenario's own gain (solvers/README.md, "The non-convex polish under each channel").
+NLP_ELEVATION_FLOOR = 1.0
+
 
 def _finite_param(name, value, positive=False):
     try:
@@ -154,7 +170,8 @@ class ProbabilisticLoS(Channel):
         \\quad P = \\frac{1}{1 + a e^{-b (\\theta - a)}},
         \\quad \\theta = \\tfrac{180}{\\pi} \\arctan\\frac{h}{\\sqrt{u + r_0^2}}
 
-    with the elevation angle theta in degrees and ``r_0`` = :data:`ELEVATION_FLOOR`.
+    with the elevation angle theta in degrees and ``r_0`` the elevation floor (:data:`ELEVATION_FLOOR`
+    unless given).
 
     Parameters
     ----------
@@ -162,12 +179,14 @@ class ProbabilisticLoS(Channel):
     eta_los_db, eta_nlos_db : float [dB], mean excess losses over free space
     beta0 : float, the free-space gain at 1 m (linear); a scenario fills it from ``beta0_db``
         when it is not given
+    elevation_floor : float [m], ``r_0`` (default :data:`ELEVATION_FLOOR`; it appears in
+        :meth:`to_dict` only when it differs from the default)
     """
 
     name = "probabilistic-los"
     defaults = {}
 
-    def __init__(self, a=None, b=None, eta_los_db=None, eta_nlos_db=None, beta0=None):
+    def __init__(self, a=None, b=None, eta_los_db=None, eta_nlos_db=None, beta0=None, elevation_floor=None):
         d = self.defaults
         vals = {"a": a, "b": b, "eta_los_db": eta_los_db, "eta_nlos_db": eta_nlos_db}
         for key, v in vals.items():
@@ -180,6 +199,8 @@ class ProbabilisticLoS(Channel):
         self.eta_los_db = _finite_param("eta_los_db", vals["eta_los_db"])
         self.eta_nlos_db = _finite_param("eta_nlos_db", vals["eta_nlos_db"])
         self.beta0 = None if beta0 is None else _finite_param("beta0", beta0, positive=True)
+        self.elevation_floor = (ELEVATION_FLOOR if elevation_floor is None
+                                else _finite_param("elevation_floor", elevation_floor, positive=True))
         self._los = 10.0 ** (-self.eta_los_db / 10.0)
         self._nlos = 10.0 ** (-self.eta_nlos_db / 10.0)
 
@@ -192,9 +213,18 @@ class ProbabilisticLoS(Channel):
         p["beta0"] = beta0
         return type(self)(**p)
 
+    def smoothed(self):
+        """The same environment on an elevation floor of at least :data:`NLP_ELEVATION_FLOOR`."""
+        if self.elevation_floor >= NLP_ELEVATION_FLOOR:
+            return self
+        p = self.to_dict()
+        p.pop("name")
+        p["elevation_floor"] = NLP_ELEVATION_FLOOR
+        return type(self)(**p)
+
     def los_probability(self, h, u):
         """``P_LoS`` at altitude ``h`` [m] and squared horizontal distance ``u`` [m^2]."""
-        theta = np.degrees(np.arctan2(h, np.sqrt(u + ELEVATION_FLOOR**2)))
+        theta = np.degrees(np.arctan2(h, np.sqrt(u + self.elevation_floor**2)))
         return 1.0 / (1.0 + self.a * np.exp(-self.b * (theta - self.a)))
 
     def gain(self, h, u):
@@ -205,7 +235,7 @@ class ProbabilisticLoS(Channel):
         h = np.asarray(h, dtype=float)
         u = np.asarray(u, dtype=float)
         c = 180.0 / np.pi
-        s = np.sqrt(u + ELEVATION_FLOOR**2)
+        s = np.sqrt(u + self.elevation_floor**2)
         t = h / s
         # theta = c atan(t), t = h / s, s = sqrt(u + r0^2)
         th_t = c / (1.0 + t**2)
@@ -240,11 +270,14 @@ class ProbabilisticLoS(Channel):
              "eta_nlos_db": self.eta_nlos_db}
         if self.beta0 is not None:
             d["beta0"] = self.beta0
+        if self.elevation_floor != ELEVATION_FLOOR:
+            d["elevation_floor"] = self.elevation_floor
         return d
 
     def __repr__(self):
+        floor = "" if self.elevation_floor == ELEVATION_FLOOR else f", elevation_floor={self.elevation_floor:g}"
         return (f"{type(self).__name__}(a={self.a:g}, b={self.b:g}, eta_los_db={self.eta_los_db:g}, "
-                f"eta_nlos_db={self.eta_nlos_db:g})")
+                f"eta_nlos_db={self.eta_nlos_db:g}{floor})")
 
 
 def _environment(name, a, b, eta_los_db, eta_nlos_db, doc):

@@ -433,6 +433,11 @@ class _NonconvexBlock:
 
     def __init__(self, scenario, objective="min", nlp_solver=DEFAULT_NLP_SOLVER, ipopt_derivatives="ad"):
         self.scenario = scenario
+        #: the scenario the NLP is built on: ``scenario`` with its channel's
+        #: :meth:`~uavcvx.channels.Channel.smoothed` gain (the same scenario for free space). The
+        #: returned point's feasibility and objective are the scenario's own.
+        smooth = scenario.channel.smoothed()
+        self.nlp_scenario = scenario if smooth is scenario.channel else scenario.replace(channel=smooth)
         self.objective = scenario.objective(objective)
         #: the driver passes this block its own solver (never the SCA backend)
         self.own_backend = check_nlp_solver(nlp_solver or DEFAULT_NLP_SOLVER)
@@ -495,7 +500,7 @@ class _NonconvexBlock:
             raise OptionsError(f"{type(self).__name__}: backend must be an NLP solver "
                                f"({', '.join(self.nlp_solvers)}), got {backend!r}")
         t0 = time.perf_counter()
-        prob = NonconvexProblem(self.scenario, self.objective, schedule, trajectory, power, self.variables)
+        prob = NonconvexProblem(self.nlp_scenario, self.objective, schedule, trajectory, power, self.variables)
         if radius is not None and self.variables == ("q",):
             radius = float(radius) / self.scenario.max_step  # metres -> steps (solver units)
         build = time.perf_counter() - t0
