@@ -5,6 +5,7 @@ what it gains.
                                             [--channels free-space,suburban,...]
                                             [--out solvers/results/bench_polish_channels.csv]
     python -m solvers.bench_polish_channels --report-only [--out CSV]
+    python -m solvers.bench_polish_channels --pair BEFORE.csv AFTER.csv
 
 Cases: ``Scenario.random(6, M, T, side=S, rng=layout, channel=C)`` for two geometries (M = 3,
 T = 20 s, N = 40 in a 500 m square; M = 2, T = 60 s, N = 120 in a 1 km square), every channel
@@ -20,7 +21,10 @@ Per solve: wall time, objective, the objective where the BCD stopped (before any
 IPOPT iterations in the polish and in the BCD's own NLP blocks, and how many IPOPT calls ended at
 their iteration cap (``[ipopt]``'s 300 in the blocks, ``[ipopt_full]``'s 3000 in the full
 polish). Each solve runs in this process, one after the other; a row is appended as it finishes
-and a rerun skips the rows already there. ``--report-only`` prints the table per channel.
+and a rerun skips the rows already there. ``--report-only`` prints the table per channel;
+``--pair`` compares two such CSVs (two checkouts' runs) case by case: per channel and variant,
+the ratio of the exact objectives and of the times, wins and losses at 0.05 %, and the capped
+IPOPT calls of each.
 """
 from __future__ import annotations
 
@@ -131,6 +135,41 @@ def report(out):
                   f"{statistics.median(it):.0f} | {pc} / {bc} | {'yes' if feas else 'no'} |")
 
 
+#: Relative objective difference counted as a tie by ``--pair``.
+TIE = 5e-4
+
+
+def _read(path):
+    with Path(path).open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def pair(before, after):
+    key = lambda r: (r["geometry"], r["channel"], r["altitude"], r["layout"], r["variant"])  # noqa: E731
+    old = {key(r): r for r in _read(before)}
+    rows = [(old[key(r)], r) for r in _read(after) if key(r) in old]
+    print(f"{len(rows)} cases in both ({before} -> {after})")
+    print("| channel | variant | cases | objective after / before, median [min, max] | higher / lower / tied "
+          "| time after / before, median [min, max] | median time before / after [s] | capped IPOPT calls "
+          "before / after | all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for ch in dict.fromkeys(a["channel"] for a, _ in rows):
+        for name in VARIANTS:
+            sel = [(a, b) for a, b in rows if a["channel"] == ch and a["variant"] == name]
+            if not sel:
+                continue
+            ratio = sorted(float(b["objective"]) / float(a["objective"]) for a, b in sel)
+            tr = sorted(float(b["time_s"]) / float(a["time_s"]) for a, b in sel)
+            up, down = sum(x > 1 + TIE for x in ratio), sum(x < 1 - TIE for x in ratio)
+            cap = [sum(int(r["polish_capped"]) + int(r["bcd_capped"]) for r in side) for side in zip(*sel)]
+            feas = all(r["feasible"] == "True" for a, b in sel for r in (a, b))
+            print(f"| {ch} | {name} | {len(sel)} | {statistics.median(ratio):.4f} [{ratio[0]:.4f}, {ratio[-1]:.4f}] "
+                  f"| {up} / {down} / {len(sel) - up - down} | {statistics.median(tr):.2f} [{tr[0]:.2f}, {tr[-1]:.2f}] "
+                  f"| {statistics.median(float(a['time_s']) for a, _ in sel):.1f} / "
+                  f"{statistics.median(float(b['time_s']) for _, b in sel):.1f} | {cap[0]} / {cap[1]} "
+                  f"| {'yes' if feas else 'no'} |")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
@@ -139,7 +178,11 @@ def main(argv=None):
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--pair", nargs=2, metavar=("BEFORE", "AFTER"))
     args = ap.parse_args(argv)
+    if args.pair:
+        pair(*args.pair)
+        return
     out = args.out or RESULTS / ("bench_polish_channels_quick.csv" if args.quick else "bench_polish_channels.csv")
     if not args.report_only:
         variants = [v for v in args.variants.split(",") if v]
