@@ -170,6 +170,10 @@ def test_toml_round_trip_and_channel_table(tmp_path):
     t = uavcvx.Scenario.from_toml(tmp_path / "t.toml")
     assert t.channel.gain(200.0, 9e4) == pytest.approx(get_channel("urban", beta0=1e-6).gain(200.0, 9e4))
     assert set(ENVIRONMENTS) <= set(CHANNELS)
+    floored = uavcvx.Scenario.random(3, 2, 10.0, rng=1, channel={"name": "high-rise", "elevation_floor": 0.5})
+    floored.to_toml(tmp_path / "f.toml")
+    again = uavcvx.Scenario.from_toml(tmp_path / "f.toml")
+    assert again == floored and again.channel.elevation_floor == 0.5 and again != floored.replace(channel="high-rise")
 
 
 # ---------------------------------------------------------------------- check and results
