@@ -106,6 +106,35 @@ def test_nonconvex_blocks_build_on_the_smoothed_gain_and_report_the_scenario_own
     smooth = sc.objective("min").value(uavcvx.user_rates(blk.nlp_scenario, value, p, a))
     assert res.objective == pytest.approx(own, rel=1e-12)
     assert smooth < own  # the two gains differ at the returned point, and the scenario's is reported
+    start_own = sc.objective("min").value(uavcvx.user_rates(sc, q, p, a))
+    start_smooth = sc.objective("min").value(uavcvx.user_rates(blk.nlp_scenario, q, p, a))
+    assert res.extras["model_gap"] == pytest.approx(abs(start_own - start_smooth) + abs(own - smooth), rel=1e-9)
+    assert NonconvexTrajectoryBlock(free, "min").model_gap(q, p, a, value, p, a) == 0.0
+
+
+def test_nonconvex_on_a_smoothed_gain_stops_at_its_models_resolution():
+    """An optimal step of the smoothed NLP that lowers the exact objective by less than the
+    block's model gap is the smoothing's resolution: the block has converged, and no other NLP
+    solver is tried (before, each such step went on to trust-constr, for nothing)."""
+    from uavcvx.bcd import STALL
+
+    sc = uavcvx.Scenario.random(4, 2, 8.0, side=300.0, rng=1, channel="high-rise")
+    sol = uavcvx.solve(sc, "nonconvex", "min")
+    assert uavcvx.check(sc, sol).ok
+    bcd = [h for h in sol.history if h["phase"] == "bcd"]
+    objs = [h["objective"] for h in bcd]
+    assert all(b >= a - 1e-12 for a, b in zip(objs, objs[1:]))
+    within_gap = 0
+    for before, h in zip(objs, bcd[1:]):
+        for kind in ("trajectory", "power"):
+            attempts = (h["blocks"].get(kind) or {}).get("attempts", [])
+            assert all(a["backend"] == "ipopt" for a in attempts)
+            for a in attempts:
+                if a.get("rejected") == "no gain (block converged)":
+                    assert len(attempts) == 1 and a["status"] == "optimal"
+                    assert before - a["objective"] <= a["extras"]["model_gap"] + STALL * before
+                    within_gap += before - a["objective"] > 2 * STALL * before
+    assert within_gap >= 1  # the gap, not solver noise, decided at least once
 
 
 @pytest.mark.parametrize("name", ["free-space", "urban", "high-rise"])

@@ -302,10 +302,13 @@ class BCDDriver:
                 record.update(accepted=True, surrogate=res.objective, radius=rad,
                               accepted_backend=res.backend, fallback_used=blk is not block)
                 return record, True
-            if rep.ok and res.status is Status.OPTIMAL and np.isfinite(new) and \
-                    cur - new <= STALL * max(abs(cur), 1e-12):
+            # a non-convex block on a smoothed gain (Channel.smoothed) cannot resolve a change
+            # smaller than its model's gap (NonconvexBlock.model_gap)
+            noise = max(STALL * max(abs(cur), 1e-12), float(res.extras.get("model_gap", 0.0)))
+            if rep.ok and res.status is Status.OPTIMAL and np.isfinite(new) and cur - new <= noise:
                 # the block is at its optimum for this point: the solve moved it only by solver
-                # noise, so smaller regions or another backend cannot gain either
+                # noise (or within its smoothed model's gap), so smaller regions or another
+                # backend cannot gain either
                 entry["rejected"] = "no gain (block converged)"
                 record.update(accepted=False, surrogate=float("nan"), converged=True)
                 return record, False

@@ -533,10 +533,27 @@ class _NonconvexBlock:
             att.status = Status.INACCURATE
         obj = self.objective.value(channel.user_rates(self.scenario, q, p, a))
         extras = {k: v for k, v in info.items() if np.isscalar(v) and k != "status"}
+        if self.nlp_scenario is not self.scenario:
+            extras["model_gap"] = self.model_gap(trajectory, power, schedule, q, p, a, obj)
         value = {("q",): q, ("p",): p, ("q", "p"): (q, p)}.get(self.variables, (q, p, a))
         return value, BlockResult(self.block, backend, att.status, True, objective=obj,
                                   build_time=build, solve_time=att.solve_time,
                                   iterations=att.iterations, extras=extras)
+
+
+    def model_gap(self, q0, p0, a0, q, p, a, objective=None):
+        """How far the NLP's smoothed objective can misjudge the step from ``(q0, p0, a0)`` to
+        ``(q, p, a)``: ``|f(x0) - f_s(x0)| + |f(x) - f_s(x)|``, with ``f`` the objective under the
+        scenario's gain and ``f_s`` under the smoothed one (:attr:`nlp_scenario`). A step that
+        is optimal for ``f_s`` changes ``f`` by at least minus this much; a decrease within it is
+        the smoothing's resolution, not a failed solve (:meth:`uavcvx.bcd.BCDDriver._try_block`
+        counts such a step as converged). Zero when the NLP uses the scenario's own gain."""
+        if self.nlp_scenario is self.scenario:
+            return 0.0
+        value = lambda sc, qq, pp, aa: self.objective.value(channel.user_rates(sc, qq, pp, aa))  # noqa: E731
+        f = value(self.scenario, q, p, a) if objective is None else objective
+        return float(abs(value(self.scenario, q0, p0, a0) - value(self.nlp_scenario, q0, p0, a0))
+                     + abs(f - value(self.nlp_scenario, q, p, a)))
 
 
 class NonconvexTrajectoryBlock(_NonconvexBlock):
