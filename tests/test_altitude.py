@@ -9,7 +9,8 @@ import pytest
 import uavcvx
 from uavcvx.blocks.trajectory import trajectory_lower_bound
 from uavcvx.channel import with_altitude
-from uavcvx.channels import CHANNELS, ELEVATION_FLOOR, NLP_ELEVATION_FLOOR, FreeSpace, get_channel
+from uavcvx.channels import (CHANNELS, ELEVATION_FLOOR, NLP_ELEVATION_FLOOR, SMOOTH_MIN_SLOPE, FreeSpace,
+                             get_channel)
 from uavcvx.derivatives import Internal, RateModel, blocks_to_sparse_q
 
 ENVIRONMENTS = ("suburban", "urban", "dense-urban", "high-rise")
@@ -52,8 +53,20 @@ def test_los_gain_matches_the_published_model(name, rtol):
 
 
 @pytest.mark.parametrize("name", ENVIRONMENTS)
-def test_smoothed_channel_is_the_same_environment_on_the_nlp_floor(name):
+def test_only_a_sharp_peak_above_the_user_is_smoothed(name):
     ch = get_channel(name, beta0=1e-6)
+    eps = 1e-4  # the slope by finite differences in theta, away from the floor (h >> r)
+    p = lambda theta: 1.0 / (1.0 + ch.a * np.exp(-ch.b * (theta - ch.a)))  # noqa: E731
+    assert ch.peak_slope() == pytest.approx((p(90.0 + eps) - p(90.0 - eps)) / (2 * eps), rel=1e-6, abs=1e-14)
+    assert (ch.smoothed() is not ch) == (name == "high-rise")
+    other_floor = get_channel(name, beta0=1e-6, elevation_floor=0.2)
+    assert (other_floor.smoothed().elevation_floor == 0.2) == (name != "high-rise")
+    custom = get_channel("probabilistic-los", a=ch.a, b=ch.b, eta_los_db=1.0, eta_nlos_db=20.0, beta0=1e-6)
+    assert (custom.smoothed() is not custom) == (ch.peak_slope() >= SMOOTH_MIN_SLOPE)
+
+
+def test_smoothed_channel_is_the_same_environment_on_the_nlp_floor():
+    ch = get_channel("high-rise", beta0=1e-6)
     sm = ch.smoothed()
     assert sm.elevation_floor == NLP_ELEVATION_FLOOR > ch.elevation_floor == ELEVATION_FLOOR
     assert (sm.a, sm.b, sm.eta_los_db, sm.eta_nlos_db, sm.beta0) == (ch.a, ch.b, ch.eta_los_db, ch.eta_nlos_db, ch.beta0)

@@ -22,7 +22,8 @@ from .errors import ScenarioError
 from .registry import Registry
 
 __all__ = ["Channel", "FreeSpace", "ProbabilisticLoS", "Suburban", "Urban", "DenseUrban", "HighRise",
-           "CHANNELS", "register", "get_channel", "GainDerivatives", "ELEVATION_FLOOR", "NLP_ELEVATION_FLOOR"]
+           "CHANNELS", "register", "get_channel", "GainDerivatives", "ELEVATION_FLOOR", "NLP_ELEVATION_FLOOR",
+           "SMOOTH_MIN_SLOPE"]
 
 #: name -> Channel subclass.
 CHANNELS = Registry("channel")
@@ -149,6 +150,13 @@ ELEVATION_FLOOR = 0.1
 #: with the scenario's own gain (solvers/README.md, "The non-convex polish under each channel").
 NLP_ELEVATION_FLOOR = 1.0
 
+#: The LoS probability's slope right above a user, ``dP/dtheta`` at 90 degrees [1/deg], from
+#: which an environment's NLPs take the wider floor. The peak's sharpness is proportional to
+#: it: 3e-16, 4e-6, 2.5e-4 and 1.0e-2 in the suburban, urban, dense-urban and high-rise
+#: environments. Only the high-rise one made IPOPT run to its caps (none of 108 solves in each
+#: of the other three did, where the wider floor only moved the non-convex answers both ways).
+SMOOTH_MIN_SLOPE = 1e-3
+
 
 def _finite_param(name, value, positive=False):
     try:
@@ -213,9 +221,16 @@ class ProbabilisticLoS(Channel):
         p["beta0"] = beta0
         return type(self)(**p)
 
+    def peak_slope(self):
+        """``dP/dtheta`` [1/deg] right above a user (theta = 90 degrees)."""
+        p = 1.0 / (1.0 + self.a * np.exp(-self.b * (90.0 - self.a)))
+        return float(self.b * p * (1.0 - p))
+
     def smoothed(self):
-        """The same environment on an elevation floor of at least :data:`NLP_ELEVATION_FLOOR`."""
-        if self.elevation_floor >= NLP_ELEVATION_FLOOR:
+        """The same environment on an elevation floor of at least :data:`NLP_ELEVATION_FLOOR`
+        where its peak right above a user is sharp (:meth:`peak_slope` at least
+        :data:`SMOOTH_MIN_SLOPE`); otherwise this channel itself."""
+        if self.elevation_floor >= NLP_ELEVATION_FLOOR or self.peak_slope() < SMOOTH_MIN_SLOPE:
             return self
         p = self.to_dict()
         p.pop("name")
