@@ -153,8 +153,9 @@ NLP_ELEVATION_FLOOR = 1.0
 #: The LoS probability's slope right above a user, ``dP/dtheta`` at 90 degrees [1/deg], from
 #: which an environment's NLPs take the wider floor. The peak's sharpness is proportional to
 #: it: 3e-16, 4e-6, 2.5e-4 and 1.0e-2 in the suburban, urban, dense-urban and high-rise
-#: environments. Only the high-rise one made IPOPT run to its caps (none of 108 solves in each
-#: of the other three did, where the wider floor only moved the non-convex answers both ways).
+#: environments. Only the high-rise one made IPOPT run to its caps (207 capped calls in 36
+#: solves, against 3 in the 108 of the other three, where the wider floor only moved the
+#: non-convex answers both ways).
 SMOOTH_MIN_SLOPE = 1e-3
 
 
