@@ -10,7 +10,8 @@ form ``beta / (h^2 + u)``, which a channel declares through :attr:`Channel.inver
 
 To add a channel: subclass :class:`Channel`, implement :meth:`Channel.derivatives` (and
 :meth:`Channel.gain` if it can be computed more cheaply), set ``name``, and decorate it with
-:func:`register`.
+:func:`register`. A channel with a feature too sharp for Newton steps may also return a smoother
+neighbour from :meth:`Channel.smoothed`, on which the non-convex blocks then build their NLPs.
 """
 from __future__ import annotations
 
