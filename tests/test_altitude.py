@@ -148,6 +148,8 @@ def test_nonconvex_on_a_smoothed_gain_stops_at_its_models_resolution():
                     assert before - a["objective"] <= a["extras"]["model_gap"] + STALL * before
                     within_gap += before - a["objective"] > 2 * STALL * before
     assert within_gap >= 1  # the gap, not solver noise, decided at least once
+    assert sol.options["nlp_channel"] == sc.channel.smoothed().to_dict()
+    assert "nlp_channel" not in uavcvx.solve(sc, "sca", "min", init="kmeans", max_iter=2).options
 
 
 @pytest.mark.parametrize("name", ["free-space", "urban", "high-rise"])

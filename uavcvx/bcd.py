@@ -1249,6 +1249,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
     full = method in ("nonconvex", "hybrid") and _full_polish_applies(scenario, full_polish, nlp_solver)
     options["full_polish"] = full
     options["bcd_tol"] = bcd_tol
+    smooth = scenario.channel.smoothed()
+    if method in ("nonconvex", "hybrid") and smooth is not scenario.channel:
+        # the channel the NLPs were built on (every reported value is the scenario's own)
+        options["nlp_channel"] = smooth.to_dict()
     driver.tol = tol  # the polish's own rule
     left = driver.remaining()  # with a time limit the polish's model build cannot be cut short
     room = left is None or left >= FULL_POLISH_ROOM * time_limit
