@@ -216,11 +216,13 @@ class ProbabilisticLoS(Channel):
 
     def with_beta0(self, beta0):
         """The same environment with ``beta0`` set (when it was not given)."""
-        if self.beta0 is not None:
-            return self
+        return self if self.beta0 is not None else self._with(beta0=beta0)
+
+    def _with(self, **changes):
+        """The same environment with the parameters in ``changes`` replaced."""
         p = self.to_dict()
         p.pop("name")
-        p["beta0"] = beta0
+        p.update(changes)
         return type(self)(**p)
 
     def peak_slope(self):
@@ -234,10 +236,7 @@ class ProbabilisticLoS(Channel):
         :data:`SMOOTH_MIN_SLOPE`); otherwise this channel itself."""
         if self.elevation_floor >= NLP_ELEVATION_FLOOR or self.peak_slope() < SMOOTH_MIN_SLOPE:
             return self
-        p = self.to_dict()
-        p.pop("name")
-        p["elevation_floor"] = NLP_ELEVATION_FLOOR
-        return type(self)(**p)
+        return self._with(elevation_floor=NLP_ELEVATION_FLOOR)
 
     def los_probability(self, h, u):
         """``P_LoS`` at altitude ``h`` [m] and squared horizontal distance ``u`` [m^2]."""

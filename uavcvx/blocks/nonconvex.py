@@ -540,7 +540,6 @@ class _NonconvexBlock:
                                   build_time=build, solve_time=att.solve_time,
                                   iterations=att.iterations, extras=extras)
 
-
     def model_gap(self, q0, p0, a0, q, p, a, objective=None):
         """How far the NLP's smoothed objective can misjudge the step from ``(q0, p0, a0)`` to
         ``(q, p, a)``: ``|f(x0) - f_s(x0)| + |f(x) - f_s(x)|``, with ``f`` the objective under the
