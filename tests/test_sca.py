@@ -295,6 +295,80 @@ def test_clarabel_status_table_is_complete_and_stalled_iterates_checked():
     assert sp.issparse(prog.assemble()[0])
 
 
+class _CapturedProgram:
+    """A cone program saved as Clarabel's ``(A, b, cones)`` (``tests/data/*.npz``), with the
+    interface :func:`uavcvx.blocks.cone.solve_clarabel` reads (``assemble``, ``c``, ``x.n``)."""
+
+    def __init__(self, path):
+        import json
+        import types
+
+        import scipy.sparse as sp
+
+        z = np.load(path)
+        self.a = sp.csc_matrix((z["data"], z["indices"], z["indptr"]), shape=tuple(z["shape"]))
+        self.b, self.c = z["b"], z["c"]
+        self.kinds = json.loads(str(z["kinds"]))  # (kind, dim, count) per block, rows in order
+        self.x = types.SimpleNamespace(n=self.a.shape[1])
+
+    def assemble(self):
+        import clarabel
+
+        make = {"zero": lambda d, c: [clarabel.ZeroConeT(c)], "nonneg": lambda d, c: [clarabel.NonnegativeConeT(c)],
+                "exp": lambda d, c: [clarabel.ExponentialConeT() for _ in range(c)]}
+        return self.a, self.b, [cone for kind, d, c in self.kinds for cone in make[kind](d, c)]
+
+    def violation(self, x):
+        """Largest violation of ``b - A x`` in its cones (nonnegative orthant, exponential cones)."""
+        s, worst, row = self.b - self.a @ x, 0.0, 0
+        for kind, dim, count in self.kinds:
+            blk = s[row:row + dim * count].reshape(count, dim)
+            row += dim * count
+            if kind == "nonneg":
+                worst = max(worst, float(-blk.min()))
+            elif kind == "exp":  # (a, b, c): b exp(a / b) <= c, b > 0
+                worst = max(worst, float(-blk[:, 1].min()),
+                            float(np.max(blk[:, 1] * np.exp(blk[:, 0] / np.maximum(blk[:, 1], 1e-300)) - blk[:, 2])))
+        return worst
+
+
+def test_a_stalled_program_is_solved_again_without_equilibration():
+    """A badly scaled SCA power program (pf objective, five users in a 50 m square, suburban LoS,
+    a variable altitude; coefficients from 1e-9 to 3e3), captured where Clarabel stalls
+    ("InsufficientProgress") with its equilibration on: the retry without it returns a feasible
+    point, recorded in ``info``; a program that solves is not repeated."""
+    from pathlib import Path
+
+    import clarabel
+    import scipy.sparse as sp
+
+    from uavcvx.blocks.cone import ConeProgram, Variables, clarabel_settings, solve_clarabel
+
+    prog = _CapturedProgram(Path(__file__).parent / "data" / "stalled_power_program.npz")
+    a, b, cones = prog.assemble()
+    once = clarabel.DefaultSolver(sp.csc_matrix((prog.x.n, prog.x.n)), prog.c, a, b, cones,
+                                  clarabel_settings()).solve()
+    assert str(once.status) == "InsufficientProgress" and once.r_prim > 1e-3  # the failure it was captured on
+    info = {}
+    x, status, iters, raw = solve_clarabel(prog, info=info)
+    assert x is not None and status.usable and raw == "Solved"
+    assert info == {"unequilibrated_after": "InsufficientProgress"} and iters > once.iterations
+    assert prog.violation(x) < 1e-6
+    # the optimum itself: an unequilibrated solve to it
+    settings = clarabel_settings()
+    settings.equilibrate_enable = False
+    ref = clarabel.DefaultSolver(sp.csc_matrix((prog.x.n, prog.x.n)), prog.c, a, b, cones, settings).solve()
+    assert float(prog.c @ x) == pytest.approx(ref.obj_val, rel=1e-6)
+    # a program that solves at once: one solve, nothing recorded
+    v = Variables()
+    v.add("x", 2)
+    ok = ConeProgram(v)
+    ok.cones("soc", [(v.zeros(1), 1.0), (v.eye("x", [0]), 0.0), (v.eye("x", [1]), 0.0)])
+    ok.c[:] = -1.0
+    info = {}
+    assert solve_clarabel(ok, info=info)[3] == "Solved" and info == {}
+
+
 def test_cone_rows_placed_at_their_columns():
     """``Variables.eye`` and ``put`` give the rows a dense construction gives: ``eye`` one entry
     per row (a zero scale still stored), ``put`` of a sparse block its canonical form (duplicates

@@ -27,7 +27,7 @@ from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
 __all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "NOT_REPEATED",
-           "clarabel_settings", "solve_clarabel"]
+           "RETRY_UNEQUILIBRATED", "clarabel_settings", "solve_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -41,6 +41,9 @@ _setup = {"rate": SETUP_SECONDS_PER_NNZ}  # the setup rate used for predictions 
 #: Clarabel's ends after which a ``quick_first`` solve (:func:`solve_clarabel`) is not repeated
 #: with the refinement: solved, out of time, or stopped by the user's interrupt.
 NOT_REPEATED = ("Solved", "MaxTime", "CallbackTerminated")
+#: Clarabel's ends after which a program without a usable point is solved once more with its
+#: equilibration off.
+RETRY_UNEQUILIBRATED = ("InsufficientProgress", "NumericalError")
 
 
 class Variables:
@@ -145,7 +148,7 @@ def clarabel_settings(options=None):
     return settings
 
 
-def solve_clarabel(program, options=None, quick_first=False):
+def solve_clarabel(program, options=None, quick_first=False, info=None):
     """Solve a :class:`ConeProgram` with Clarabel under the "clarabel" profile.
 
     Returns
@@ -167,6 +170,13 @@ def solve_clarabel(program, options=None, quick_first=False):
     solves (unless the settings have it off already). Unless that ends in :data:`NOT_REPEATED`
     or with a primal residual within ``tol_feas``, solve again with the refinement, within what
     is left of the time limit, ``iterations`` counting both solves.
+
+    A solve that ends in :data:`RETRY_UNEQUILIBRATED` without a usable point is repeated once
+    with Clarabel's equilibration off (within what is left of the time limit; ``iterations``
+    counts both): on badly scaled programs (the power programs of users crowded under a UAV,
+    coefficients over twelve orders of magnitude) the scaled problem stalls where the unscaled
+    one solves. ``info``, a dict, then receives the first solve's raw status under
+    ``"unequilibrated_after"``. Programs that solve today are untouched.
     """
     started = time.perf_counter()
     a, b, cones = program.assemble()
@@ -185,16 +195,30 @@ def solve_clarabel(program, options=None, quick_first=False):
         first = int(sol.iterations)
         settings.iterative_refinement_enable = True
         sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+    raw, status, x = _judged(sol)
+    if not status.usable and raw in RETRY_UNEQUILIBRATED and settings.equilibrate_enable:
+        first += int(sol.iterations)
+        if info is not None:
+            info["unequilibrated_after"] = raw
+        settings.equilibrate_enable = False
+        sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+        raw, status, x = _judged(sol)
+    iters = int(sol.iterations) + first
+    if not status.usable:
+        return None, status, iters, raw
+    return x, status, iters, raw
+
+
+def _judged(sol):
+    """Clarabel's raw status, its :class:`Status` and ``x`` (a stalled end is "inaccurate" when
+    its iterate is nearly feasible, else "error")."""
     raw = str(sol.status)
     status = map_status(CLARABEL_STATUS, raw)
     x = np.asarray(sol.x, dtype=float)
     if status is Status.STALLED:
         usable = np.isfinite(sol.r_prim) and sol.r_prim <= ACCEPT_RESIDUAL and np.all(np.isfinite(x))
         status = Status.INACCURATE if usable else Status.ERROR
-    iters = int(sol.iterations) + first
-    if not status.usable:
-        return None, status, iters, raw
-    return x, status, iters, raw
+    return raw, status, x
 
 
 def _setup_and_solve(program, a, b, cones, settings, started, limit):

@@ -161,7 +161,7 @@ class SCAPowerBlock:
             def run():
                 prog = power_program(self.objective, gsel, wsig, cp_mat, ck, lo, hi)
                 tb = time.perf_counter()
-                xs, status, iters, raw = solve_clarabel(prog, less_time_spent(options, t0))
+                xs, status, iters, raw = solve_clarabel(prog, less_time_spent(options, t0), info=info)
                 info.update(raw_status=raw, solve=time.perf_counter() - tb)
                 return (None if xs is None else prog.x.get("p", xs)), status, iters
 
@@ -169,6 +169,8 @@ class SCAPowerBlock:
             build = time.perf_counter() - t0 - info.get("solve", att.wall_time)
             extras = {"raw_status": info.get("raw_status", att.raw_status), "error": att.error,
                       "wall_time": att.wall_time, "direct": True}
+            if "unequilibrated_after" in info:
+                extras["unequilibrated_after"] = info["unequilibrated_after"]
             if xp is not None:
                 return self._step(xp, trajectory, power, a, "clarabel", att, build,
                                   info.get("solve", att.solve_time), extras)

@@ -227,9 +227,10 @@ def solve_program(prog, options=None, info=None):
     """Solve a :func:`build` result with Clarabel: ``(concatenated qx, qy [, h] [, rho] or None,
     status, iterations)``.
 
-    ``info``, a dict, receives Clarabel's raw status under ``"raw_status"``.
+    ``info``, a dict, receives Clarabel's raw status under ``"raw_status"`` (and
+    ``"unequilibrated_after"`` as :func:`~uavcvx.blocks.cone.solve_clarabel` sets it).
     """
-    xs, status, iters, raw = solve_clarabel(prog, options, quick_first=QUICK_FIRST)
+    xs, status, iters, raw = solve_clarabel(prog, options, quick_first=QUICK_FIRST, info=info)
     if info is not None:
         info["raw_status"] = raw
     if xs is None:
@@ -262,4 +263,6 @@ class DirectAssembler:
         xq, att = call_backend("clarabel", run)
         extras = {"raw_status": assembly.get("raw_status", att.raw_status), "error": att.error,
                   "wall_time": att.wall_time, "direct": True}
+        if "unequilibrated_after" in assembly:
+            extras["unequilibrated_after"] = assembly["unequilibrated_after"]
         return xq, att, extras, assembly.get("t", 0.0)
