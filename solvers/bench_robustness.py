@@ -3,6 +3,11 @@
     python -m solvers.bench_robustness [--cases 300] [--seed 1] [--time-limit 60]
                                        [--out solvers/results/bench_robustness.csv]
     python -m solvers.bench_robustness --report-only [--out CSV]
+    python -m solvers.bench_robustness --pair BEFORE.csv AFTER.csv
+
+``--pair`` compares two runs of the same cases (two checkouts, for example run side by side
+from two worktrees) case by case: outcomes, objectives (higher / lower / tied within
+:data:`TIE`) and times, and lists every case whose outcome or objective differs.
 
 Every call must either return a solution that passes :func:`uavcvx.check`, or refuse with a
 :class:`uavcvx.UavcvxError` (a ``ScenarioError`` or ``OptionsError`` naming what is wrong).
@@ -28,6 +33,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import statistics
 import time
 import traceback
 from collections import Counter
@@ -43,6 +49,8 @@ FIELDS = ["seed", "case", "K", "M", "T", "side", "scenario_options", "method", "
           "status", "objective_value", "time_s", "message"]
 #: A solve this many times over its time limit (plus a second) counts as a failure.
 OVER_LIMIT = 1.2
+#: Relative objective difference within which two runs of a case count as tied (``--pair``).
+TIE = 5e-4
 ENVIRONMENTS = ("suburban", "urban", "dense-urban", "high-rise")
 STARTS = ("circle", "kmeans", "kmeans_noga", "kmeans_circles", "hover_tour", "hover", "static", "portfolio")
 
@@ -139,6 +147,39 @@ def report(out):
                                     f"{r['time_s']} s" for r in slow))
 
 
+def _read(path):
+    with Path(path).open() as fh:
+        return {(r["seed"], r["case"]): r for r in csv.DictReader(fh)}
+
+
+def pair(before, after):
+    old, new = _read(before), _read(after)
+    both = [k for k in new if k in old]
+    print(f"{len(both)} cases in both ({before} -> {after})")
+    same = sum(old[k]["outcome"] == new[k]["outcome"] for k in both)
+    print(f"  outcome equal on {same}; before: " + ", ".join(
+        f"{n} {o}" for o, n in Counter(old[k]["outcome"] for k in both).most_common())
+          + "; after: " + ", ".join(f"{n} {o}" for o, n in Counter(new[k]["outcome"] for k in both).most_common()))
+    solved = [k for k in both if old[k]["outcome"] == new[k]["outcome"] == "solved"]
+    ratio = {k: float(new[k]["objective_value"]) / float(old[k]["objective_value"]) for k in solved
+             if float(old[k]["objective_value"]) > 0}
+    up = [k for k, x in ratio.items() if x > 1 + TIE]
+    down = [k for k, x in ratio.items() if x < 1 - TIE]
+    print(f"  both solved {len(solved)} (objective > 0 on {len(ratio)}): higher {len(up)}, lower {len(down)}, "
+          f"tied {len(ratio) - len(up) - len(down)}")
+    t_old = sum(float(old[k]["time_s"]) for k in both)
+    t_new = sum(float(new[k]["time_s"]) for k in both)
+    tr = sorted(float(new[k]["time_s"]) / max(float(old[k]["time_s"]), 1e-3) for k in both)
+    print(f"  total time {t_old:.1f} s -> {t_new:.1f} s; per case median ratio {statistics.median(tr):.2f} "
+          f"[{tr[0]:.2f}, {tr[-1]:.2f}]")
+    for k in both:
+        o, n = old[k], new[k]
+        if o["outcome"] != n["outcome"] or k in up or k in down or abs(float(n["time_s"]) - float(o["time_s"])) > 5.0:
+            print(f"  case {k[1]}: {o['method']} {o['objective']} {o['scenario_options']} {o['options']}: "
+                  f"{o['outcome']} {o['objective_value'][:10]} in {o['time_s']} s -> "
+                  f"{n['outcome']} {n['objective_value'][:10]} in {n['time_s']} s")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cases", type=int, default=300)
@@ -146,7 +187,11 @@ def main(argv=None):
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_robustness.csv")
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--pair", nargs=2, metavar=("BEFORE", "AFTER"))
     args = ap.parse_args(argv)
+    if args.pair:
+        pair(*args.pair)
+        return
     if not args.report_only:
         done = done_keys(args.out, lambda r: (r["seed"], r["case"]))
         for i in range(args.cases):
