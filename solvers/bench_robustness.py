@@ -4,6 +4,10 @@
                                        [--out solvers/results/bench_robustness.csv]
     python -m solvers.bench_robustness --report-only [--out CSV]
     python -m solvers.bench_robustness --pair BEFORE.csv AFTER.csv
+    python -m solvers.bench_robustness --only 83,94 [--seed 1]
+
+``--only`` runs the listed cases again without writing the CSV, and prints each case's row
+and, per block, the backends and raw statuses of every attempt in the returned run's history.
 
 ``--pair`` compares two runs of the same cases (two checkouts, for example run side by side
 from two worktrees) case by case: outcomes, objectives (higher / lower / tied within
@@ -95,7 +99,7 @@ def draw(rng):
     return sc_kw, k, m, period, side, method, objective, opts
 
 
-def run_case(seed, i, time_limit):
+def run_case(seed, i, time_limit, attempts=None):
     rng = np.random.default_rng(seed * 100000 + i)
     sc_kw, k, m, period, side, method, objective, opts = draw(rng)
     row = {"seed": seed, "case": i, "K": k, "M": m, "T": period, "side": side,
@@ -106,6 +110,8 @@ def run_case(seed, i, time_limit):
         sc = uavcvx.Scenario.random(k, m, period, side=side, rng=int(rng.integers(1_000_000)), **sc_kw)
         sol = uavcvx.solve(sc, method, objective, time_limit=time_limit, **opts)
         elapsed = time.perf_counter() - t0
+        if attempts is not None:
+            attempts.update(_attempts(sol))
         rep = uavcvx.check(sc, sol)
         row.update(status=str(sol.status), objective_value=sol.objective)
         if not rep.ok:
@@ -121,6 +127,17 @@ def run_case(seed, i, time_limit):
                    + traceback.format_exc(limit=3).replace("\n", " / ")[-600:])
     row["time_s"] = round(time.perf_counter() - t0, 3)
     return row
+
+
+def _attempts(sol):
+    """(block, backend, raw status) of every block attempt in ``sol.history``, counted."""
+    out = Counter()
+    for rec in sol.history:
+        for name, blk in (rec.get("blocks") or {}).items():
+            if isinstance(blk, dict):
+                for att in blk.get("attempts", [blk]):
+                    out[(name, att.get("backend"), (att.get("extras") or {}).get("raw_status", att.get("status")))] += 1
+    return out
 
 
 def report(out):
@@ -188,9 +205,18 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=RESULTS / "bench_robustness.csv")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--pair", nargs=2, metavar=("BEFORE", "AFTER"))
+    ap.add_argument("--only", help="comma-separated case numbers to run again, printed, not written")
     args = ap.parse_args(argv)
     if args.pair:
         pair(*args.pair)
+        return
+    if args.only:
+        for i in (int(c) for c in args.only.split(",")):
+            attempts = Counter()
+            row = run_case(args.seed, i, args.time_limit, attempts)
+            print(json.dumps(row))
+            for key, n in sorted(attempts.items(), key=str):
+                print(f"  {key}: {n}")
         return
     if not args.report_only:
         done = done_keys(args.out, lambda r: (r["seed"], r["case"]))
