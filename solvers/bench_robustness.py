@@ -5,6 +5,11 @@
     python -m solvers.bench_robustness --report-only [--out CSV]
     python -m solvers.bench_robustness --pair BEFORE.csv AFTER.csv
     python -m solvers.bench_robustness --only 83,94 [--seed 1]
+    python -m solvers.bench_robustness --large [--cases 40] [--time-limit 20]
+
+``--large`` draws larger networks instead (:func:`draw_large`; its own CSV,
+``results/bench_robustness_large.csv`` by default), where the time limit, not ``max_iter``,
+usually ends a solve: the check is that it is kept and the best point so far is feasible.
 
 ``--only`` runs the listed cases again without writing the CSV, and prints each case's row
 and, per block, the backends and raw statuses of every attempt in the returned run's history.
@@ -99,9 +104,26 @@ def draw(rng):
     return sc_kw, k, m, period, side, method, objective, opts
 
 
-def run_case(seed, i, time_limit, attempts=None):
+def draw_large(rng):
+    """As :func:`draw`, for larger networks (``--large``): K = 8-40 users, M = 3-8 UAVs, T in
+    {30, 60, 120, 200} s, users in a square of 500 m-4 km, ``max_iter`` in {3, 8}; the same
+    environments, altitudes, weights and options otherwise (no explicit slot count)."""
+    sc_kw, _, _, _, _, method, objective, opts = draw(rng)
+    sc_kw.pop("n_slots", None)
+    if "weights" in sc_kw:
+        sc_kw["weights"] = None  # drawn below, one per user
+    k, m = int(rng.integers(8, 41)), int(rng.integers(3, 9))
+    period = float(rng.choice([30.0, 60.0, 120.0, 200.0]))
+    side = float(rng.choice([500.0, 1000.0, 2000.0, 4000.0]))
+    if "weights" in sc_kw:
+        sc_kw["weights"] = [round(float(w), 3) for w in rng.uniform(0.5, 2.0, k)]
+    opts["max_iter"] = int(rng.choice([3, 8]))
+    return sc_kw, k, m, period, side, method, objective, opts
+
+
+def run_case(seed, i, time_limit, attempts=None, large=False):
     rng = np.random.default_rng(seed * 100000 + i)
-    sc_kw, k, m, period, side, method, objective, opts = draw(rng)
+    sc_kw, k, m, period, side, method, objective, opts = (draw_large if large else draw)(rng)
     row = {"seed": seed, "case": i, "K": k, "M": m, "T": period, "side": side,
            "scenario_options": json.dumps(sc_kw), "method": method, "objective": objective,
            "options": json.dumps(opts), "status": "", "objective_value": "", "message": ""}
@@ -202,7 +224,8 @@ def main(argv=None):
     ap.add_argument("--cases", type=int, default=300)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--time-limit", type=float, default=60.0)
-    ap.add_argument("--out", type=Path, default=RESULTS / "bench_robustness.csv")
+    ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--large", action="store_true", help="larger networks (draw_large), own CSV")
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--pair", nargs=2, metavar=("BEFORE", "AFTER"))
     ap.add_argument("--only", help="comma-separated case numbers to run again, printed, not written")
@@ -210,10 +233,11 @@ def main(argv=None):
     if args.pair:
         pair(*args.pair)
         return
+    args.out = args.out or RESULTS / ("bench_robustness_large.csv" if args.large else "bench_robustness.csv")
     if args.only:
         for i in (int(c) for c in args.only.split(",")):
             attempts = Counter()
-            row = run_case(args.seed, i, args.time_limit, attempts)
+            row = run_case(args.seed, i, args.time_limit, attempts, args.large)
             print(json.dumps(row))
             for key, n in sorted(attempts.items(), key=str):
                 print(f"  {key}: {n}")
@@ -223,7 +247,7 @@ def main(argv=None):
         for i in range(args.cases):
             if (str(args.seed), str(i)) in done:
                 continue
-            row = run_case(args.seed, i, args.time_limit)
+            row = run_case(args.seed, i, args.time_limit, large=args.large)
             append_row(args.out, FIELDS, row)
             print(f"case {i}: {row['method']} {row['outcome']} {row['time_s']:.1f} s {row['message'][:120]}",
                   flush=True)
