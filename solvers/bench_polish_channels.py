@@ -6,6 +6,8 @@ what it gains.
                                             [--out solvers/results/bench_polish_channels.csv]
     python -m solvers.bench_polish_channels --report-only [--out CSV]
     python -m solvers.bench_polish_channels --pair BEFORE.csv AFTER.csv
+    python -m solvers.bench_polish_channels --slopes 2.5e-4,5e-4,1e-3,2e-3,4e-3 [--layouts 4]
+                                            [--out solvers/results/bench_polish_slopes.csv]
 
 Cases: ``Scenario.random(6, M, T, side=S, rng=layout, channel=C)`` for two geometries (M = 3,
 T = 20 s, N = 40 in a 500 m square; M = 2, T = 60 s, N = 120 in a 1 km square), every channel
@@ -25,6 +27,14 @@ and a rerun skips the rows already there. ``--report-only`` prints the table per
 ``--pair`` compares two such CSVs (two checkouts' runs) case by case: per channel and variant,
 the ratio of the exact objectives and of the times, wins and losses at 0.05 %, and the capped
 IPOPT calls of each.
+
+``--slopes`` probes :data:`uavcvx.channels.SMOOTH_MIN_SLOPE`, the peak slope from which the
+NLPs take the smoothed gain: for each slope ``dP/dtheta`` at 90 degrees [1/deg], a custom
+probabilistic-LoS environment with the high-rise one's ``b`` and losses and the ``a`` that gives
+that slope, ``nonconvex`` (the most NLP-bound method) on the first geometry at the fixed altitude,
+once on the exact gain (the threshold set to infinity) and once on the smoothed one (set to 0).
+Its report: per slope, the capped IPOPT calls and times of both and the smoothed run's exact
+objective against the exact run's.
 """
 from __future__ import annotations
 
@@ -135,6 +145,73 @@ def report(out):
                   f"{statistics.median(it):.0f} | {pc} / {bc} | {'yes' if feas else 'no'} |")
 
 
+#: The custom environments of ``--slopes``: the high-rise ``b`` and losses; ``a`` from the slope.
+SLOPE_ENV = {"b": 0.08, "eta_los_db": 2.3, "eta_nlos_db": 34.0}
+SLOPE_FIELDS = ["slope", "a", "layout", "mode", "time_s", "objective", "capped", "ipopt_iterations", "feasible"]
+
+
+def slope_environment(slope):
+    """The ``channel`` dict of a probabilistic-LoS environment whose peak slope is ``slope`` [1/deg]."""
+    from scipy.optimize import brentq
+
+    from uavcvx.channels import ProbabilisticLoS
+
+    env = dict(SLOPE_ENV)
+    a = brentq(lambda a: ProbabilisticLoS(a, **env).peak_slope() - slope, 0.5, 80.0, xtol=1e-10)
+    return {"name": "probabilistic-los", "a": a, **env}
+
+
+def run_slopes(out, slopes, layouts):
+    from uavcvx import channels
+
+    m, period, side = GEOMETRIES["3x6x40"]
+    key = lambda r: (str(float(r["slope"])), str(r["layout"]), r["mode"])  # noqa: E731
+    done = done_keys(out, key)
+    saved = channels.SMOOTH_MIN_SLOPE
+    try:
+        for slope in slopes:
+            env = slope_environment(slope)
+            for layout in range(layouts):
+                sc = uavcvx.Scenario.random(6, m, period, side=side, rng=layout, channel=env)
+                for mode, threshold in (("exact", float("inf")), ("smoothed", 0.0)):
+                    row = {"slope": slope, "a": round(env["a"], 6), "layout": layout, "mode": mode}
+                    if key({k: str(v) for k, v in row.items()}) in done:
+                        continue
+                    channels.SMOOTH_MIN_SLOPE = threshold
+                    t0 = time.perf_counter()
+                    sol = uavcvx.solve(sc, "nonconvex", "min")
+                    fig = summarise(sol)
+                    row.update(time_s=round(time.perf_counter() - t0, 3), objective=sol.objective,
+                               capped=fig["bcd_capped"] + fig["polish_capped"],
+                               ipopt_iterations=fig["bcd_ipopt_iterations"] + fig["polish_ipopt_iterations"],
+                               feasible=uavcvx.check(sc, sol).ok)
+                    append_row(out, SLOPE_FIELDS, row)
+                    print(f"slope {slope:g} (a {env['a']:.3f}) layout {layout} {mode:<8} {row['time_s']:6.1f} s "
+                          f"{row['objective']:.6f}, {row['capped']} capped IPOPT calls", flush=True)
+    finally:
+        channels.SMOOTH_MIN_SLOPE = saved
+
+
+def report_slopes(out):
+    rows = _read(out)
+    print("| slope dP/dtheta [1/deg] | a | layouts | capped IPOPT calls, exact / smoothed | layouts with a cap "
+          "(exact) | median time exact / smoothed [s] | smoothed / exact objective, median [min, max] "
+          "| higher / lower / tied | all feasible |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for slope in dict.fromkeys(r["slope"] for r in rows):
+        by = {(r["layout"], r["mode"]): r for r in rows if r["slope"] == slope}
+        lays = [lay for lay, mode in by if mode == "exact" and (lay, "smoothed") in by]
+        ex, sm = [by[(lay, "exact")] for lay in lays], [by[(lay, "smoothed")] for lay in lays]
+        ratio = sorted(float(b["objective"]) / float(a["objective"]) for a, b in zip(ex, sm))
+        up, down = sum(x > 1 + TIE for x in ratio), sum(x < 1 - TIE for x in ratio)
+        feas = all(r["feasible"] == "True" for r in ex + sm)
+        print(f"| {float(slope):.1e} | {float(ex[0]['a']):.2f} | {len(lays)} | {sum(int(r['capped']) for r in ex)} / "
+              f"{sum(int(r['capped']) for r in sm)} | {sum(int(r['capped']) > 0 for r in ex)} | "
+              f"{statistics.median(float(r['time_s']) for r in ex):.1f} / "
+              f"{statistics.median(float(r['time_s']) for r in sm):.1f} | {statistics.median(ratio):.4f} "
+              f"[{ratio[0]:.4f}, {ratio[-1]:.4f}] | {up} / {down} / {len(lays) - up - down} | {'yes' if feas else 'no'} |")
+
+
 #: Relative objective difference counted as a tie by ``--pair``.
 TIE = 5e-4
 
@@ -179,9 +256,16 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--report-only", action="store_true")
     ap.add_argument("--pair", nargs=2, metavar=("BEFORE", "AFTER"))
+    ap.add_argument("--slopes", help="comma-separated peak slopes [1/deg]: the smoothing threshold's probe")
     args = ap.parse_args(argv)
     if args.pair:
         pair(*args.pair)
+        return
+    if args.slopes:
+        out = args.out or RESULTS / "bench_polish_slopes.csv"
+        if not args.report_only:
+            run_slopes(out, [float(x) for x in args.slopes.split(",")], args.layouts)
+        report_slopes(out)
         return
     out = args.out or RESULTS / ("bench_polish_channels_quick.csv" if args.quick else "bench_polish_channels.csv")
     if not args.report_only:
