@@ -157,7 +157,7 @@ def slope_environment(slope):
     from uavcvx.channels import ProbabilisticLoS
 
     env = dict(SLOPE_ENV)
-    a = brentq(lambda a: ProbabilisticLoS(a, **env).peak_slope() - slope, 0.5, 80.0, xtol=1e-10)
+    a = brentq(lambda a: ProbabilisticLoS(a, **env).peak_slope() - slope, 0.5, 35.0, xtol=1e-10)  # rising on it
     return {"name": "probabilistic-los", "a": a, **env}
 
 
