@@ -4,6 +4,7 @@ import pytest
 import uavcvx
 from uavcvx.blocks import clean_schedule
 from uavcvx.blocks.nonconvex import NonconvexProblem
+from uavcvx.channel import evaluate
 from uavcvx.init import initial_trajectory
 
 from .conftest import small
@@ -99,3 +100,74 @@ def test_nonconvex_steps_come_from_trust_constr(objective):
         own = [h for h in sol.history[1:] if h["blocks"][block].get("accepted")
                and h["blocks"][block]["accepted_backend"] == "trust-constr"]
         assert own, block
+
+
+def _augmented(rng, n=40, m=12, dense_rows=2):
+    """``[[I, A^T], [A, 0]]`` for a random sparse ``A`` (m x n) with a few dense rows, as
+    trust-constr's projections build it."""
+    import scipy.sparse as sp
+
+    a = sp.random(m, n, density=0.1, random_state=int(rng.integers(1 << 30)), format="lil")
+    a[:dense_rows, :] = rng.normal(size=(dense_rows, n))
+    a = sp.csr_matrix(a) + sp.eye(m, n)  # full row rank
+    return sp.bmat([[sp.eye(n), a.T], [a, None]], format="csc")
+
+
+def test_augmented_system_ordering_solves_alike_and_is_restored(rng):
+    """Inside ``augmented_system_ordering`` SciPy's ``factorized`` solves the augmented systems
+    as before (to rounding) with the minimum-degree ordering; outside, the original is back,
+    also after nested and overlapping uses and after an exception."""
+    import scipy.sparse.linalg as sla
+
+    from uavcvx.blocks import nonconvex
+
+    original = sla.factorized
+    k = _augmented(rng)
+    rhs = rng.normal(size=k.shape[0])
+    ref = original(k)(rhs)
+    with nonconvex.augmented_system_ordering():
+        assert sla.factorized is not original
+        with nonconvex.augmented_system_ordering():
+            got = sla.factorized(k)(rhs)
+        assert sla.factorized is not original  # the outer use still holds it
+    assert sla.factorized is original
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(k @ got, rhs, atol=1e-9)
+    with pytest.raises(ZeroDivisionError):
+        with nonconvex.augmented_system_ordering():
+            1 / 0
+    assert sla.factorized is original
+
+
+def test_trust_constr_same_optimum_under_either_ordering(monkeypatch):
+    """The trust-constr trajectory NLP reaches the same optimum with SuperLU's default ordering
+    (COLAMD) and with the package's (minimum degree on A^T + A): one program, two orderings."""
+    from uavcvx.blocks import nonconvex
+
+    sc = small(n_users=4, n_uavs=2, period=6.0, seed=3, d_min=10.0)
+    sol = uavcvx.solve(sc, "sca", "min", max_iter=3)
+    out = {}
+    for spec in ("COLAMD", "MMD_AT_PLUS_A"):
+        monkeypatch.setattr(nonconvex, "AUGMENTED_ORDERING", spec)
+        prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q",))
+        q, _, info = prob.solve(maxiter=3000)
+        out[spec] = (q, info)
+    (qa, ia), (qb, ib) = out.values()
+    assert ia["status"] in (1, 2) and ib["status"] in (1, 2)
+    fa = evaluate(sc, qa, sol.power, sol.schedule)[1]
+    fb = evaluate(sc, qb, sol.power, sol.schedule)[1]
+    assert fa == pytest.approx(fb, rel=1e-5)
+    assert fa >= sol.objective - 1e-6  # an NLP step from the SCA point does not lose
+
+
+def test_trust_constr_stops_before_a_factorisation_past_its_deadline():
+    """With no time left, trust-constr's run ends before its first factorisation, at the start,
+    marked as stopped by the time limit (not an error, not a dense fallback)."""
+    from uavcvx.status import Status
+
+    sc = small(n_users=3, n_uavs=2, period=4.0, seed=1, d_min=10.0)
+    sol = uavcvx.solve(sc, "sca", "min", max_iter=2)
+    prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q",))
+    q, _, info = prob.solve(time_limit=0.0)
+    assert info["stopped"] is Status.TIME_LIMIT and info["status"] == 3
+    np.testing.assert_allclose(q, sol.trajectory, atol=1e-9)

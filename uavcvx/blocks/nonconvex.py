@@ -19,11 +19,14 @@ the Hessian are omitted (the q-q and p-p blocks are exact); the gradients are ex
 """
 from __future__ import annotations
 
+import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize
+import scipy.sparse.linalg as sla
+from scipy.optimize import LinearConstraint, NonlinearConstraint, OptimizeResult, minimize
 from scipy.sparse.linalg import LinearOperator
 
 from .. import channel, interrupt
@@ -35,7 +38,62 @@ from ..quiet import quiet_warnings
 from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
-           "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver"]
+           "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver",
+           "AUGMENTED_ORDERING", "augmented_system_ordering"]
+
+#: SuperLU's fill-reducing ordering for the augmented systems ``[[I, A^T], [A, 0]]`` that
+#: trust-constr's projections factorise at every iteration (``A`` the constraints' Jacobian).
+#: SciPy's ``factorized`` takes SuperLU's default, COLAMD, a column ordering blind to the
+#: system's symmetric structure; the epigraph rows of the max-min objective are dense, and on
+#: one 7-UAV, 36-user, 400-slot trajectory NLP (a 53 252-row system) one factorisation took 54 s
+#: with it against 3.9 s with the minimum-degree ordering of ``A^T + A``.
+AUGMENTED_ORDERING = "MMD_AT_PLUS_A"
+_ordering = {"lock": threading.Lock(), "users": 0, "saved": None}
+_run = threading.local()  # this thread's trust-constr run: its deadline, its last factorisation's time
+
+
+class _OutOfTime(Exception):
+    """A factorisation that would end after the run's deadline was not started."""
+
+
+def _factorized(a):
+    """``scipy.sparse.linalg.factorized`` with :data:`AUGMENTED_ORDERING` (SuperLU): a solve
+    function. Inside a trust-constr run with a deadline (:func:`augmented_system_ordering`),
+    a factorisation predicted (from the run's previous one) to end after it is not started:
+    :class:`_OutOfTime` ends the run at its last iterate instead."""
+    run = getattr(_run, "state", None)
+    if run is not None and time.perf_counter() + run["last"] > run["deadline"]:
+        raise _OutOfTime
+    t0 = time.perf_counter()
+    solve = sla.splu(sp.csc_matrix(a), permc_spec=AUGMENTED_ORDERING).solve
+    if run is not None:
+        run["last"] = time.perf_counter() - t0
+    return solve
+
+
+@contextmanager
+def augmented_system_ordering(deadline=np.inf):
+    """Within it, ``scipy.sparse.linalg.factorized`` (which trust-constr's projections call; no
+    option reaches it) factorises with :data:`AUGMENTED_ORDERING`. The same LU with partial
+    pivoting under another ordering: the solves agree to rounding. Counted across threads, so
+    the original is back once the last user leaves. ``deadline`` (a ``time.perf_counter()``
+    value) holds for this thread's factorisations (see :func:`_factorized`)."""
+    _run.state = {"deadline": float(deadline), "last": 0.0}
+    with _ordering["lock"]:
+        if _ordering["users"] == 0:
+            _ordering["saved"] = sla.factorized
+            sla.factorized = _factorized
+        _ordering["users"] += 1
+    try:
+        yield
+    finally:
+        _run.state = None
+        with _ordering["lock"]:
+            _ordering["users"] -= 1
+            if _ordering["users"] == 0:
+                sla.factorized = _ordering["saved"]
+                _ordering["saved"] = None
+
 
 #: Relative margin inside the speed and collision limits for the NLP (its constraints are met
 #: only to the solver's tolerance).
@@ -84,6 +142,7 @@ def stop_reason(deadline):
     if time.perf_counter() > deadline:
         return Status.TIME_LIMIT
     return None
+
 
 class NonconvexProblem:
     """The exact-rate NLP over the trajectory and/or the power, for a fixed schedule.
@@ -342,9 +401,10 @@ class NonconvexProblem:
         limit = overrides.pop("time_limit", None)
         opts.update(overrides)
         deadline = np.inf if limit is None else time.perf_counter() + float(limit)
-        stopped = []
+        stopped, last = [], {"x": x0 / d, "state": None}
 
         def stop_check(xk, state):  # True ends trust-constr (its status 3)
+            last.update(x=np.array(xk, dtype=float), state=state)
             why = stop_reason(deadline)
             if why is not None:
                 stopped.append(why)
@@ -366,10 +426,18 @@ class NonconvexProblem:
         b = self.bounds()
         cons = [LinearConstraint(c.A @ dm, c.lb, c.ub) if isinstance(c, LinearConstraint) else nonlinear(c)
                 for c in self.constraints() + ([b] if b is not None else [])]
-        with quiet_warnings():
-            res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
-                           jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
-                           constraints=cons, options=opts, callback=stop_check)
+        try:
+            with quiet_warnings(), augmented_system_ordering(deadline):
+                res = minimize(lambda z: self.fun(d * z), x0 / d, method="trust-constr",
+                               jac=lambda z: d * self.grad(d * z), hess=lambda z: scale_hess(self.hess(d * z)),
+                               constraints=cons, options=opts, callback=stop_check)
+        except _OutOfTime:  # as the callback's stop (status 3), one factorisation sooner
+            stopped.append(Status.TIME_LIMIT)
+            st = last["state"]
+            res = OptimizeResult(x=last["x"], status=3, message="time limit (before a factorisation)",
+                                 nit=int(getattr(st, "nit", 0)),
+                                 optimality=float(getattr(st, "optimality", np.inf)),
+                                 constr_violation=float(getattr(st, "constr_violation", np.inf)))
         x = d * res.x
         q, p, _ = self.unpack(x)
         q = q.copy()
