@@ -140,18 +140,20 @@ def test_augmented_system_ordering_solves_alike_and_is_restored(rng):
 
 
 def test_trust_constr_same_optimum_under_either_ordering(monkeypatch):
-    """The trust-constr trajectory NLP reaches the same optimum with SuperLU's default ordering
-    (COLAMD) and with the package's (minimum degree on A^T + A): one program, two orderings."""
+    """The trust-constr trajectory NLP reaches the same optimum with SuperLU's default settings
+    (COLAMD) and with the package's (minimum degree on A^T + A, symmetric mode): one program,
+    two orderings."""
     from uavcvx.blocks import nonconvex
 
     sc = small(n_users=4, n_uavs=2, period=6.0, seed=3, d_min=10.0)
     sol = uavcvx.solve(sc, "sca", "min", max_iter=3)
     out = {}
-    for spec in ("COLAMD", "MMD_AT_PLUS_A"):
+    monkeypatch.setattr(nonconvex, "PROBE_SECONDS", 0.0)  # no probing: each run on one ordering
+    for name, spec in (("colamd", {}), ("package", nonconvex.AUGMENTED_ORDERING)):
         monkeypatch.setattr(nonconvex, "AUGMENTED_ORDERING", spec)
         prob = NonconvexProblem(sc, "min", sol.schedule, sol.trajectory, sol.power, ("q",))
         q, _, info = prob.solve(maxiter=3000)
-        out[spec] = (q, info)
+        out[name] = (q, info)
     (qa, ia), (qb, ib) = out.values()
     assert ia["status"] in (1, 2) and ib["status"] in (1, 2)
     fa = evaluate(sc, qa, sol.power, sol.schedule)[1]

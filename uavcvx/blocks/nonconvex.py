@@ -41,15 +41,25 @@ __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock"
            "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver",
            "AUGMENTED_ORDERING", "augmented_system_ordering"]
 
-#: SuperLU's fill-reducing ordering for the augmented systems ``[[I, A^T], [A, 0]]`` that
-#: trust-constr's projections factorise at every iteration (``A`` the constraints' Jacobian).
-#: SciPy's ``factorized`` takes SuperLU's default, COLAMD, a column ordering blind to the
-#: system's symmetric structure; the epigraph rows of the max-min objective are dense, and on
-#: one 7-UAV, 36-user, 400-slot trajectory NLP (a 53 252-row system) one factorisation took 54 s
-#: with it against 3.9 s with the minimum-degree ordering of ``A^T + A``.
-AUGMENTED_ORDERING = "MMD_AT_PLUS_A"
+#: SuperLU's settings for the augmented systems ``[[I, A^T], [A, 0]]`` that trust-constr's
+#: projections factorise at every iteration (``A`` the constraints' Jacobian): the minimum-degree
+#: ordering of ``A^T + A``, with SuperLU's partial pivoting. SciPy's ``factorized`` takes
+#: SuperLU's default, COLAMD, a column ordering blind to the system's symmetric structure; with
+#: the dense epigraph rows of the max-min objective, one factorisation of a 7-UAV, 36-user,
+#: 400-slot trajectory NLP (a 53 252-row system) took 54 s with it against 3.9-4.8 s with this
+#: one (at M = 5, K = 20, N = 400 and a variable altitude: 1.15 s against 0.36 s; at M = 2,
+#: K = 6, N = 180, where the probe below keeps COLAMD: 4 ms against 15 ms). SuperLU's symmetric
+#: mode (diagonal pivots preferred, threshold 0.1) made the first of those 53 252-row systems
+#: faster still (0.31 s) but later ones of the same run slower (11.7 s each): not used.
+AUGMENTED_ORDERING = {"permc_spec": "MMD_AT_PLUS_A"}
+#: SuperLU's own default settings (COLAMD, partial pivoting), the alternative on small systems.
+DEFAULT_ORDERING = {}
+#: A run's first factorisation that takes less than this [s] with :data:`AUGMENTED_ORDERING` is
+#: repeated with :data:`DEFAULT_ORDERING`, and the run keeps the one with the smaller factors
+#: (its Jacobian's sparsity, so the systems' pattern, is the same at every iteration).
+PROBE_SECONDS = 0.02
 _ordering = {"lock": threading.Lock(), "users": 0, "saved": None}
-_run = threading.local()  # this thread's trust-constr run: its deadline, its last factorisation's time
+_run = threading.local()  # this thread's trust-constr run: deadline, last factorisation's time, ordering
 
 
 class _OutOfTime(Exception):
@@ -57,18 +67,26 @@ class _OutOfTime(Exception):
 
 
 def _factorized(a):
-    """``scipy.sparse.linalg.factorized`` with :data:`AUGMENTED_ORDERING` (SuperLU): a solve
-    function. Inside a trust-constr run with a deadline (:func:`augmented_system_ordering`),
-    a factorisation predicted (from the run's previous one) to end after it is not started:
-    :class:`_OutOfTime` ends the run at its last iterate instead."""
-    run = getattr(_run, "state", None)
-    if run is not None and time.perf_counter() + run["last"] > run["deadline"]:
+    """``scipy.sparse.linalg.factorized`` with SuperLU under the run's ordering (at its first
+    factorisation: :data:`AUGMENTED_ORDERING`, on small systems against :data:`DEFAULT_ORDERING`
+    by the size of the factors): a solve function. Inside a trust-constr run with a deadline
+    (:func:`augmented_system_ordering`), a factorisation predicted (from the run's previous one)
+    to end after it is not started: :class:`_OutOfTime` ends the run at its last iterate."""
+    run = getattr(_run, "state", None) or {"deadline": np.inf, "last": 0.0, "ordering": None}
+    if time.perf_counter() + run["last"] > run["deadline"]:
         raise _OutOfTime
+    a = sp.csc_matrix(a)
     t0 = time.perf_counter()
-    solve = sla.splu(sp.csc_matrix(a), permc_spec=AUGMENTED_ORDERING).solve
-    if run is not None:
-        run["last"] = time.perf_counter() - t0
-    return solve
+    if run["ordering"] is not None:
+        lu = sla.splu(a, **run["ordering"])
+    else:
+        lu, run["ordering"] = sla.splu(a, **AUGMENTED_ORDERING), AUGMENTED_ORDERING
+        if time.perf_counter() - t0 < PROBE_SECONDS:
+            other = sla.splu(a, **DEFAULT_ORDERING)
+            if other.L.nnz + other.U.nnz < lu.L.nnz + lu.U.nnz:
+                lu, run["ordering"] = other, DEFAULT_ORDERING
+    run["last"] = time.perf_counter() - t0
+    return lu.solve
 
 
 @contextmanager
@@ -78,7 +96,7 @@ def augmented_system_ordering(deadline=np.inf):
     pivoting under another ordering: the solves agree to rounding. Counted across threads, so
     the original is back once the last user leaves. ``deadline`` (a ``time.perf_counter()``
     value) holds for this thread's factorisations (see :func:`_factorized`)."""
-    _run.state = {"deadline": float(deadline), "last": 0.0}
+    _run.state = {"deadline": float(deadline), "last": 0.0, "ordering": None}
     with _ordering["lock"]:
         if _ordering["users"] == 0:
             _ordering["saved"] = sla.factorized
