@@ -137,6 +137,16 @@ def test_augmented_system_ordering_solves_alike_and_is_restored(rng):
         with nonconvex.augmented_system_ordering():
             1 / 0
     assert sla.factorized is original
+    # a run's first (small) system: the ordering with the smaller factors is kept for the run
+    fill = {}
+    for name, kw in (("package", nonconvex.AUGMENTED_ORDERING), ("default", nonconvex.DEFAULT_ORDERING)):
+        lu = sla.splu(k, **kw)
+        fill[name] = lu.L.nnz + lu.U.nnz
+    with nonconvex.augmented_system_ordering():
+        sla.factorized(k)
+        kept = nonconvex._run.state["ordering"]
+    best = nonconvex.DEFAULT_ORDERING if fill["default"] < fill["package"] else nonconvex.AUGMENTED_ORDERING
+    assert kept == best
 
 
 def test_trust_constr_same_optimum_under_either_ordering(monkeypatch):
