@@ -1,7 +1,7 @@
 """Max-min rate against the period T for M = 1, 2, 3 (seed Figs. 6, 8, 11; [23] Figs. 5, 8).
 
 Methods: static hovering, circular ([23]'s circle packing), sca with and without power control,
-nonconvex (the seed's direct trust-constr BCD from K-means + GA) and hybrid, averaged over random
+nonconvex (the seed's direct BCD from K-means + GA, its NLPs by IPOPT) and hybrid, averaged over random
 layouts (K = 6, 2 km square, N = 2T; 4 layouts for M = 1, 2 and 2 for M = 3), with the spread (min-max band) and the upper bound
 min(M, K)/K * log2(1 + P_max beta0 / (H^2 sigma^2)). For M = 1 the periods go up to 800 s.
 
