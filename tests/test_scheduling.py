@@ -79,6 +79,23 @@ def test_schedule_feasible_and_block_reusable(objective):
             channel.objective_value(objective, channel.user_rates(sc, q, p, a)))
 
 
+def test_a_cvxpy_schedule_that_cannot_finish_in_its_time_is_not_started():
+    """The pf schedule (CVXPY and Clarabel): a solve whose predecessor took longer than the time
+    left is not started, one with time to spare solves as before, with the same optimum."""
+    sc = small(n_users=4, n_uavs=2, period=10.0)
+    q = initial_trajectory(sc, "kmeans", rng=1)
+    p = np.full((2, sc.n_slots), sc.p_max)
+    blk = ScheduleBlock(sc, "pf")
+    a0, res0 = blk.solve(q, p)
+    assert res0.found and blk.last_cvxpy_seconds > 0
+    a, res = blk.solve(q, p, time_limit=0.5 * blk.last_cvxpy_seconds)
+    assert a is None and not res.found
+    assert res.status == "time_limit" and res.extras["raw_status"] == "NotStarted"
+    a1, res1 = blk.solve(q, p, time_limit=100.0)
+    assert res1.found
+    assert res1.objective == pytest.approx(res0.objective, rel=1e-6)
+
+
 def test_min_lp_beats_round_robin():
     sc = small(n_users=4, n_uavs=1, period=10.0)
     q = initial_trajectory(sc, "circle")

@@ -20,6 +20,7 @@ from scipy.optimize import linear_sum_assignment
 from .. import channel
 from ..gateway import solve_cvxpy
 from ..errors import OptionsError
+from ..profiles import profile
 from ..status import Status
 from .base import BlockResult
 
@@ -108,6 +109,9 @@ class ScheduleBlock:
         self._basis = None  # the direct HiGHS LP's last optimal basis (a warm start)
         self._pool = None   # column generation's last matchings (a warm start)
         self.build_time = 0.0
+        #: wall time [s] of the last CVXPY solve (compilation included), None before the first:
+        #: the prediction by which a time-limited solve that cannot finish is not started
+        self.last_cvxpy_seconds = None
 
     # ---------------------------------------------------------------- model
     @property
@@ -139,7 +143,11 @@ class ScheduleBlock:
     def solve_rates(self, rate_array, time_limit=None):
         """Optimal schedule (M, K, N) for given link rates (M, K, N) [bps/Hz], and a BlockResult.
 
-        ``time_limit`` [s] bounds the LP solver's time (direct HiGHS only)."""
+        ``time_limit`` [s] bounds the solve: the direct HiGHS LP and column generation stop at
+        it; through CVXPY it is the solver's own limit, and since CVXPY's compilation cannot be
+        cut short, a solve whose predecessor in this block took longer than ``time_limit``
+        (compilation included) is not started (status "time_limit", raw status "NotStarted").
+        """
         r = np.maximum(np.asarray(rate_array, dtype=float), 0.0)
         if self.solver == "assignment":
             return self._solve_assignment(r)
@@ -147,7 +155,7 @@ class ScheduleBlock:
             return self._solve_highs(r, time_limit)
         if self.solver == "colgen":
             return self._solve_colgen(r, time_limit)
-        return self._solve_cvxpy(r)
+        return self._solve_cvxpy(r, time_limit)
 
     def solve(self, trajectory, power, time_limit=None):
         """Optimal schedule for a trajectory (M, N, 2) [m] and power (M, N) [W]."""
@@ -211,7 +219,11 @@ class ScheduleBlock:
         return a, BlockResult("schedule", "assignment", objective=self.objective.value(ur),
                               build_time=0.0, solve_time=dt)
 
-    def _solve_cvxpy(self, r):
+    def _solve_cvxpy(self, r, time_limit=None):
+        if time_limit is not None and self.last_cvxpy_seconds is not None and self.last_cvxpy_seconds > time_limit:
+            return None, BlockResult("schedule", self.solver, status=Status.TIME_LIMIT, found=False,
+                                     extras={"raw_status": "NotStarted", "error": "",
+                                             "predicted_seconds": self.last_cvxpy_seconds})
         t0 = time.perf_counter()
         first = self._problem is None
         m, k, n = r.shape
@@ -224,7 +236,12 @@ class ScheduleBlock:
                 self._build()
             self._rates.value = rr
         build = time.perf_counter() - t0
-        att = solve_cvxpy(self._problem, "highs" if self.solver == "highs-cvxpy" else self.solver)
+        backend = "highs" if self.solver == "highs-cvxpy" else self.solver
+        limit = {}
+        if time_limit is not None and float(time_limit) - build < float(profile(backend).get("time_limit", np.inf)):
+            limit = {"time_limit": max(float(time_limit) - build, 0.01)}
+        att = solve_cvxpy(self._problem, backend, **limit)
+        self.last_cvxpy_seconds = time.perf_counter() - t0
         extras = {"raw_status": att.raw_status, "error": att.error, "wall_time": att.wall_time}
         if not att.found:
             return None, BlockResult("schedule", self.solver, status=att.status, found=False,
