@@ -172,6 +172,29 @@ def test_trust_constr_same_optimum_under_either_ordering(monkeypatch):
     assert fa >= sol.objective - 1e-6  # an NLP step from the SCA point does not lose
 
 
+def test_a_factorisation_is_started_only_if_twice_the_longest_so_far_fits(rng):
+    """Within a deadline, the next factorisation must fit ``FACTORISATION_MARGIN`` times the
+    run's longest one so far (one run's systems differ in their values, and so in their
+    pivoting and time); otherwise it is not started."""
+    import time
+
+    import scipy.sparse.linalg as sla
+
+    from uavcvx.blocks import nonconvex
+
+    k = _augmented(rng)
+    with nonconvex.augmented_system_ordering(deadline=time.perf_counter() + 60.0):
+        sla.factorized(k)  # the first: no prediction yet
+        run = nonconvex._run.state
+        assert 0.0 < run["longest"] < 1.0
+        run["longest"] = 35.0  # as if one had taken 35 s: 70 s do not fit in the minute left
+        with pytest.raises(nonconvex._OutOfTime):
+            sla.factorized(k)
+        run["longest"] = 5.0  # 10 s do
+        sla.factorized(k)
+        assert run["longest"] == 5.0  # the longest so far, not the last
+
+
 def test_trust_constr_stops_before_a_factorisation_past_its_deadline():
     """With no time left, trust-constr's run ends before its first factorisation, at the start,
     marked as stopped by the time limit (not an error, not a dense fallback)."""

@@ -39,7 +39,7 @@ from .base import BlockResult, back_to_feasible
 
 __all__ = ["NonconvexProblem", "NonconvexTrajectoryBlock", "NonconvexPowerBlock",
            "NonconvexJointBlock", "NonconvexFullBlock", "FULL_MAX_LINKS", "NLP_SOLVERS", "DEFAULT_NLP_SOLVER", "check_nlp_solver",
-           "AUGMENTED_ORDERING", "augmented_system_ordering"]
+           "AUGMENTED_ORDERING", "FACTORISATION_MARGIN", "augmented_system_ordering"]
 
 #: SuperLU's settings for the augmented systems ``[[I, A^T], [A, 0]]`` that trust-constr's
 #: projections factorise at every iteration (``A`` the constraints' Jacobian): the minimum-degree
@@ -58,6 +58,12 @@ DEFAULT_ORDERING = {}
 #: repeated with :data:`DEFAULT_ORDERING`, and the run keeps the one with the smaller factors
 #: (its Jacobian's sparsity, so the systems' pattern, is the same at every iteration).
 PROBE_SECONDS = 0.02
+#: Inside a run with a deadline, a factorisation is started only if this many times the run's
+#: longest factorisation so far still fits before it. The systems of one run share their
+#: pattern but not their values, and SuperLU's pivoting follows the values: in a 7-UAV, 36-user,
+#: 400-slot trajectory NLP (a variable altitude) the first took 3.9 s and the second 7.8 s,
+#: which ran a 20 s limit to 23.5 s when the second was predicted from the first alone.
+FACTORISATION_MARGIN = 2.0
 _ordering = {"lock": threading.Lock(), "users": 0, "saved": None}
 _run = threading.local()  # this thread's trust-constr run: deadline, last factorisation's time, ordering
 
@@ -71,9 +77,10 @@ def _factorized(a):
     factorisation: :data:`AUGMENTED_ORDERING`, on small systems against :data:`DEFAULT_ORDERING`
     by the size of the factors): a solve function. Inside a trust-constr run with a deadline
     (:func:`augmented_system_ordering`), a factorisation predicted (from the run's previous one)
-    to end after it is not started: :class:`_OutOfTime` ends the run at its last iterate."""
-    run = getattr(_run, "state", None) or {"deadline": np.inf, "last": 0.0, "ordering": None}
-    if time.perf_counter() + run["last"] > run["deadline"]:
+    to end after it is not started (:data:`FACTORISATION_MARGIN` times the run's longest one so
+    far): :class:`_OutOfTime` ends the run at its last iterate."""
+    run = getattr(_run, "state", None) or {"deadline": np.inf, "longest": 0.0, "ordering": None}
+    if time.perf_counter() + FACTORISATION_MARGIN * run["longest"] > run["deadline"]:
         raise _OutOfTime
     a = sp.csc_matrix(a)
     t0 = time.perf_counter()
@@ -85,7 +92,7 @@ def _factorized(a):
             other = sla.splu(a, **DEFAULT_ORDERING)
             if other.L.nnz + other.U.nnz < lu.L.nnz + lu.U.nnz:
                 lu, run["ordering"] = other, DEFAULT_ORDERING
-    run["last"] = time.perf_counter() - t0
+    run["longest"] = max(run["longest"], time.perf_counter() - t0)
     return lu.solve
 
 
@@ -96,7 +103,7 @@ def augmented_system_ordering(deadline=np.inf):
     pivoting under another ordering: the solves agree to rounding. Counted across threads, so
     the original is back once the last user leaves. ``deadline`` (a ``time.perf_counter()``
     value) holds for this thread's factorisations (see :func:`_factorized`)."""
-    _run.state = {"deadline": float(deadline), "last": 0.0, "ordering": None}
+    _run.state = {"deadline": float(deadline), "longest": 0.0, "ordering": None}
     with _ordering["lock"]:
         if _ordering["users"] == 0:
             _ordering["saved"] = sla.factorized
