@@ -174,8 +174,8 @@ def test_trust_constr_same_optimum_under_either_ordering(monkeypatch):
 
 def test_a_factorisation_is_started_only_if_twice_the_longest_so_far_fits(rng):
     """Within a deadline, the next factorisation must fit ``FACTORISATION_MARGIN`` times the
-    run's longest one so far (one run's systems differ in their values, and so in their
-    pivoting and time); otherwise it is not started."""
+    longest one so far, of the run or of an earlier system of its shape (one run's systems
+    differ in their values, and so in their pivoting and time); otherwise it is not started."""
     import time
 
     import scipy.sparse.linalg as sla
@@ -193,6 +193,18 @@ def test_a_factorisation_is_started_only_if_twice_the_longest_so_far_fits(rng):
         run["longest"] = 5.0  # 10 s do
         sla.factorized(k)
         assert run["longest"] == 5.0  # the longest so far, not the last
+    # a later run's first factorisation is predicted from earlier systems of its shape
+    saved = dict(nonconvex._longest_by_shape)
+    try:
+        nonconvex._longest_by_shape[k.shape] = 35.0
+        with nonconvex.augmented_system_ordering(deadline=time.perf_counter() + 60.0):
+            with pytest.raises(nonconvex._OutOfTime):
+                sla.factorized(k)
+        with nonconvex.augmented_system_ordering():  # no deadline: always started
+            sla.factorized(k)
+    finally:
+        nonconvex._longest_by_shape.clear()
+        nonconvex._longest_by_shape.update(saved)
 
 
 def test_trust_constr_stops_before_a_factorisation_past_its_deadline():

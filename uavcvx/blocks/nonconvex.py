@@ -65,7 +65,12 @@ PROBE_SECONDS = 0.02
 #: which ran a 20 s limit to 23.5 s when the second was predicted from the first alone.
 FACTORISATION_MARGIN = 2.0
 _ordering = {"lock": threading.Lock(), "users": 0, "saved": None}
-_run = threading.local()  # this thread's trust-constr run: deadline, last factorisation's time, ordering
+_run = threading.local()  # this thread's trust-constr run: deadline, longest factorisation, ordering
+#: the longest factorisation [s] timed in this process for each system shape: a block's next
+#: trust-constr call factorises systems of the shape its last one did, so its first
+#: factorisation is predicted from those (at a 20 s limit, an unpredicted first one of 5.4 s,
+#: after 19.7 s, ran the solve to 25.4 s)
+_longest_by_shape = {}
 
 
 class _OutOfTime(Exception):
@@ -77,10 +82,13 @@ def _factorized(a):
     factorisation: :data:`AUGMENTED_ORDERING`, on small systems against :data:`DEFAULT_ORDERING`
     by the size of the factors): a solve function. Inside a trust-constr run with a deadline
     (:func:`augmented_system_ordering`), a factorisation predicted (from the run's previous one)
-    to end after it is not started (:data:`FACTORISATION_MARGIN` times the run's longest one so
-    far): :class:`_OutOfTime` ends the run at its last iterate."""
+    to end after it is not started (:data:`FACTORISATION_MARGIN` times the longest so far of the
+    run, or of any earlier system of the same shape): :class:`_OutOfTime` ends the run at its
+    last iterate."""
     run = getattr(_run, "state", None) or {"deadline": np.inf, "longest": 0.0, "ordering": None}
-    if time.perf_counter() + FACTORISATION_MARGIN * run["longest"] > run["deadline"]:
+    shape = tuple(a.shape)
+    longest = max(run["longest"], _longest_by_shape.get(shape, 0.0))
+    if time.perf_counter() + FACTORISATION_MARGIN * longest > run["deadline"]:
         raise _OutOfTime
     a = sp.csc_matrix(a)
     t0 = time.perf_counter()
@@ -92,7 +100,9 @@ def _factorized(a):
             other = sla.splu(a, **DEFAULT_ORDERING)
             if other.L.nnz + other.U.nnz < lu.L.nnz + lu.U.nnz:
                 lu, run["ordering"] = other, DEFAULT_ORDERING
-    run["longest"] = max(run["longest"], time.perf_counter() - t0)
+    took = time.perf_counter() - t0
+    run["longest"] = max(run["longest"], took)
+    _longest_by_shape[shape] = max(_longest_by_shape.get(shape, 0.0), took)
     return lu.solve
 
 
