@@ -41,7 +41,7 @@ def _state(sc):
 
 def _blocks(sc, include_nonconvex):
     out = [("schedule", "highs", None), ("trajectory", "clarabel", SCATrajectoryBlock(sc, "min")),
-           ("power", "clarabel", SCAPowerBlock(sc, "min")), ("trajectory", "osqp", QPTrajectoryBlock(sc, "min")),
+           ("power", "clarabel", SCAPowerBlock(sc, "min")), ("trajectory", "osqp", QPTrajectoryBlock(sc, "min", qp_solver="osqp")),
            ("power", "osqp", QPPowerBlock(sc, "min"))]
     if include_nonconvex:
         out += [("trajectory", "trust-constr", NonconvexTrajectoryBlock(sc, "min")),

@@ -773,7 +773,7 @@ def _blocks(scenario, objective, method, backend, power_control, trajectory_mode
 
         tb = NonconvexTrajectoryBlock(scenario, objective, nlp_solver, ipopt_derivatives)
     elif backend == "osqp" or not sca_bound_applies(scenario):
-        tb = QPTrajectoryBlock(scenario, objective)
+        tb = QPTrajectoryBlock(scenario, objective, qp_solver="clarabel" if backend == "clarabel" else "osqp")
     elif joint_step == "full":
         tb = SCAFullBlock(scenario, objective)
     elif joint_step == "staged":

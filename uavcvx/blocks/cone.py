@@ -27,7 +27,7 @@ from ..profiles import check_settings, profile
 from ..status import CLARABEL_STATUS, Status, map_status
 
 __all__ = ["Variables", "ConeProgram", "ACCEPT_RESIDUAL", "SETUP_SECONDS_PER_NNZ", "NOT_REPEATED",
-           "RETRY_UNEQUILIBRATED", "clarabel_settings", "solve_clarabel"]
+           "RETRY_UNEQUILIBRATED", "clarabel_settings", "solve_clarabel", "solve_qp_clarabel"]
 
 #: Largest primal residual (Clarabel's ``r_prim``, relative) at which a stalled iterate is used.
 ACCEPT_RESIDUAL = 1e-5
@@ -187,21 +187,22 @@ def solve_clarabel(program, options=None, quick_first=False, info=None):
     quick = quick_first and settings.iterative_refinement_enable
     if quick:
         settings.iterative_refinement_enable = False
-    sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+    no_p = sp.csc_matrix((program.x.n, program.x.n))
+    sol = _setup_and_solve(no_p, program.c, a, b, cones, settings, started, limit)
     first = 0
     if quick and str(sol.status) not in NOT_REPEATED and not sol.r_prim <= settings.tol_feas:
         # again, with the refinement: what it buys is feasibility; a point feasible to Clarabel's own
         # tolerance is kept as it ended (the driver checks it and its exact objective)
         first = int(sol.iterations)
         settings.iterative_refinement_enable = True
-        sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+        sol = _setup_and_solve(no_p, program.c, a, b, cones, settings, started, limit)
     raw, status, x = _judged(sol)
     if not status.usable and raw in RETRY_UNEQUILIBRATED and settings.equilibrate_enable:
         first += int(sol.iterations)
         if info is not None:
             info["unequilibrated_after"] = raw
         settings.equilibrate_enable = False
-        sol = _setup_and_solve(program, a, b, cones, settings, started, limit)
+        sol = _setup_and_solve(no_p, program.c, a, b, cones, settings, started, limit)
         raw, status, x = _judged(sol)
     iters = int(sol.iterations) + first
     if not status.usable:
@@ -221,13 +222,52 @@ def _judged(sol):
     return raw, status, x
 
 
-def _setup_and_solve(program, a, b, cones, settings, started, limit):
-    """Set Clarabel up and solve; a finite ``limit`` [s] counts from ``started``."""
+def solve_qp_clarabel(p_mat, q, a, lo, hi, options=None):
+    """``min 1/2 x' P x + q' x`` subject to ``lo <= A x <= hi`` with Clarabel.
+
+    Rows with ``lo == hi`` become equalities, the finite sides of the others inequalities
+    (infinite ones are left out). The settings are :func:`clarabel_settings`' (a
+    ``time_limit`` counts from this call, as in :func:`solve_clarabel`).
+
+    Parameters
+    ----------
+    p_mat : sparse (n, n), symmetric positive semidefinite (its upper triangle is used)
+    q : ndarray (n,)
+    a : sparse (m, n); lo, hi : ndarray (m,), entries may be -inf / +inf
+
+    Returns
+    -------
+    (x (n,) or None, Status, iterations, Clarabel's raw status), as :func:`solve_clarabel`.
+    """
     import clarabel
 
-    n = program.x.n
+    started = time.perf_counter()
+    a = sp.csr_matrix(a)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    eq = np.isfinite(lo) & (lo == hi)
+    up = np.isfinite(hi) & ~eq
+    dn = np.isfinite(lo) & ~eq
+    rows = sp.vstack([a[eq], a[up], -a[dn]], format="csc")
+    b = np.concatenate([hi[eq], hi[up], -lo[dn]])
+    cones = [cone for cone, size in ((clarabel.ZeroConeT(int(eq.sum())), eq.sum()),
+                                     (clarabel.NonnegativeConeT(int(up.sum() + dn.sum())), up.sum() + dn.sum()))
+             if size]
+    settings = clarabel_settings(options)
+    sol = _setup_and_solve(sp.triu(p_mat, format="csc"), np.asarray(q, dtype=float), rows, b, cones, settings,
+                           started, settings.time_limit)
+    raw, status, x = _judged(sol)
+    if not status.usable:
+        return None, status, int(sol.iterations), raw
+    return x, status, int(sol.iterations), raw
+
+
+def _setup_and_solve(p_mat, c, a, b, cones, settings, started, limit):
+    """Set Clarabel up (``P`` upper triangular, CSC) and solve; a finite ``limit`` [s] counts
+    from ``started``."""
+    import clarabel
+
     t_setup = time.perf_counter()
-    solver = clarabel.DefaultSolver(sp.csc_matrix((n, n)), program.c, a, b, cones, settings)
+    solver = clarabel.DefaultSolver(p_mat, c, a, b, cones, settings)
     now = time.perf_counter()
     if a.nnz >= SETUP_TIMED_NNZ:
         _setup["rate"] = max(_setup["rate"], (now - t_setup) / a.nnz)

@@ -32,13 +32,17 @@ from ..status import Status
 from ..gateway import call_backend
 from ..units import LENGTH_SCALE, LOG2E
 from .base import BlockResult, OSQPWorkspace, back_to_feasible
+from .cone import solve_qp_clarabel
 from .trajectory_cvxpy import CvxpyAssembler
 from .trajectory_direct import DirectAssembler
 from .trajectory_model import (BOUNDS, FEAS_MARGIN, MODELS, POWER_FLOOR, Layout, bound_stages, check_bound,
                                check_model, model_data, pairs)
 
 __all__ = ["SCATrajectoryBlock", "QPTrajectoryBlock", "trajectory_lower_bound", "check_moving",
-           "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "ASSEMBLERS", "check_model", "check_bound"]
+           "POWER_FLOOR", "FEAS_MARGIN", "MODELS", "BOUNDS", "ASSEMBLERS", "QP_SOLVERS", "check_model", "check_bound"]
+
+#: The solvers of :class:`QPTrajectoryBlock`'s QP (its ``qp_solver``), the default first.
+QP_SOLVERS = ("clarabel", "osqp")
 
 #: model name -> the assembler that poses and solves the SCA step (one interface:
 #: ``solve(data, backend, options) -> (x or None, Attempt, extras, assembly time)``).
@@ -273,7 +277,8 @@ def _speed_polygon_rows(step_dirs, sides):
 
 
 class QPTrajectoryBlock:
-    """Linearised trajectory step as a QP for OSQP, with a persistent warm-started workspace.
+    """Linearised trajectory step as a QP, solved by Clarabel (``qp_solver="clarabel"``, the
+    default) or by OSQP with a persistent warm-started workspace (``qp_solver="osqp"``).
 
     .. math::
         \\max_{\\delta}\\ f\\big(R_k(Q^r) + \\nabla R_k^T \\delta\\big) - \\tfrac{\\rho}{2}\\|\\delta\\|^2,
@@ -285,14 +290,23 @@ class QPTrajectoryBlock:
     step is feasible for the true constraint. The linear model is not a bound: the BCD driver
     accepts a step only if the true objective does not decrease. For ``min`` the epigraph
     variable is added; for ``pf`` the objective is linearised as ``sum_k grad R_k / R_k``.
+
+    Why Clarabel by default: the QP is nearly an LP (the epigraph variable has no curvature, and
+    the proximal term is small against wide trust regions), on which OSQP's ADMM converges
+    slowly. Under the probabilistic LoS channels (M = 2, K = 6, T = 60 s) its calls took a
+    median of thousands of iterations, some its 20 000-iteration cap (3 s each at N = 180);
+    Clarabel's interior point takes 11-13 iterations (solvers/README.md, "The LoS trajectory
+    QP").
     """
 
     block = "trajectory"
-    #: the backend this block always uses, whatever the driver's backend
-    own_backend = "osqp"
     sides = 16
 
-    def __init__(self, scenario, objective="min"):
+    def __init__(self, scenario, objective="min", qp_solver="clarabel"):
+        if qp_solver not in QP_SOLVERS:
+            raise OptionsError(f"qp_solver: expected one of {', '.join(QP_SOLVERS)}, got {qp_solver!r}")
+        #: the backend this block always uses, whatever the driver's backend
+        self.own_backend = qp_solver
         self.scenario = scenario
         self.objective = scenario.objective(objective)
         self.iu = Internal.of(scenario)
@@ -408,11 +422,13 @@ class QPTrajectoryBlock:
         build = time.perf_counter() - t0
 
         def run():
+            if self.own_backend == "clarabel":
+                return solve_qp_clarabel(Pm, qv, A, lo, hi, options)[:3]
             return self._workspace.solve(Pm, qv, A, lo, hi, options)
 
-        x, att = call_backend("osqp", run)
+        x, att = call_backend(self.own_backend, run)
         if x is None:
-            return None, BlockResult(self.block, "osqp", att.status, False, build_time=build,
+            return None, BlockResult(self.block, self.own_backend, att.status, False, build_time=build,
                                      solve_time=att.solve_time, extras={"error": att.error})
         q = qr + x[:nq].reshape(qr.shape)
         if q.shape[-1] == 3:  # OSQP meets bounds to its tolerance; the box is met exactly
@@ -421,7 +437,7 @@ class QPTrajectoryBlock:
         # OSQP meets the speed polygon to its tolerance: shorten the step until it passes check
         q_m, _, frac = back_to_feasible(sc, np.asarray(trajectory, dtype=float), power, iu.q_out(q), power, a)
         pred = rates + grads.reshape(k, -1) @ (iu.q_in(q_m) - qr).ravel()
-        return q_m, BlockResult(self.block, "osqp", att.status, True,
+        return q_m, BlockResult(self.block, self.own_backend, att.status, True,
                                 objective=self.objective.value(pred),
                                 build_time=build, solve_time=att.solve_time,
                                 iterations=att.iterations, extras={"feasible_fraction": frac})
