@@ -103,17 +103,40 @@ def test_blocks_use_the_channel_and_sca_bound_needs_inverse_square():
     other = sc.replace(channel=_FreeSpaceByFormula(sc.beta0))
     with pytest.raises(uavcvx.OptionsError, match="free-space"):
         uavcvx.SCATrajectoryBlock(other, "min")
-    # sca then takes the linearised trust-region block (OSQP) for the trajectory
-    sol = uavcvx.solve(other, "sca", "min", init="circle", max_iter=2)
-    steps = [r.blocks["trajectory"] for r in sol.records[1:]]
-    assert all(att["backend"] == "osqp" for st in steps for att in st["attempts"])
-    assert uavcvx.check(other, sol).ok
+    # sca then takes the linearised trust-region block for the trajectory: its QP on Clarabel,
+    # or on OSQP with backend="osqp"
+    for backend, qp_solver in (("clarabel", "clarabel"), ("osqp", "osqp")):
+        sol = uavcvx.solve(other, "sca", "min", init="circle", max_iter=2, backend=backend)
+        steps = [r.blocks["trajectory"] for r in sol.records[1:]]
+        assert all(att["backend"] == qp_solver for st in steps for att in st["attempts"])
+        assert uavcvx.check(other, sol).ok
     # the linearised (OSQP) and non-convex blocks take any channel: same answers as free space
     for method, backend in (("sca", "osqp"), ("nonconvex", "clarabel")):
         a = uavcvx.solve(sc, method, "min", init="circle", backend=backend, max_iter=2)
         b = uavcvx.solve(other, method, "min", init="circle", backend=backend, max_iter=2)
         assert b.objective == pytest.approx(a.objective, rel=1e-5)
         assert uavcvx.check(other, b).ok
+
+
+@pytest.mark.parametrize("objective", ["min", "pf", "mean"])
+@pytest.mark.parametrize("altitude", [None, (30.0, 300.0)])
+def test_the_los_trajectory_qp_has_one_optimum_under_either_solver(objective, altitude):
+    """The linearised trajectory QP of a LoS channel, solved by Clarabel and by OSQP from the
+    same point: the same optimal value (the QP's steps may differ where it is flat), and both
+    steps feasible."""
+    kw = {} if altitude is None else {"altitude": altitude}
+    sc = Scenario.random(4, 2, 12.0, side=1500.0, rng=3, channel="urban", **kw)
+    sol = uavcvx.solve(sc, "sca", objective, init="kmeans", max_iter=2)
+    values = []
+    for qp_solver in ("clarabel", "osqp"):
+        blk = uavcvx.QPTrajectoryBlock(sc, objective, qp_solver=qp_solver)
+        q, res = blk.solve(sol.positions, sol.power, sol.schedule, radius=200.0)
+        assert res.found and res.backend == qp_solver
+        assert uavcvx.check(sc, trajectory=q, power=sol.power, schedule=sol.schedule).ok
+        values.append(res.objective)
+    assert values[0] == pytest.approx(values[1], rel=1e-4, abs=1e-6)
+    with pytest.raises(uavcvx.OptionsError, match="qp_solver"):
+        uavcvx.QPTrajectoryBlock(sc, objective, qp_solver="scs")
 
 
 def test_channel_input_errors():

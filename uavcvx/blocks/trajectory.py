@@ -12,9 +12,10 @@ Three forms are provided:
   where ``R^lb`` is a global lower bound of the user rate, tight at the expansion point
   ``Q^r``. Assembled at each call as a Clarabel cone program (:mod:`.trajectory_direct`,
   the default), or as the equivalent CVXPY model (``model="cvxpy"``, the reference).
-* :class:`QPTrajectoryBlock` (backend "osqp"): the exact rates linearised at ``Q^r`` with a
+* :class:`QPTrajectoryBlock` (Clarabel, or OSQP with backend "osqp"; the trajectory block of
+  every channel without [23]'s bound): the exact rates linearised at ``Q^r`` with a
   proximal term and a box trust region; speed as an inscribed polygon, collision linearised:
-  a QP solved by OSQP with a persistent, warm-started workspace.
+  a QP for Clarabel, or for OSQP with a persistent, warm-started workspace.
 * the direct non-convex form lives in :mod:`uavcvx.blocks.nonconvex`.
 
 All positions passed in and out are in metres; internally km relative to the users' centre.
