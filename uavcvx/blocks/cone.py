@@ -249,9 +249,8 @@ def solve_qp_clarabel(p_mat, q, a, lo, hi, options=None):
     dn = np.isfinite(lo) & ~eq
     rows = sp.vstack([a[eq], a[up], -a[dn]], format="csc")
     b = np.concatenate([hi[eq], hi[up], -lo[dn]])
-    cones = [cone for cone, size in ((clarabel.ZeroConeT(int(eq.sum())), eq.sum()),
-                                     (clarabel.NonnegativeConeT(int(up.sum() + dn.sum())), up.sum() + dn.sum()))
-             if size]
+    n_eq, n_ineq = int(eq.sum()), int(up.sum() + dn.sum())
+    cones = ([clarabel.ZeroConeT(n_eq)] if n_eq else []) + ([clarabel.NonnegativeConeT(n_ineq)] if n_ineq else [])
     settings = clarabel_settings(options)
     sol = _setup_and_solve(sp.triu(p_mat, format="csc"), np.asarray(q, dtype=float), rows, b, cones, settings,
                            started, settings.time_limit)
