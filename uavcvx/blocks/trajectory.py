@@ -295,9 +295,9 @@ class QPTrajectoryBlock:
     Why Clarabel by default: the QP is nearly an LP (the epigraph variable has no curvature, and
     the proximal term is small against wide trust regions), on which OSQP's ADMM converges
     slowly. Under the probabilistic LoS channels (M = 2, K = 6, T = 60 s) its calls took a
-    median of thousands of iterations, some its 20 000-iteration cap (3 s each at N = 180);
-    Clarabel's interior point takes 11-13 iterations (solvers/README.md, "The LoS trajectory
-    QP").
+    median of thousands of iterations, some its 20 000-iteration cap (3 s each at N = 180),
+    where Clarabel's interior point takes a median of 15 (solvers/README.md, "The LoS
+    trajectory QP").
     """
 
     block = "trajectory"
