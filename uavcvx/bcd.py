@@ -1179,7 +1179,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         builders = [(options["init"], lambda deadline=None: initial_trajectory(scenario, init, as_rng(seed), deadline))]
     zero = np.zeros((scenario.n_uavs, scenario.n_users, scenario.n_slots))
     base_method = "sca" if method == "hybrid" else method
-    drivers, starts, skipped = [], [], []
+    drivers, starts, skipped, duplicates = [], [], [], {}
     deadline = None if time_limit is None else t0 + CONSTRUCTION_SHARE * time_limit
     slowest = 0.0  # the longest build and start of a member so far [s]
     for name, build in builders:
@@ -1190,6 +1190,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         q0 = build(deadline)
         if scenario.variable_altitude and q0.shape[-1] != 3:  # the horizontal start at its best altitude
             q0 = with_altitude(scenario, q0, initial_altitude(scenario, q0, objective))
+        same = next((n for n, q in starts if q.shape == q0.shape and np.array_equal(q, q0)), None)
+        if same is not None:  # the start of a member already started: its run would be that one's
+            duplicates[name] = same
+            continue
         if not check(scenario, trajectory=q0, power=p0, schedule=zero).ok:
             continue
         starts.append((name, q0))
@@ -1221,6 +1225,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         record["race_power_steps"] = 1 if base_method == "nonconvex" else race_steps
         record["threads"] = n_threads
         record["not_started"] = skipped
+        record["duplicates"] = duplicates
         options["portfolio"] = record
     else:
         winner = 0

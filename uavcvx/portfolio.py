@@ -17,6 +17,9 @@ single-start history through this function (``solvers/bench_portfolio.py``) and 
 live against the policy before it (two finalists, no horizon) on the 120-case race grid
 (``solvers/bench_power_steps.py --policy``; ``solvers/README.md``).
 
+A member whose start is exactly an earlier member's is not raced (:func:`uavcvx.solve` lists
+it under ``duplicates`` in the race record): its run would be that member's.
+
 Because every member's objective is non-decreasing and members leave the race only behind a
 better one, the result is never below any member's value at any point it reached, including
 its start.

@@ -145,7 +145,9 @@ class Solution:
         coarse = self.options.get("coarse") if isinstance(self.options.get("coarse"), dict) else {}
         race = self.race
         if race is not None and race.get("winner"):
-            init = f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
+            same = race.get("duplicates") or {}
+            init = (f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
+                    + (f" ({', '.join(f'{n} = {o}' for n, o in same.items())}, not raced twice)" if same else ""))
         if coarse.get("applied"):
             init = (f"{init}; first on {coarse['n_slots']} slots: {coarse['objective']:.4f} in "
                     f"{coarse['iterations']} iterations, {coarse['time']:.1f} s")
