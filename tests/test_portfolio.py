@@ -250,6 +250,40 @@ def test_race_pruning_drops_a_stalled_finalist_and_keeps_a_climbing_one():
         assert (by["creep"]["left_at"] is None) is kept and rec["policy"]["horizon"] == horizon
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_driver_standing_for_copies_decides_the_race_as_the_copies_would(threads):
+    """race(copies=): one driver for members with the very same run gives the race in which each
+    copy ran on its own: the same members halved away at each rung, the same finalists, winner
+    and answer, and the copies' iterations are not run."""
+    from uavcvx.portfolio import race
+
+    twin = [1.0, 1.3, 1.4] + [1.4 + 0.001 * i for i in range(1, 58)]
+    paths = {"a": [1.0, 1.5, 1.6] + [1.6 + 0.002 * i for i in range(1, 58)], "b": twin,
+             "c": [0.5, 0.6, 0.7] + [0.7 + 1e-4 * i for i in range(1, 58)], "b2": twin,
+             "d": [0.2, 0.9, 1.35] + [1.35 + 0.003 * i for i in range(1, 58)]}
+    every = ["a", "b", "c", "b2", "d"]
+    drivers = [_Fake(paths[n]) for n in every]
+    w_all, rec_all = race(drivers, every, threads=threads)
+    ran_all = sum(d.iteration for d in drivers)
+    distinct = ["a", "b", "c", "d"]
+    drivers = [_Fake(paths[n]) for n in distinct]
+    w, rec = race(drivers, distinct, threads=threads, copies=[1, 2, 1, 1])
+    assert rec["winner"] == rec_all["winner"] == "a"
+    assert _score_of(rec, "a") == _score_of(rec_all, "a")
+    left = lambda r: {m["name"]: m["left_at"] for m in r["members"]}  # noqa: E731
+    assert left(rec) == {n: v for n, v in left(rec_all).items() if n != "b2"}
+    assert [[n for n in r["survivors"] if n != "b2"] for r in rec_all["rungs"]] == [r["survivors"] for r in rec["rungs"]]
+    assert sum(d.iteration for d in drivers) < ran_all
+    # without copies the same four members halve differently (one seat fewer): the counts matter
+    drivers = [_Fake(paths[n]) for n in distinct]
+    _, rec1 = race(drivers, distinct, threads=threads)
+    assert left(rec1) != left(rec)
+
+
+def _score_of(record, name):
+    return next(m.get("final") for m in record["members"] if m["name"] == name)
+
+
 class _Slow(_Fake):
     """A fake driver whose iterations take a random few milliseconds (so that racing threads
     interleave differently from run to run)."""

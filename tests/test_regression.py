@@ -55,15 +55,6 @@ power as well by default (the joint trajectory-power step, ``joint_step``,
 moved by under 1e-7 relative and are kept. With ``joint_step=False`` the earlier values are
 [23]'s BCD's. Each new value reproduced exactly on two runs.
 
-Seven pins (sca and hybrid at M = 2, 3) moved when a portfolio member whose start equals an
-earlier member's stopped being raced (``Solution.options["portfolio"]["duplicates"]``): in all
-twelve sca and hybrid cases at M = 2, 3 ``hover_tour``'s start is ``kmeans``'s, so three
-distinct members race and there is no halving rung; these two-iteration runs then take the
-finalists' six power steps from the first iteration instead of one. sca max-min +4.25 % and
-+2.68 %, sca pf +2.8e-4 and +4.5e-5, sca mean (M = 3) +1.25e-5, hybrid max-min +0.24 % and
--0.33 %; the other five moved by under 1e-7 relative and are kept. Each new value reproduced
-exactly on two runs.
-
 The pins are compared to 1e-5 relative, not 1e-9 as before. Made and checked on one machine,
 they reproduced there exactly; on another (same code, its own fresh install, an AMD EPYC
 processor) 43 of the 45 reproduced to 1e-9, and two pf pins (sca and hybrid, M = 2) differed by
@@ -100,14 +91,14 @@ PINNED = {
     ('circular', 'pf', 2): -0.027026419168497184,
     ('circular', 'pf', 3): 0.8708580939601923,
     ('sca', 'min', 1): 1.7356457206681941,
-    ('sca', 'min', 2): 2.305760373609242,
-    ('sca', 'min', 3): 2.8842556470977563,
+    ('sca', 'min', 2): 2.2117064232090136,
+    ('sca', 'min', 3): 2.808869051630207,
     ('sca', 'mean', 1): 2.491806564708998,
     ('sca', 'mean', 2): 2.568378907776926,
-    ('sca', 'mean', 3): 3.5962221958198946,
+    ('sca', 'mean', 3): 3.5961772894962376,
     ('sca', 'pf', 1): 2.3126139908557803,
-    ('sca', 'pf', 2): 3.4074713453578127,
-    ('sca', 'pf', 3): 4.514716516661554,
+    ('sca', 'pf', 2): 3.4065156102238636,
+    ('sca', 'pf', 3): 4.5145129515314935,
     ('nonconvex', 'min', 1): 1.7474289885013221,
     ('nonconvex', 'min', 2): 2.33028169674977,
     ('nonconvex', 'min', 3): 3.013212815642737,
@@ -118,8 +109,8 @@ PINNED = {
     ('nonconvex', 'pf', 2): 3.4108863018996973,
     ('nonconvex', 'pf', 3): 4.542630874303825,
     ('hybrid', 'min', 1): 1.7446657346157333,
-    ('hybrid', 'min', 2): 2.32504945948437,
-    ('hybrid', 'min', 3): 2.9853173757645934,
+    ('hybrid', 'min', 2): 2.319488818795062,
+    ('hybrid', 'min', 3): 2.995089938697776,
     ('hybrid', 'mean', 1): 2.491806564708998,
     ('hybrid', 'mean', 2): 2.568446932958077,
     ('hybrid', 'mean', 3): 3.597633367561592,

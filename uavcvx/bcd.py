@@ -1191,7 +1191,7 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         if scenario.variable_altitude and q0.shape[-1] != 3:  # the horizontal start at its best altitude
             q0 = with_altitude(scenario, q0, initial_altitude(scenario, q0, objective))
         same = next((n for n, q in starts if q.shape == q0.shape and np.array_equal(q, q0)), None)
-        if same is not None:  # the start of a member already started: its run would be that one's
+        if same is not None:  # a member already started makes this run: its driver stands for both
             duplicates[name] = same
             continue
         if not check(scenario, trajectory=q0, power=p0, schedule=zero).ok:
@@ -1219,9 +1219,10 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
             shared = _serialised(callback)
             for d in drivers:
                 d.callback = shared
+        copies = [1 + sum(same == n for same in duplicates.values()) for n, _ in starts]
         winner, record = race(drivers, [n for n, _ in starts], threads=n_threads,
                               final_power_steps=None if base_method == "nonconvex" else power_steps,
-                              **RACE_POLICIES["default"])
+                              copies=copies, **RACE_POLICIES["default"])
         record["race_power_steps"] = 1 if base_method == "nonconvex" else race_steps
         record["threads"] = n_threads
         record["not_started"] = skipped

@@ -17,8 +17,10 @@ single-start history through this function (``solvers/bench_portfolio.py``) and 
 live against the policy before it (two finalists, no horizon) on the 120-case race grid
 (``solvers/bench_power_steps.py --policy``; ``solvers/README.md``).
 
-A member whose start is exactly an earlier member's is not raced (:func:`uavcvx.solve` lists
-it under ``duplicates`` in the race record): its run would be that member's.
+A member whose start is exactly an earlier member's makes exactly that member's run, so it is
+not run again (:func:`uavcvx.solve` lists it under ``duplicates`` in the race record): the
+earlier member's driver stands for both (``race(copies=)``), so the race decides as if both had
+run.
 
 Because every member's objective is non-decreasing and members leave the race only behind a
 better one, the result is never below any member's value at any point it reached, including
@@ -104,7 +106,7 @@ def available_cpus():
 
 
 def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, prune=True, threads=1,
-         final_power_steps=None, defer_power_steps=False, horizon=PRUNE_HORIZON):
+         final_power_steps=None, defer_power_steps=False, horizon=PRUNE_HORIZON, copies=None):
     """Successive halving over started :class:`~uavcvx.bcd.BCDDriver` runs.
 
     Parameters
@@ -127,6 +129,12 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
     defer_power_steps : bool, with ``final_power_steps``: the finalists take them only once
         they have converged at their own power steps (:attr:`~uavcvx.bcd.BCDDriver.later_power_steps`),
         so that each finalist's answer is never below the one its own steps reach
+    copies : list of int, optional, how many members each driver stands for (default one
+        each): members with the very same start make the very same run, so one driver runs it
+        and the halving counts and ranks it that many times in a row. The halving's decisions,
+        the finalists' power steps and the answer are then those of the race in which every
+        copy ran on its own (which could differ only where another member's score equals theirs
+        exactly); only the copies' repeated work is saved.
 
     Returns
     -------
@@ -165,15 +173,20 @@ def race(drivers, names, rung=RUNG_ITERATIONS, finalists=FINALISTS, growth=2, pr
             for fut in [pool.submit(drivers[i].advance, k) for i, k in jobs]:
                 fut.result()
 
+        count = list(copies) if copies is not None else [1] * len(drivers)
         budget = rung
         r = 0
-        while len(alive) > finalists:
+        while sum(count[i] for i in alive) > finalists:
             r += 1
             advance([(i, max(budget - drivers[i].iteration, 0)) for i in alive])
             for i in alive:
                 members[i]["rungs"].append(float(drivers[i].state["objective"]))
             order = sorted(alive, key=lambda i: (-_score(drivers[i]), i))
-            keep = order[: max(1, finalists, len(order) // 2)]
+            seats = [i for i in order for _ in range(count[i])]  # every member a driver stands for
+            seats = seats[: max(1, finalists, len(seats) // 2)]
+            keep = [i for i in order if i in seats]
+            for i in keep:
+                count[i] = seats.count(i)
             for i in order[len(keep):]:
                 members[i]["left_at"] = r
             rungs.append({"iterations": budget, "survivors": [names[i] for i in keep]})
