@@ -47,9 +47,9 @@ def test_portfolio_result_never_below_any_member_and_recorded(objective):
     assert "won by " + race["winner"] in sol.summary()
 
 
-def test_a_member_whose_start_another_member_has_is_not_raced_twice():
+def test_a_member_whose_start_another_member_has_is_run_once():
     """With three users under three UAVs in a 50 m square the K-means members' starts coincide
-    (each UAV parked above its own user's cluster): each start is raced once, the others are
+    (each UAV parked above its own user's cluster): each start is run once, the others are
     named as its duplicates, and the answer is still never below any start."""
     sc = uavcvx.Scenario.random(3, 3, 12.0, side=50.0, rng=1)
     starts = dict(portfolio_members(sc, "min"))
@@ -63,7 +63,7 @@ def test_a_member_whose_start_another_member_has_is_not_raced_twice():
     for a in raced:  # the raced starts differ from each other
         assert all(a == b or not np.array_equal(starts[a], starts[b]) for b in raced)
     assert sol.objective >= max(m["start"] for m in race["members"]) - 1e-12
-    assert "not raced twice" in sol.summary() and uavcvx.check(sc, sol).ok
+    assert "kmeans_circles = kmeans, hover_tour = kmeans: each start run once" in sol.summary() and uavcvx.check(sc, sol).ok
     # distinct starts: nothing is left out (the default scenario races all four)
     assert uavcvx.solve(small(n_users=5, n_uavs=2, period=12.0, seed=4), "sca", max_iter=1
                         ).options["portfolio"]["duplicates"] == {}

@@ -146,8 +146,8 @@ class Solution:
         race = self.race
         if race is not None and race.get("winner"):
             same = race.get("duplicates") or {}
-            init = (f"{init}, won by {race['winner']} of {len(race.get('members', []))} starts"
-                    + (f" ({', '.join(f'{n} = {o}' for n, o in same.items())}, not raced twice)" if same else ""))
+            init = (f"{init}, won by {race['winner']} of {len(race.get('members', [])) + len(same)} starts"
+                    + (f" ({', '.join(f'{n} = {o}' for n, o in same.items())}: each start run once)" if same else ""))
         if coarse.get("applied"):
             init = (f"{init}; first on {coarse['n_slots']} slots: {coarse['objective']:.4f} in "
                     f"{coarse['iterations']} iterations, {coarse['time']:.1f} s")
