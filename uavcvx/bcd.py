@@ -881,7 +881,8 @@ def _solve(scenario, method="sca", objective="min", init=None, *, backend="clara
         "portfolio" (the default for sca and hybrid): several starts raced by successive
         halving, the survivor run to the end (:mod:`uavcvx.portfolio`; the race is recorded in
         ``Solution.options["portfolio"]``, or the coarse run's in ``options["coarse"]``; both
-        as ``Solution.race``). Single starts: "circle" ([23]'s circle packing),
+        as ``Solution.race``; a member whose start equals an earlier one's is run once, under
+        ``duplicates``). Single starts: "circle" ([23]'s circle packing),
         "kmeans" (the seed's K-means + GA tour, the default for nonconvex), "kmeans_noga",
         "kmeans_circles" (circles about the K-means centres), "hover_tour" (fly between hover
         points above each cluster's users), "static", "hover". "best": every single start run
